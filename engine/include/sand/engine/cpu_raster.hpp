@@ -1,0 +1,45 @@
+#pragma once
+// Plain CPU reference rasterizer: the depth of a mesh at a pose, the ground truth that the GPU
+// tile renderer is tested against. Single-threaded, scalar, no tricks.
+//
+// Semantics (identical to the GPU renderer): triangles are clipped against the near plane
+// z = z_near, both faces are drawn, a sample is covered when its centre is inside the triangle
+// (top-left fill rule for samples exactly on an edge), depth is the camera-frame z (metres) of the
+// surface at the sample, interpolated perspective-correctly, nearest surface wins; 0 = empty.
+#include <span>
+#include <vector>
+
+#include <glm/glm.hpp>
+
+#include "sand/engine/camera.hpp"
+#include "sand/engine/mesh.hpp"
+
+namespace sand {
+
+struct DepthImage {
+  int width = 0, height = 0;
+  std::vector<float> depth;  // row-major, metres, 0 = empty
+  float at(int x, int y) const { return depth[static_cast<size_t>(y) * width + x]; }
+};
+
+struct RasterOptions {
+  float z_near = 0.05f;  // metres; geometry closer than this is clipped
+  float z_far = 20.0f;   // metres; geometry beyond is clipped
+};
+
+// Renders `mesh` at pose T_cam_obj with camera `cam` (pixel centres at integer coordinates of the
+// output grid) into `out` (width * height floats, row-major), keeping the nearer of what is
+// already there and the new surface (0 counts as empty). Clear `out` to 0 first for a fresh image.
+void cpu_render_depth(const Mesh& mesh, const glm::mat4& T_cam_obj, const PinholeCamera& cam,
+                      int width, int height, std::span<float> out, const RasterOptions& opt = {});
+
+// Full-resolution depth image of one mesh.
+DepthImage cpu_render_image(const Mesh& mesh, const glm::mat4& T_cam_obj, const Intrinsics& K,
+                            const RasterOptions& opt = {});
+
+// One T x T tile over `win` (see camera.hpp), T*T floats row-major.
+std::vector<float> cpu_render_tile(const Mesh& mesh, const glm::mat4& T_cam_obj,
+                                   const Intrinsics& K, const Window& win, int T,
+                                   const RasterOptions& opt = {});
+
+}  // namespace sand

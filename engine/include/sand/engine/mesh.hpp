@@ -1,0 +1,67 @@
+#pragma once
+// Triangle meshes of object models, loading (glTF/GLB and BOP PLY) and the simplified level of
+// detail used for particle rendering.
+//
+// Units: every Mesh is in METRES in the object's model frame. glTF is metres by its spec; BOP
+// PLY models are millimetres and are scaled by 1/1000 on load. Failures (missing, empty or
+// corrupt file, zero triangles, unknown extension) throw sand::Error naming the file.
+#include <cstdint>
+#include <filesystem>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <glm/glm.hpp>
+
+namespace sand {
+
+struct Texture {
+  int width = 0, height = 0;
+  std::vector<uint8_t> rgba;  // width * height * 4, row-major, sRGB as stored in the file
+};
+
+struct Mesh {
+  std::string name;                 // file stem, e.g. "obj_000008"
+  std::vector<glm::vec3> positions; // metres, model frame
+  std::vector<glm::vec3> normals;   // per vertex, unit length; empty if the file had none
+  std::vector<glm::vec4> colors;    // per vertex RGBA in [0, 1]; empty if the file had none
+  std::vector<glm::vec2> uvs;       // per vertex texture coordinates; empty if none
+  std::vector<uint32_t> indices;    // 3 per triangle, counter-clockwise seen from outside
+  std::optional<Texture> base_color_texture;  // glTF base-colour texture, if any
+  glm::vec4 base_color_factor{1.0f};          // glTF base-colour factor (RGBA)
+
+  size_t triangle_count() const { return indices.size() / 3; }
+  size_t vertex_count() const { return positions.size(); }
+};
+
+enum class LengthUnit { automatic, metres, millimetres };
+
+// Loads .glb / .gltf (tinygltf; all mesh primitives of the default scene with their node
+// transforms, triangles only) or .ply (ASCII or binary little-endian; x y z, optional nx ny nz,
+// red green blue [alpha], texture_u/texture_v or s/t; faces as vertex_indices or vertex_index
+// lists, polygons fanned into triangles). `automatic` means metres for glTF and millimetres for
+// PLY (the BOP convention).
+Mesh load_mesh(const std::filesystem::path& path, LengthUnit unit = LengthUnit::automatic);
+
+// Largest distance between two vertices (metres); exact (O(n^2)) below a few thousand vertices,
+// otherwise exact over the vertices of the convex-hull candidates. 0 for an empty mesh.
+double mesh_diameter(const Mesh& mesh);
+
+// Centre and radius (metres) of a sphere containing every vertex.
+struct BoundingSphere {
+  glm::vec3 centre{0.0f};
+  float radius = 0.0f;
+};
+BoundingSphere bounding_sphere(const Mesh& mesh);
+
+struct LodOptions {
+  size_t target_triangles = 1000;  // triangle budget of the simplified mesh
+  float max_error = 0.05f;         // meshoptimizer relative error bound (fraction of mesh extent)
+};
+
+// A simplified copy for particle rendering (positions and indices only, welded by position),
+// made with meshoptimizer to at most `target_triangles` where the error bound allows, keeping the
+// silhouette. A mesh already under the budget is returned welded but otherwise unchanged.
+Mesh simplify_mesh(const Mesh& mesh, const LodOptions& options = {});
+
+}  // namespace sand

@@ -1,0 +1,69 @@
+#pragma once
+// Reading datasets in the BOP layout: models/ (obj_XXXXXX.{ply,glb}, models_info.json),
+// optional models_eval/, test/<scene>/{rgb,depth,mask_visib}/, scene_camera.json, scene_gt.json,
+// optional scene_gt_info.json. Units on the way out: metres and pixels; BOP stores t in mm,
+// depth as uint16 * depth_scale mm. Missing or malformed files throw sand::Error naming the file
+// (and the key or value that is wrong).
+#include <filesystem>
+#include <map>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <glm/glm.hpp>
+#include <opencv2/core.hpp>
+
+#include "sand/engine/camera.hpp"
+#include "sand/engine/cpu_raster.hpp"
+
+namespace sand {
+
+struct ModelInfo {
+  int obj_id = 0;
+  std::string name;           // "name" key if present (e.g. "009_gelatin_box"), else ""
+  double diameter = 0;        // metres
+  glm::dvec3 min{0.0}, size{0.0};  // bounding box (metres)
+  bool symmetric = false;     // "symmetric": true, or any symmetries_discrete/continuous entry
+};
+
+struct GtPose {
+  int obj_id = 0;
+  glm::mat4 T_cam_obj{1.0f};  // metres
+};
+
+struct Frame {
+  int scene = 0, im_id = 0;
+  Intrinsics K;
+  double depth_scale = 1.0;          // mm per depth unit, as in scene_camera.json
+  DepthImage depth;                  // metres, 0 = invalid
+  cv::Mat rgb;                       // CV_8UC3, BGR (OpenCV order)
+  std::vector<GtPose> gt;            // from scene_gt.json, empty if the scene has none
+  std::vector<cv::Mat> mask_visib;   // CV_8U per gt entry if mask_visib/ has it, else empty Mat
+};
+
+class BopDataset {
+ public:
+  // Opens `root` (must contain models/ with models_info.json). Throws sand::Error otherwise.
+  explicit BopDataset(std::filesystem::path root);
+
+  const std::filesystem::path& root() const { return root_; }
+  const std::map<int, ModelInfo>& models() const { return models_; }
+  const ModelInfo& model_info(int obj_id) const;  // throws for an unknown id
+  std::filesystem::path model_path(int obj_id) const;  // models/obj_%06d.{glb,gltf,ply}
+  // models_eval/obj_%06d.{xyz,ply} if present.
+  std::optional<std::filesystem::path> model_eval_path(int obj_id) const;
+  std::filesystem::path scene_dir(int scene) const;  // test/%06d
+  std::vector<int> scenes() const;
+  std::vector<int> frames(int scene) const;  // image ids listed in scene_camera.json
+
+  Frame load_frame(int scene, int im_id) const;
+
+ private:
+  std::filesystem::path root_;
+  std::map<int, ModelInfo> models_;
+};
+
+// Reads models_info.json (diameters and extents in mm -> metres).
+std::map<int, ModelInfo> read_models_info(const std::filesystem::path& file);
+
+}  // namespace sand

@@ -1,0 +1,28 @@
+find_package(doctest REQUIRED)
+include(doctest)
+
+add_executable(sand_tests
+  main.cpp
+  test_support.cpp
+  test_camera.cpp
+  test_models.cpp
+  test_cpu_raster.cpp
+  test_bop.cpp
+  test_context.cpp
+  test_tile_renderer.cpp)
+target_link_libraries(sand_tests PRIVATE sand::core sand::engine doctest::doctest sand::warnings)
+target_compile_definitions(sand_tests PRIVATE
+  SAND_ASSETS_DIR="${PROJECT_SOURCE_DIR}/assets"
+  SAND_BINARY="$<TARGET_FILE:sand>")
+add_dependencies(sand_tests sand)
+
+# Every test runs on lavapipe with the validation layer on (tests/main.cpp fails a test process
+# that saw any validation error). The loader is pointed at the lavapipe ICD alone.
+set(SAND_TEST_ENV
+  "SAND_DEVICE=cpu"
+  "SAND_VALIDATION=1"
+  "VK_ICD_FILENAMES=/usr/share/vulkan/icd.d/lvp_icd.x86_64.json"
+  "GLIBC_TUNABLES=glibc.malloc.trim_threshold=2147483647:glibc.malloc.mmap_threshold=33554432")
+doctest_discover_tests(sand_tests
+  WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}
+  PROPERTIES ENVIRONMENT "${SAND_TEST_ENV}" TIMEOUT 600)

@@ -1,0 +1,45 @@
+#include "test_support.hpp"
+
+#include <array>
+#include <cstdio>
+#include <cstdlib>
+#include <memory>
+#include <sys/wait.h>
+
+namespace sand::test {
+
+std::filesystem::path assets() { return SAND_ASSETS_DIR; }
+
+namespace {
+std::unique_ptr<Context>& gpu_slot() {
+  static std::unique_ptr<Context> ctx;
+  return ctx;
+}
+}  // namespace
+
+Context& gpu() {
+  auto& ctx = gpu_slot();
+  if (!ctx) {
+    ContextOptions opt;
+    opt.device = resolve_device_request("");
+    opt.validation = true;
+    ctx = std::make_unique<Context>(opt);
+  }
+  return *ctx;
+}
+
+bool gpu_created() { return gpu_slot() != nullptr; }
+
+int run_sand(const std::string& args, std::string& output) {
+  const std::string cmd = std::string(SAND_BINARY) + " " + args + " 2>&1";
+  output.clear();
+  FILE* pipe = popen(cmd.c_str(), "r");
+  if (!pipe) return -1;
+  std::array<char, 4096> buf{};
+  size_t n = 0;
+  while ((n = fread(buf.data(), 1, buf.size(), pipe)) > 0) output.append(buf.data(), n);
+  const int status = pclose(pipe);
+  return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+}
+
+}  // namespace sand::test
