@@ -3,7 +3,8 @@
 // optional models_eval/, test/<scene>/{rgb,depth,mask_visib}/, scene_camera.json, scene_gt.json,
 // optional scene_gt_info.json. Units on the way out: metres and pixels; BOP stores t in mm,
 // depth as uint16 * depth_scale mm. Missing or malformed files throw sand::Error naming the file
-// (and the key or value that is wrong).
+// (and the key or value that is wrong): cam_K must be [fx, 0, cx, 0, fy, cy, 0, 0, 1], cam_R_m2c a
+// rotation (R^T R = I within 1e-2), depth a 16-bit PNG of the RGB image's size.
 #include <filesystem>
 #include <map>
 #include <optional>
@@ -34,10 +35,11 @@ struct GtPose {
 struct Frame {
   int scene = 0, im_id = 0;
   Intrinsics K;
-  double depth_scale = 1.0;          // mm per depth unit, as in scene_camera.json
+  double depth_scale = 1.0;          // mm per depth unit, as in scene_camera.json (1 if absent)
   DepthImage depth;                  // metres, 0 = invalid
   cv::Mat rgb;                       // CV_8UC3, BGR (OpenCV order)
-  std::vector<GtPose> gt;            // from scene_gt.json, empty if the scene has none
+  std::vector<GtPose> gt;            // from scene_gt.json, empty if the scene has none (a frame
+                                     // missing from an existing scene_gt.json throws)
   std::vector<cv::Mat> mask_visib;   // CV_8U per gt entry if mask_visib/ has it, else empty Mat
 };
 

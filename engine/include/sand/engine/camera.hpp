@@ -26,7 +26,8 @@ struct Window {
   double u0 = 0, v0 = 0, w = 0, h = 0;  // image coordinates (pixels), see above
 };
 
-// The whole image as a window: [-0.5, W - 0.5) x [-0.5, H - 0.5).
+// The whole image as a window: [-0.5, W - 0.5) x [-0.5, H - 0.5). Throws std::invalid_argument
+// for a non-positive image size.
 Window full_window(const Intrinsics& K);
 
 // The pinhole camera of a T x T tile over `win`: a point projects to tile sample coordinates
@@ -34,7 +35,8 @@ Window full_window(const Intrinsics& K);
 // for an empty window or T == 0.
 PinholeCamera crop_camera(const PinholeCamera& K, const Window& win, int T);
 
-// Projects a camera-frame point (metres, z > 0) to image coordinates (pixels).
+// Projects a camera-frame point (metres) to image coordinates (pixels). Throws
+// std::invalid_argument unless z > 0.
 glm::dvec2 project(const PinholeCamera& K, const glm::dvec3& p_cam);
 
 }  // namespace sand

@@ -2,10 +2,15 @@
 // Plain CPU reference rasterizer: the depth of a mesh at a pose, the ground truth that the GPU
 // tile renderer is tested against. Single-threaded, scalar, no tricks.
 //
-// Semantics (identical to the GPU renderer): triangles are clipped against the near plane
-// z = z_near, both faces are drawn, a sample is covered when its centre is inside the triangle
-// (top-left fill rule for samples exactly on an edge), depth is the camera-frame z (metres) of the
+// Semantics (identical to the GPU renderer): triangles are clipped in camera space against the
+// near plane z = z_near and the far plane z = z_far, both faces are drawn, a sample is covered
+// when its centre is inside the triangle (top-left fill rule for samples exactly on an edge; in
+// the y-down grid, as Vulkan's framebuffer), depth is the camera-frame z (metres) of the
 // surface at the sample, interpolated perspective-correctly, nearest surface wins; 0 = empty.
+// Vertices are transformed to the camera in float (as a vertex shader does); clipping, projection
+// and edge functions are in double. Two triangles sharing an edge never both cover a sample on it.
+// Bad arguments (output size != width * height, an index out of range, not 0 < z_near < z_far,
+// T <= 0 or an empty window for tiles) throw std::invalid_argument.
 #include <span>
 #include <vector>
 
