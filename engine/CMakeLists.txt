@@ -5,6 +5,7 @@ add_library(sand_engine STATIC
   src/cpu_raster.cpp
   src/context.cpp
   src/gpu_resources.cpp
+  src/footprint.cpp
   src/tile_renderer.cpp)
 add_library(sand::engine ALIAS sand_engine)
 target_include_directories(sand_engine PUBLIC include)

@@ -9,8 +9,10 @@ add_executable(sand_tests
   test_cpu_raster.cpp
   test_bop.cpp
   test_context.cpp
-  test_tile_renderer.cpp)
-target_link_libraries(sand_tests PRIVATE sand::core sand::engine doctest::doctest sand::warnings)
+  test_tile_renderer.cpp
+  test_real_depth.cpp)
+target_link_libraries(sand_tests PRIVATE
+  sand::core sand::engine doctest::doctest nlohmann_json::nlohmann_json sand::warnings)
 target_compile_definitions(sand_tests PRIVATE
   SAND_ASSETS_DIR="${PROJECT_SOURCE_DIR}/assets"
   SAND_BINARY="$<TARGET_FILE:sand>")

@@ -1,1 +1,325 @@
-// (being written)
+#include "sand/engine/tile_renderer.hpp"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <numeric>
+#include <string>
+
+#include <render_interface.h>
+
+#include "sand/engine/error.hpp"
+
+namespace sand {
+
+static_assert(sizeof(gpu::InstanceData) == 96, "InstanceData must match std430");
+static_assert(offsetof(gpu::InstanceData, camera) == 64);
+static_assert(offsetof(gpu::InstanceData, tile) == 80);
+static_assert(sizeof(gpu::RenderPush) == 32 && offsetof(gpu::RenderPush, grid) == 16);
+
+namespace {
+constexpr vk::Format k_depth_format = vk::Format::eD32Sfloat;
+constexpr uint32_t k_linearize_group = 256;
+
+struct MeshRange {
+  uint32_t first_index = 0, index_count = 0;
+  int32_t vertex_offset = 0;
+};
+}  // namespace
+
+struct TileRenderer::Impl {
+  const Context* ctx = nullptr;
+  Buffer vertices, indices, instances, tiles;
+  std::vector<MeshRange> ranges;
+  Image atlas;
+  vk::raii::Sampler sampler{nullptr};
+  vk::raii::RenderPass render_pass{nullptr};
+  vk::raii::Framebuffer framebuffer{nullptr};
+  vk::raii::DescriptorSetLayout render_set_layout{nullptr};
+  vk::raii::PipelineLayout render_layout{nullptr};
+  vk::raii::Pipeline render_pipeline{nullptr};
+  ComputePipeline linearize;
+  vk::raii::DescriptorPool descriptor_pool{nullptr};
+  vk::raii::DescriptorSet render_set{nullptr}, linearize_set{nullptr};
+  vk::raii::CommandBuffer cb{nullptr};
+  Timestamps timestamps;
+  std::vector<uint32_t> order;  // hypothesis indices sorted by mesh (draw order)
+};
+
+uint32_t TileRenderer::capacity(const Context& ctx, uint32_t T, uint32_t max_dim) {
+  const auto& d = ctx.chosen();
+  uint32_t limit = std::min({d.max_image_dimension_2d, d.max_framebuffer_width, d.max_framebuffer_height});
+  if (max_dim) limit = std::min(limit, max_dim);
+  if (T == 0) return 0;
+  const uint64_t side = limit / T;
+  return static_cast<uint32_t>(std::min<uint64_t>(side * side, UINT32_MAX));
+}
+
+namespace {
+
+void upload_meshes(const Context& ctx, std::span<const Mesh> meshes, TileRenderer::Impl& m) {
+  size_t nv = 0, ni = 0;
+  for (size_t i = 0; i < meshes.size(); ++i) {
+    if (meshes[i].triangle_count() == 0)
+      throw Error("mesh " + std::to_string(i) + " ('" + meshes[i].name + "') has no triangles");
+    nv += meshes[i].positions.size();
+    ni += meshes[i].indices.size();
+  }
+  if (meshes.empty()) throw Error("the tile renderer needs at least one mesh");
+  m.vertices = Buffer(ctx, nv * sizeof(glm::vec3), vk::BufferUsageFlagBits::eVertexBuffer, "mesh.vertices");
+  m.indices = Buffer(ctx, ni * sizeof(uint32_t), vk::BufferUsageFlagBits::eIndexBuffer, "mesh.indices");
+  size_t v = 0, k = 0;
+  for (const Mesh& mesh : meshes) {
+    m.ranges.push_back({static_cast<uint32_t>(k), static_cast<uint32_t>(mesh.indices.size()), static_cast<int32_t>(v)});
+    m.vertices.write(mesh.positions.data(), mesh.positions.size() * sizeof(glm::vec3), v * sizeof(glm::vec3));
+    m.indices.write(mesh.indices.data(), mesh.indices.size() * sizeof(uint32_t), k * sizeof(uint32_t));
+    v += mesh.positions.size();
+    k += mesh.indices.size();
+  }
+}
+
+vk::raii::RenderPass make_render_pass(const Context& ctx) {
+  const vk::AttachmentDescription depth{{}, k_depth_format, vk::SampleCountFlagBits::e1,
+                                        vk::AttachmentLoadOp::eClear, vk::AttachmentStoreOp::eStore,
+                                        vk::AttachmentLoadOp::eDontCare, vk::AttachmentStoreOp::eDontCare,
+                                        vk::ImageLayout::eUndefined, vk::ImageLayout::eShaderReadOnlyOptimal};
+  const vk::AttachmentReference ref{0, vk::ImageLayout::eDepthStencilAttachmentOptimal};
+  // Setters, not the positional constructor: its 6th argument is pColorAttachments.
+  vk::SubpassDescription subpass{};
+  subpass.setPipelineBindPoint(vk::PipelineBindPoint::eGraphics).setPDepthStencilAttachment(&ref);
+  using PS = vk::PipelineStageFlagBits;
+  using AF = vk::AccessFlagBits;
+  const vk::PipelineStageFlags fragment_tests = PS::eEarlyFragmentTests | PS::eLateFragmentTests;
+  const vk::SubpassDependency deps[] = {
+      // The previous call's linearize pass read the atlas: finish it before clearing.
+      {VK_SUBPASS_EXTERNAL, 0, PS::eComputeShader, fragment_tests, {}, AF::eDepthStencilAttachmentWrite | AF::eDepthStencilAttachmentRead},
+      // Depth writes become visible to the linearize compute pass.
+      {0, VK_SUBPASS_EXTERNAL, fragment_tests, PS::eComputeShader, AF::eDepthStencilAttachmentWrite, AF::eShaderRead},
+  };
+  vk::raii::RenderPass rp(ctx.device(), vk::RenderPassCreateInfo{{}, depth, subpass, deps});
+  ctx.set_name(*rp, "tiles.render_pass");
+  return rp;
+}
+
+void make_render_pipeline(const Context& ctx, TileRenderer::Impl& m, Confinement confinement) {
+  const vk::DescriptorSetLayoutBinding binding{SAND_BINDING_INSTANCES, vk::DescriptorType::eStorageBuffer, 1,
+                                               vk::ShaderStageFlagBits::eVertex};
+  m.render_set_layout = vk::raii::DescriptorSetLayout(ctx.device(), vk::DescriptorSetLayoutCreateInfo{{}, binding});
+  const vk::PushConstantRange push{vk::ShaderStageFlagBits::eVertex, 0, sizeof(gpu::RenderPush)};
+  const vk::DescriptorSetLayout set = *m.render_set_layout;
+  m.render_layout = vk::raii::PipelineLayout(ctx.device(), vk::PipelineLayoutCreateInfo{{}, set, push});
+
+  const auto vert = make_shader_module(ctx, "render_depth.vert");
+  const uint32_t clip = confinement == Confinement::clip_distances ? 1u : 0u;
+  const vk::SpecializationMapEntry entry{0, 0, 4};
+  const vk::SpecializationInfo spec{1, &entry, 4, &clip};
+  // Depth only: no fragment shader, no colour attachment.
+  const vk::PipelineShaderStageCreateInfo stage{{}, vk::ShaderStageFlagBits::eVertex, *vert, "main", &spec};
+  const vk::VertexInputBindingDescription vbind{0, sizeof(glm::vec3), vk::VertexInputRate::eVertex};
+  const vk::VertexInputAttributeDescription vattr{0, 0, vk::Format::eR32G32B32Sfloat, 0};
+  const vk::PipelineVertexInputStateCreateInfo input{{}, vbind, vattr};
+  const vk::PipelineInputAssemblyStateCreateInfo assembly{{}, vk::PrimitiveTopology::eTriangleList};
+  const vk::PipelineViewportStateCreateInfo viewport{{}, 1, nullptr, 1, nullptr};
+  vk::PipelineRasterizationStateCreateInfo raster{};
+  raster.polygonMode = vk::PolygonMode::eFill;
+  raster.cullMode = vk::CullModeFlagBits::eNone;  // both faces, like the CPU reference
+  raster.lineWidth = 1.0f;
+  const vk::PipelineMultisampleStateCreateInfo ms{{}, vk::SampleCountFlagBits::e1};
+  const vk::PipelineDepthStencilStateCreateInfo ds{{}, VK_TRUE, VK_TRUE, vk::CompareOp::eLess};
+  const vk::PipelineColorBlendStateCreateInfo blend{};
+  const vk::DynamicState dyn[] = {vk::DynamicState::eViewport, vk::DynamicState::eScissor};
+  const vk::PipelineDynamicStateCreateInfo dynamic{{}, dyn};
+  const vk::GraphicsPipelineCreateInfo info{{}, stage, &input, &assembly, nullptr, &viewport, &raster, &ms, &ds,
+                                            &blend, &dynamic, *m.render_layout, *m.render_pass, 0};
+  m.render_pipeline = vk::raii::Pipeline(ctx.device(), nullptr, info);
+  ctx.set_name(*m.render_pipeline, "render_depth");
+}
+
+void make_descriptors(const Context& ctx, TileRenderer::Impl& m) {
+  const vk::DescriptorPoolSize sizes[] = {{vk::DescriptorType::eStorageBuffer, 2},
+                                          {vk::DescriptorType::eCombinedImageSampler, 1}};
+  m.descriptor_pool = vk::raii::DescriptorPool(
+      ctx.device(), vk::DescriptorPoolCreateInfo{vk::DescriptorPoolCreateFlagBits::eFreeDescriptorSet, 2, sizes});
+  const vk::DescriptorSetLayout layouts[] = {*m.render_set_layout, *m.linearize.set_layout};
+  vk::raii::DescriptorSets sets(ctx.device(), vk::DescriptorSetAllocateInfo{*m.descriptor_pool, layouts});
+  m.render_set = std::move(sets[0]);
+  m.linearize_set = std::move(sets[1]);
+  const vk::DescriptorBufferInfo inst{m.instances.handle(), 0, VK_WHOLE_SIZE};
+  const vk::DescriptorBufferInfo out{m.tiles.handle(), 0, VK_WHOLE_SIZE};
+  const vk::DescriptorImageInfo img{*m.sampler, m.atlas.view(), vk::ImageLayout::eShaderReadOnlyOptimal};
+  const vk::WriteDescriptorSet writes[] = {
+      {*m.render_set, SAND_BINDING_INSTANCES, 0, vk::DescriptorType::eStorageBuffer, {}, inst},
+      {*m.linearize_set, SAND_BINDING_DEPTH_IN, 0, vk::DescriptorType::eCombinedImageSampler, img},
+      {*m.linearize_set, SAND_BINDING_TILES_OUT, 0, vk::DescriptorType::eStorageBuffer, {}, out},
+  };
+  ctx.device().updateDescriptorSets(writes, {});
+}
+
+}  // namespace
+
+TileRenderer::TileRenderer(const Context& ctx, std::span<const Mesh> meshes, const TileRendererOptions& options)
+    : options_(options), impl_(std::make_unique<Impl>()) {
+  const uint32_t T = options.tile_size;
+  if (T == 0 || T > 4096) throw Error("tile size must be between 1 and 4096, got " + std::to_string(T));
+  if (options.max_tiles == 0) throw Error("the tile renderer needs room for at least one tile");
+  if (!(options.z_near > 0.0f) || !(options.z_far > options.z_near))
+    throw Error("need 0 < z_near < z_far (metres)");
+  const uint32_t cap = capacity(ctx, T, options.max_framebuffer_dim);
+  if (options.max_tiles > cap)
+    throw Error(std::to_string(options.max_tiles) + " tiles of " + std::to_string(T) + "x" + std::to_string(T) +
+                " do not fit the framebuffer: at most " + std::to_string(cap) + " on " + ctx.chosen().name);
+  max_tiles_ = options.max_tiles;
+  columns_ = static_cast<uint32_t>(std::ceil(std::sqrt(static_cast<double>(max_tiles_))));
+  rows_ = (max_tiles_ + columns_ - 1) / columns_;
+  const uint32_t side_limit = static_cast<uint32_t>(std::sqrt(static_cast<double>(cap)));
+  if (columns_ > side_limit) { columns_ = side_limit; rows_ = (max_tiles_ + columns_ - 1) / columns_; }
+
+  Impl& m = *impl_;
+  m.ctx = &ctx;
+  upload_meshes(ctx, meshes, m);
+  m.instances = Buffer(ctx, max_tiles_ * sizeof(gpu::InstanceData), vk::BufferUsageFlagBits::eStorageBuffer, "tiles.instances");
+  m.tiles = Buffer(ctx, static_cast<vk::DeviceSize>(max_tiles_) * T * T * sizeof(float),
+                   vk::BufferUsageFlagBits::eStorageBuffer, "tiles.depth_m");
+  m.atlas = Image(ctx, k_depth_format, {columns_ * T, rows_ * T},
+                  vk::ImageUsageFlagBits::eDepthStencilAttachment | vk::ImageUsageFlagBits::eSampled,
+                  vk::ImageAspectFlagBits::eDepth, "tiles.atlas");
+  vk::SamplerCreateInfo sampler{};
+  sampler.magFilter = sampler.minFilter = vk::Filter::eNearest;
+  sampler.addressModeU = sampler.addressModeV = sampler.addressModeW = vk::SamplerAddressMode::eClampToEdge;
+  m.sampler = vk::raii::Sampler(ctx.device(), sampler);
+  m.render_pass = make_render_pass(ctx);
+  const vk::ImageView view = m.atlas.view();
+  m.framebuffer = vk::raii::Framebuffer(ctx.device(), vk::FramebufferCreateInfo{{}, *m.render_pass, view,
+                                                                               columns_ * T, rows_ * T, 1});
+  make_render_pipeline(ctx, m, options.confinement);
+  const vk::DescriptorSetLayoutBinding lin_bindings[] = {
+      {SAND_BINDING_DEPTH_IN, vk::DescriptorType::eCombinedImageSampler, 1, vk::ShaderStageFlagBits::eCompute},
+      {SAND_BINDING_TILES_OUT, vk::DescriptorType::eStorageBuffer, 1, vk::ShaderStageFlagBits::eCompute}};
+  const uint32_t spec[] = {k_linearize_group};
+  m.linearize = make_compute_pipeline(ctx, "linearize_depth.comp", lin_bindings, sizeof(gpu::RenderPush), spec);
+  make_descriptors(ctx, m);
+  m.cb = ctx.allocate_command_buffer();
+  m.timestamps = Timestamps(ctx, 3);
+}
+
+TileRenderer::~TileRenderer() = default;
+
+size_t TileRenderer::mesh_triangles(uint32_t mesh) const { return impl_->ranges.at(mesh).index_count / 3; }
+const Image& TileRenderer::depth_atlas() const { return impl_->atlas; }
+const Buffer& TileRenderer::tile_buffer() const { return impl_->tiles; }
+
+std::span<const float> TileRenderer::tiles() const {
+  const size_t n = static_cast<size_t>(last_count_) * options_.tile_size * options_.tile_size;
+  return {static_cast<const float*>(impl_->tiles.mapped()), n};
+}
+
+std::span<const float> TileRenderer::tile(uint32_t k) const {
+  if (k >= last_count_) throw std::out_of_range("tile index out of range");
+  const size_t tt = static_cast<size_t>(options_.tile_size) * options_.tile_size;
+  return tiles().subspan(k * tt, tt);
+}
+
+namespace {
+
+void check_hypotheses(std::span<const Hypothesis> hyps, size_t mesh_count, uint32_t max_tiles) {
+  if (hyps.size() > max_tiles)
+    throw Error(std::to_string(hyps.size()) + " hypotheses exceed the renderer's capacity of " +
+                std::to_string(max_tiles) + " tiles");
+  for (size_t i = 0; i < hyps.size(); ++i) {
+    if (hyps[i].mesh >= mesh_count)
+      throw Error("hypothesis " + std::to_string(i) + " names mesh " + std::to_string(hyps[i].mesh) + ", but only " +
+                  std::to_string(mesh_count) + " mesh(es) are loaded");
+    if (!(hyps[i].window.w > 0) || !(hyps[i].window.h > 0))
+      throw Error("hypothesis " + std::to_string(i) + " has an empty window");
+  }
+}
+
+}  // namespace
+
+void TileRenderer::render(const PinholeCamera& cam, std::span<const Hypothesis> hyps) {
+  Impl& m = *impl_;
+  check_hypotheses(hyps, m.ranges.size(), max_tiles_);
+  const auto t0 = std::chrono::steady_clock::now();
+  const uint32_t T = options_.tile_size;
+  const uint32_t n = static_cast<uint32_t>(hyps.size());
+
+  // Draw order groups hypotheses by mesh (one instanced draw each); the tile stays hypothesis k's.
+  m.order.resize(n);
+  std::iota(m.order.begin(), m.order.end(), 0u);
+  std::stable_sort(m.order.begin(), m.order.end(), [&](uint32_t a, uint32_t b) { return hyps[a].mesh < hyps[b].mesh; });
+  auto* inst = static_cast<gpu::InstanceData*>(m.instances.mapped());
+  for (uint32_t j = 0; j < n; ++j) {
+    const uint32_t k = m.order[j];
+    const PinholeCamera c = crop_camera(cam, hyps[k].window, static_cast<int>(T));
+    inst[j].T_cam_obj = hyps[k].T_cam_obj;
+    inst[j].camera = glm::vec4(static_cast<float>(c.fx), static_cast<float>(c.fy), static_cast<float>(c.cx),
+                               static_cast<float>(c.cy));
+    inst[j].tile = glm::uvec4(k % columns_, k / columns_, 0, 0);
+  }
+
+  gpu::RenderPush push{};
+  const float W = static_cast<float>(columns_ * T), H = static_cast<float>(rows_ * T);
+  push.fb = glm::vec4(W, H, options_.z_near, options_.z_far);
+  push.grid = glm::uvec4(T, columns_, rows_, n);
+
+  const auto& cb = m.cb;
+  cb.reset();
+  cb.begin(vk::CommandBufferBeginInfo{vk::CommandBufferUsageFlagBits::eOneTimeSubmit});
+  m.timestamps.reset(cb);
+  // The previous call's linearize wrote the tile buffer and the host read it; order this call's
+  // writes after them.
+  const vk::MemoryBarrier prior{vk::AccessFlagBits::eShaderWrite | vk::AccessFlagBits::eHostRead,
+                                vk::AccessFlagBits::eShaderWrite};
+  cb.pipelineBarrier(vk::PipelineStageFlagBits::eComputeShader | vk::PipelineStageFlagBits::eHost,
+                     vk::PipelineStageFlagBits::eComputeShader, {}, prior, {}, {});
+  m.timestamps.write(cb, 0, vk::PipelineStageFlagBits::eTopOfPipe);
+  const vk::ClearValue clear{vk::ClearDepthStencilValue{1.0f, 0}};
+  const vk::Rect2D full{{0, 0}, {columns_ * T, rows_ * T}};
+  cb.beginRenderPass(vk::RenderPassBeginInfo{*m.render_pass, *m.framebuffer, full, clear}, vk::SubpassContents::eInline);
+  if (n > 0) {
+    cb.bindPipeline(vk::PipelineBindPoint::eGraphics, *m.render_pipeline);
+    cb.bindDescriptorSets(vk::PipelineBindPoint::eGraphics, *m.render_layout, 0, *m.render_set, {});
+    cb.pushConstants<gpu::RenderPush>(*m.render_layout, vk::ShaderStageFlagBits::eVertex, 0, push);
+    cb.setViewport(0, vk::Viewport{0, 0, W, H, 0, 1});
+    cb.setScissor(0, full);
+    cb.bindVertexBuffers(0, m.vertices.handle(), vk::DeviceSize{0});
+    cb.bindIndexBuffer(m.indices.handle(), 0, vk::IndexType::eUint32);
+    for (uint32_t j = 0; j < n;) {
+      const uint32_t mesh = hyps[m.order[j]].mesh;
+      uint32_t end = j;
+      while (end < n && hyps[m.order[end]].mesh == mesh) ++end;
+      const MeshRange& r = m.ranges[mesh];
+      if (options_.confinement == Confinement::clip_distances) {
+        cb.drawIndexed(r.index_count, end - j, r.first_index, r.vertex_offset, j);
+      } else {
+        for (uint32_t i = j; i < end; ++i) {
+          const uint32_t k = m.order[i];
+          cb.setScissor(0, vk::Rect2D{{static_cast<int32_t>((k % columns_) * T), static_cast<int32_t>((k / columns_) * T)}, {T, T}});
+          cb.drawIndexed(r.index_count, 1, r.first_index, r.vertex_offset, i);
+        }
+      }
+      j = end;
+    }
+  }
+  cb.endRenderPass();
+  m.timestamps.write(cb, 1, vk::PipelineStageFlagBits::eBottomOfPipe);
+  if (n > 0) {
+    cb.bindPipeline(vk::PipelineBindPoint::eCompute, *m.linearize.pipeline);
+    cb.bindDescriptorSets(vk::PipelineBindPoint::eCompute, *m.linearize.layout, 0, *m.linearize_set, {});
+    cb.pushConstants<gpu::RenderPush>(*m.linearize.layout, vk::ShaderStageFlagBits::eCompute, 0, push);
+    cb.dispatch((T * T + k_linearize_group - 1) / k_linearize_group, n, 1);
+  }
+  const vk::MemoryBarrier to_host{vk::AccessFlagBits::eShaderWrite, vk::AccessFlagBits::eHostRead};
+  cb.pipelineBarrier(vk::PipelineStageFlagBits::eComputeShader, vk::PipelineStageFlagBits::eHost, {}, to_host, {}, {});
+  m.timestamps.write(cb, 2, vk::PipelineStageFlagBits::eBottomOfPipe);
+  cb.end();
+  m.ctx->submit_and_wait(cb);
+
+  last_count_ = n;
+  const auto ts = m.timestamps.read_ns();
+  timings_.render_ms = (ts[1] - ts[0]) * 1e-6;
+  timings_.linearize_ms = (ts[2] - ts[1]) * 1e-6;
+  timings_.wall_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+}
+
+}  // namespace sand

@@ -83,10 +83,15 @@ class Context {
   uint32_t validation_warnings() const;
   bool validation_enabled() const { return validation_; }
 
+  struct Counters;  // message counts, shared with the debug callback
+
  private:
   void set_name_raw(vk::ObjectType type, uint64_t handle, const std::string& name) const;
 
+  // Destruction runs bottom-up: command pool, queue, device, messenger, instance, loader; the
+  // counters outlive the messenger that writes to them.
   ContextOptions options_;
+  std::unique_ptr<Counters> counters_;
   vk::raii::Context loader_;
   vk::raii::Instance instance_{nullptr};
   vk::raii::DebugUtilsMessengerEXT messenger_{nullptr};
@@ -98,8 +103,6 @@ class Context {
   std::unique_ptr<vk::raii::CommandPool> pool_;
   bool validation_ = false;
   bool debug_utils_ = false;
-  struct Counters;
-  std::unique_ptr<Counters> counters_;
 };
 
 }  // namespace sand
