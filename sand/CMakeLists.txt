@@ -7,5 +7,10 @@ target_link_libraries(sand_core
   PRIVATE nlohmann_json::nlohmann_json sand::warnings)
 
 add_executable(sand
-  app/main.cpp)
+  app/main.cpp
+  app/cmd_info.cpp
+  app/cmd_render.cpp
+  app/cmd_bench.cpp)
 target_link_libraries(sand PRIVATE sand::core sand::engine CLI11::CLI11 nlohmann_json::nlohmann_json sand::warnings)
+# The bundled real data the defaults of `sand bench` and the demo point at.
+target_compile_definitions(sand PRIVATE SAND_ASSETS_DIR="${PROJECT_SOURCE_DIR}/assets")

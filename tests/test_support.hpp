@@ -15,8 +15,11 @@ std::filesystem::path assets();
 Context& gpu();
 bool gpu_created();
 
-// Runs the sand executable with `args` (shell-quoted by the caller); returns exit code and
-// captures stdout+stderr into `output`.
-int run_sand(const std::string& args, std::string& output);
+// Runs the sand executable with `args` (shell-quoted by the caller), with `env` (e.g.
+// "VAR=value ...") prefixed; returns the exit code and captures stdout+stderr into `output`.
+int run_sand(const std::string& args, std::string& output, const std::string& env = "");
+
+// A fresh empty folder under the system temp dir, removed at exit of the process.
+std::filesystem::path temp_dir(const std::string& tag);
 
 }  // namespace sand::test

@@ -1,0 +1,32 @@
+#pragma once
+// Pieces shared by the `sand` subcommands.
+#include <string>
+
+#include <CLI/CLI.hpp>
+#include <opencv2/core.hpp>
+
+#include "sand/engine/context.hpp"
+
+namespace sand::app {
+
+struct DeviceFlags {
+  std::string device;       // --device; empty = $SAND_DEVICE or auto
+  bool validation = false;  // --validation
+  bool verbose = false;     // --verbose
+};
+
+// Adds --device, --validation and --verbose to a subcommand.
+void add_device_flags(CLI::App& cmd, DeviceFlags& flags);
+ContextOptions context_options(const DeviceFlags& flags);
+
+// A colour map of depth tiles for people: turbo over [z_min, z_max] metres, black where empty.
+cv::Mat colorize_depth(const cv::Mat& depth_m, double z_min, double z_max);
+
+// Writes an image, throwing sand::Error naming the path if OpenCV cannot.
+void write_image(const std::string& path, const cv::Mat& image);
+
+void register_info(CLI::App& app);
+void register_render(CLI::App& app);
+void register_bench(CLI::App& app);
+
+}  // namespace sand::app

@@ -1,0 +1,114 @@
+// The `sand` command line: subcommands work on the bundled real frame, and bad input gives a
+// clear one-line error and a non-zero exit, never a crash.
+#include <doctest/doctest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <regex>
+
+#include "test_support.hpp"
+
+namespace fs = std::filesystem;
+using sand::test::run_sand;
+
+namespace {
+std::string ycbv() { return (sand::test::assets() / "ycbv-real").string(); }
+
+// A copy of the bundled dataset that a test may damage.
+fs::path dataset_copy(const std::string& tag) {
+  const fs::path dir = sand::test::temp_dir(tag) / "ds";
+  fs::copy(ycbv(), dir, fs::copy_options::recursive);
+  return dir;
+}
+
+void expect_error(const std::string& args, const std::string& needle, const std::string& env = "") {
+  std::string out;
+  const int rc = run_sand(args, out, env);
+  INFO("sand ", args, " -> ", rc, ": ", out);
+  CHECK(rc == 2);
+  CHECK(out.find("sand: error: ") != std::string::npos);
+  CHECK(out.find(needle) != std::string::npos);
+}
+}  // namespace
+
+TEST_CASE("cli: sand info lists lavapipe and marks the chosen device") {
+  std::string out;
+  REQUIRE(run_sand("info", out) == 0);
+  CHECK(out.find("llvmpipe") != std::string::npos);
+  CHECK(out.find("* [") != std::string::npos);
+  CHECK(out.find("clip distances") != std::string::npos);
+}
+
+TEST_CASE("cli: --help explains units and defaults") {
+  std::string out;
+  REQUIRE(run_sand("render --help", out) == 0);
+  CHECK(out.find("metres") != std::string::npos);
+  CHECK(out.find("128") != std::string::npos);  // the default tile size is shown
+  REQUIRE(run_sand("bench --help", out) == 0);
+  CHECK(out.find("625") != std::string::npos);
+}
+
+TEST_CASE("cli: sand render writes an atlas and the ground truth agrees with the real depth") {
+  const fs::path png = sand::test::temp_dir("render") / "atlas.png";
+  std::string out;
+  REQUIRE(run_sand("render --validation --dataset " + ycbv() + " --scene 0 --frame 1 --perturb 2 --tile 64 --out " +
+                       png.string(), out) == 0);
+  INFO(out);
+  CHECK(fs::file_size(png) > 1000);
+  CHECK(out.find("[vulkan]") == std::string::npos);
+  // Per object: "<id> <name> <pixels> <all>% <visible>%"; the visible fraction must be high.
+  const std::regex row(R"((\d+)\s+\S+\s+(\d+)\s+([\d.]+)%\s+([\d.]+)%)");
+  int rows = 0;
+  for (std::sregex_iterator it(out.begin(), out.end(), row), end; it != end; ++it, ++rows)
+    CHECK(std::stod((*it)[4]) > 90.0);
+  CHECK(rows == 3);
+}
+
+TEST_CASE("cli: sand bench --render-only runs (a smoke test; speed is reported, not tested)") {
+  std::string out;
+  REQUIRE(run_sand("bench --render-only --hypotheses 20 --tiles 32 --passes 1 --cpu-passes 1", out) == 0);
+  CHECK(out.find("hyp/s") != std::string::npos);
+  CHECK(out.find("LOD") != std::string::npos);
+  CHECK(out.find("full") != std::string::npos);
+}
+
+TEST_CASE("cli: bad input gives a clear error and exit code 2") {
+  const std::string png = (sand::test::temp_dir("bad") / "a.png").string();
+  SUBCASE("missing dataset folder") { expect_error("render --dataset /nonexistent/ds --out " + png, "/nonexistent/ds"); }
+  SUBCASE("unknown scene") { expect_error("render --dataset " + ycbv() + " --scene 7 --out " + png, "000007"); }
+  SUBCASE("unknown frame") { expect_error("render --dataset " + ycbv() + " --frame 99 --out " + png, "99"); }
+  SUBCASE("missing depth file") {
+    const fs::path ds = dataset_copy("nodepth");
+    fs::remove(ds / "test/000000/depth/000001.png");
+    expect_error("render --dataset " + ds.string() + " --out " + png, "000001.png");
+  }
+  SUBCASE("corrupt model file") {
+    const fs::path ds = dataset_copy("corrupt");
+    std::ofstream(ds / "models/obj_000014.glb", std::ios::binary | std::ios::trunc) << "not a glb at all";
+    expect_error("render --dataset " + ds.string() + " --out " + png, "obj_000014.glb");
+  }
+  SUBCASE("empty model file") {
+    const fs::path ds = dataset_copy("empty");
+    std::ofstream(ds / "models/obj_000008.glb", std::ios::binary | std::ios::trunc);
+    expect_error("render --dataset " + ds.string() + " --out " + png, "obj_000008.glb");
+  }
+  SUBCASE("missing model file") {
+    const fs::path ds = dataset_copy("nomodel");
+    fs::remove(ds / "models/obj_000021.glb");
+    expect_error("render --dataset " + ds.string() + " --out " + png, "21");
+  }
+  SUBCASE("unwritable output") {
+    expect_error("render --dataset " + ycbv() + " --out /nonexistent/dir/a.png", "/nonexistent/dir");
+  }
+  SUBCASE("a device that does not exist") { expect_error("info --device 42", "42"); }
+  SUBCASE("a device kind that is not there") { expect_error("info --device gpu", "llvmpipe"); }
+  SUBCASE("no Vulkan driver at all") {
+    expect_error("info", "Vulkan", "VK_ICD_FILENAMES=/nonexistent/icd.json VK_DRIVER_FILES=/nonexistent/icd.json");
+  }
+  SUBCASE("bench on a missing model") { expect_error("bench --render-only --model /nonexistent/m.ply", "/nonexistent/m.ply"); }
+  SUBCASE("unknown option is a usage error") {
+    std::string out;
+    CHECK(run_sand("render --dataset " + ycbv() + " --out " + png + " --bogus", out) != 0);
+    CHECK(out.find("bogus") != std::string::npos);
+  }
+}
