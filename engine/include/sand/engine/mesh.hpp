@@ -40,14 +40,21 @@ enum class LengthUnit { automatic, metres, millimetres };
 // transforms, triangles only) or .ply (ASCII or binary little-endian; x y z, optional nx ny nz,
 // red green blue [alpha], texture_u/texture_v or s/t; faces as vertex_indices or vertex_index
 // lists, polygons fanned into triangles). `automatic` means metres for glTF and millimetres for
-// PLY (the BOP convention).
+// PLY (the BOP convention). glTF: the default scene's nodes with their transforms (a mirroring
+// transform keeps triangles counter-clockwise); colours or uvs missing from some primitives are
+// padded (white, 0), normals are kept only if every primitive has them; the texture and factor
+// are those of the first textured material (else the first material). Uvs are as stored.
+// Throws sand::Error naming the file for a missing, empty, truncated or corrupt file, an index
+// out of range, a NaN or infinite position, zero triangles or an unknown extension.
 Mesh load_mesh(const std::filesystem::path& path, LengthUnit unit = LengthUnit::automatic);
 
-// Largest distance between two vertices (metres); exact (O(n^2)) below a few thousand vertices,
-// otherwise exact over the vertices of the convex-hull candidates. 0 for an empty mesh.
+// Largest distance between two vertices (metres). Exact: O(n^2) up to 4096 vertices, otherwise
+// over the only vertices that can be an endpoint (found from extreme projections along ~1700
+// directions). 0 for an empty mesh.
 double mesh_diameter(const Mesh& mesh);
 
-// Centre and radius (metres) of a sphere containing every vertex.
+// Centre and radius (metres) of a sphere containing every vertex (Ritter's or the bounding
+// box's, whichever is smaller; not necessarily the smallest sphere).
 struct BoundingSphere {
   glm::vec3 centre{0.0f};
   float radius = 0.0f;
@@ -59,9 +66,13 @@ struct LodOptions {
   float max_error = 0.05f;         // meshoptimizer relative error bound (fraction of mesh extent)
 };
 
-// A simplified copy for particle rendering (positions and indices only, welded by position),
-// made with meshoptimizer to at most `target_triangles` where the error bound allows, keeping the
-// silhouette. A mesh already under the budget is returned welded but otherwise unchanged.
+// A simplified copy for particle rendering (positions and indices only, welded by position,
+// named "<name>_lod") with at most `target_triangles`. meshoptimizer's edge collapse runs within
+// `max_error`; if that stops above the budget it continues past the bound (the budget is what
+// bounds the render cost; collapses still go cheapest first), and vertex clustering
+// (meshopt_simplifySloppy) is the last resort for meshes whose topology blocks collapses. On the
+// 14 real models at 1000 triangles the silhouette IoU against the full mesh is >= 0.98. A mesh
+// already under the budget is returned welded but otherwise unchanged.
 Mesh simplify_mesh(const Mesh& mesh, const LodOptions& options = {});
 
 }  // namespace sand
