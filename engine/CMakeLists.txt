@@ -12,4 +12,5 @@ target_include_directories(sand_engine PUBLIC include)
 target_compile_definitions(sand_engine PUBLIC GLM_FORCE_DEPTH_ZERO_TO_ONE)
 target_link_libraries(sand_engine
   PUBLIC Vulkan::Vulkan glm::glm
-  PRIVATE sand::shaders TinyGLTF::TinyGLTF meshoptimizer::meshoptimizer sand::warnings)
+  PUBLIC sand::shaders
+  PRIVATE TinyGLTF::TinyGLTF meshoptimizer::meshoptimizer sand::warnings)

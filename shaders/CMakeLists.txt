@@ -1,5 +1,9 @@
 sand_add_shaders(TARGET sand_shaders SOURCES
   render_depth.vert
-  linearize_depth.comp)
+  linearize_depth.comp
+  make_instances.comp
+  score_tiles.comp
+  reduce_weights.comp
+  resample_perturb.comp)
 add_library(sand::shaders ALIAS sand_shaders)
 target_link_libraries(sand_shaders PUBLIC glm::glm)

@@ -236,6 +236,65 @@ void check_hypotheses(std::span<const Hypothesis> hyps, size_t mesh_count, uint3
 
 }  // namespace
 
+const Buffer& TileRenderer::instance_buffer() const { return impl_->instances; }
+vk::Extent2D TileRenderer::atlas_extent() const { return impl_->atlas.extent(); }
+
+namespace {
+void begin_pass(const TileRenderer::Impl& m, const vk::raii::CommandBuffer& cb, const gpu::RenderPush& push) {
+  const vk::ClearValue clear{vk::ClearDepthStencilValue{1.0f, 0}};
+  const vk::Extent2D ext = m.atlas.extent();
+  const vk::Rect2D full{{0, 0}, ext};
+  cb.beginRenderPass(vk::RenderPassBeginInfo{*m.render_pass, *m.framebuffer, full, clear}, vk::SubpassContents::eInline);
+  cb.bindPipeline(vk::PipelineBindPoint::eGraphics, *m.render_pipeline);
+  cb.bindDescriptorSets(vk::PipelineBindPoint::eGraphics, *m.render_layout, 0, *m.render_set, {});
+  cb.pushConstants<gpu::RenderPush>(*m.render_layout, vk::ShaderStageFlagBits::eVertex, 0, push);
+  cb.setViewport(0, vk::Viewport{0, 0, static_cast<float>(ext.width), static_cast<float>(ext.height), 0, 1});
+  cb.setScissor(0, full);
+  cb.bindVertexBuffers(0, m.vertices.handle(), vk::DeviceSize{0});
+  cb.bindIndexBuffer(m.indices.handle(), 0, vk::IndexType::eUint32);
+}
+}  // namespace
+
+gpu::RenderPush TileRenderer::push_constants(uint32_t count) const {
+  gpu::RenderPush push{};
+  const uint32_t T = options_.tile_size;
+  push.fb = glm::vec4(static_cast<float>(columns_ * T), static_cast<float>(rows_ * T), options_.z_near, options_.z_far);
+  push.grid = glm::uvec4(T, columns_, rows_, count);
+  return push;
+}
+
+void TileRenderer::record_depth_pass(const vk::raii::CommandBuffer& cb, std::span<const DrawRange> draws) const {
+  if (options_.confinement != Confinement::clip_distances)
+    throw std::logic_error("record_depth_pass needs clip-distance confinement");
+  const Impl& m = *impl_;
+  uint32_t count = 0;
+  for (const auto& d : draws) {
+    if (d.mesh >= m.ranges.size() || d.first_instance + d.count > max_tiles_)
+      throw std::out_of_range("draw range outside the renderer's meshes or capacity");
+    count = std::max(count, d.first_instance + d.count);
+  }
+  begin_pass(m, cb, push_constants(count));
+  for (const auto& d : draws) {
+    if (d.count == 0) continue;
+    const MeshRange& r = m.ranges[d.mesh];
+    cb.drawIndexed(r.index_count, d.count, r.first_index, r.vertex_offset, d.first_instance);
+  }
+  cb.endRenderPass();
+}
+
+void TileRenderer::record_scissor_pass(const vk::raii::CommandBuffer& cb, std::span<const Hypothesis> hyps) const {
+  const Impl& m = *impl_;
+  const uint32_t T = options_.tile_size;
+  begin_pass(m, cb, push_constants(static_cast<uint32_t>(hyps.size())));
+  for (uint32_t i = 0; i < hyps.size(); ++i) {
+    const uint32_t k = m.order[i];
+    const MeshRange& r = m.ranges[hyps[k].mesh];
+    cb.setScissor(0, vk::Rect2D{{static_cast<int32_t>((k % columns_) * T), static_cast<int32_t>((k / columns_) * T)}, {T, T}});
+    cb.drawIndexed(r.index_count, 1, r.first_index, r.vertex_offset, i);
+  }
+  cb.endRenderPass();
+}
+
 void TileRenderer::render(const PinholeCamera& cam, std::span<const Hypothesis> hyps) {
   Impl& m = *impl_;
   check_hypotheses(hyps, m.ranges.size(), max_tiles_);
@@ -257,10 +316,7 @@ void TileRenderer::render(const PinholeCamera& cam, std::span<const Hypothesis> 
     inst[j].tile = glm::uvec4(k % columns_, k / columns_, 0, 0);
   }
 
-  gpu::RenderPush push{};
-  const float W = static_cast<float>(columns_ * T), H = static_cast<float>(rows_ * T);
-  push.fb = glm::vec4(W, H, options_.z_near, options_.z_far);
-  push.grid = glm::uvec4(T, columns_, rows_, n);
+  const gpu::RenderPush push = push_constants(n);
 
   const auto& cb = m.cb;
   cb.reset();
@@ -273,35 +329,19 @@ void TileRenderer::render(const PinholeCamera& cam, std::span<const Hypothesis> 
   cb.pipelineBarrier(vk::PipelineStageFlagBits::eComputeShader | vk::PipelineStageFlagBits::eHost,
                      vk::PipelineStageFlagBits::eComputeShader, {}, prior, {}, {});
   m.timestamps.write(cb, 0, vk::PipelineStageFlagBits::eTopOfPipe);
-  const vk::ClearValue clear{vk::ClearDepthStencilValue{1.0f, 0}};
-  const vk::Rect2D full{{0, 0}, {columns_ * T, rows_ * T}};
-  cb.beginRenderPass(vk::RenderPassBeginInfo{*m.render_pass, *m.framebuffer, full, clear}, vk::SubpassContents::eInline);
-  if (n > 0) {
-    cb.bindPipeline(vk::PipelineBindPoint::eGraphics, *m.render_pipeline);
-    cb.bindDescriptorSets(vk::PipelineBindPoint::eGraphics, *m.render_layout, 0, *m.render_set, {});
-    cb.pushConstants<gpu::RenderPush>(*m.render_layout, vk::ShaderStageFlagBits::eVertex, 0, push);
-    cb.setViewport(0, vk::Viewport{0, 0, W, H, 0, 1});
-    cb.setScissor(0, full);
-    cb.bindVertexBuffers(0, m.vertices.handle(), vk::DeviceSize{0});
-    cb.bindIndexBuffer(m.indices.handle(), 0, vk::IndexType::eUint32);
+  if (options_.confinement == Confinement::clip_distances) {
+    std::vector<DrawRange> draws;
     for (uint32_t j = 0; j < n;) {
       const uint32_t mesh = hyps[m.order[j]].mesh;
       uint32_t end = j;
       while (end < n && hyps[m.order[end]].mesh == mesh) ++end;
-      const MeshRange& r = m.ranges[mesh];
-      if (options_.confinement == Confinement::clip_distances) {
-        cb.drawIndexed(r.index_count, end - j, r.first_index, r.vertex_offset, j);
-      } else {
-        for (uint32_t i = j; i < end; ++i) {
-          const uint32_t k = m.order[i];
-          cb.setScissor(0, vk::Rect2D{{static_cast<int32_t>((k % columns_) * T), static_cast<int32_t>((k / columns_) * T)}, {T, T}});
-          cb.drawIndexed(r.index_count, 1, r.first_index, r.vertex_offset, i);
-        }
-      }
+      draws.push_back({mesh, j, end - j});
       j = end;
     }
+    record_depth_pass(cb, draws);
+  } else {
+    record_scissor_pass(cb, hyps);
   }
-  cb.endRenderPass();
   m.timestamps.write(cb, 1, vk::PipelineStageFlagBits::eBottomOfPipe);
   if (n > 0) {
     cb.bindPipeline(vk::PipelineBindPoint::eCompute, *m.linearize.pipeline);

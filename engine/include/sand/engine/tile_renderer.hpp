@@ -21,6 +21,8 @@
 #include "sand/engine/gpu_resources.hpp"
 #include "sand/engine/mesh.hpp"
 
+#include <render_interface.h>
+
 namespace sand {
 
 enum class Confinement { clip_distances, scissor };
@@ -61,6 +63,19 @@ class TileRenderer {
   // hypotheses than max_tiles().
   void render(const PinholeCamera& cam, std::span<const Hypothesis> hypotheses);
 
+  // For GPU-driven callers (the particle filter): records the depth pass (clear, then one
+  // instanced draw per range, clip-distance confinement) into `cb`, reading the instances the
+  // caller has written into instance_buffer() (InstanceData of render_interface.h, one per
+  // instance index; its `tile` field picks the atlas cell). Needs Confinement::clip_distances.
+  // The atlas ends in shader-read layout, visible to compute shaders; the caller must make its
+  // instance writes visible to the vertex shader before the pass.
+  struct DrawRange {
+    uint32_t mesh = 0, first_instance = 0, count = 0;
+  };
+  void record_depth_pass(const vk::raii::CommandBuffer& cb, std::span<const DrawRange> draws) const;
+  const Buffer& instance_buffer() const;
+  vk::Extent2D atlas_extent() const;
+
   // Tiles of the last render(): count * T * T floats, tile k = hypothesis k, row-major inside.
   std::span<const float> tiles() const;
   std::span<const float> tile(uint32_t k) const;
@@ -84,6 +99,9 @@ class TileRenderer {
   struct Impl;  // Vulkan objects, defined in tile_renderer.cpp
 
  private:
+  gpu::RenderPush push_constants(uint32_t count) const;
+  void record_scissor_pass(const vk::raii::CommandBuffer& cb, std::span<const Hypothesis> hyps) const;
+
   TileRendererOptions options_;
   uint32_t max_tiles_ = 0, columns_ = 0, rows_ = 0, last_count_ = 0;
   RenderTimings timings_;

@@ -1,0 +1,160 @@
+#pragma once
+// Stage 2: the SAND particle filter (paper section IV-B, SPEC section 3) on the GPU.
+//
+// Every particle of every object is rendered in one instanced pass into one tiled atlas; compute
+// shaders count per-tile inliers, compute weights, reduce per object, resample (systematic, on
+// fixed-point weights) and perturb. Poses, boxes, weights and RNG state stay on the GPU; per
+// iteration the host reads back only the per-object reductions.
+//
+// Units: metres, pixels, radians inside; parameters given in degrees say so.
+#include <cstdint>
+#include <functional>
+#include <span>
+#include <string>
+#include <vector>
+
+#include <glm/glm.hpp>
+
+#include "sand/engine/camera.hpp"
+#include "sand/engine/context.hpp"
+#include "sand/engine/cpu_raster.hpp"
+#include "sand/engine/mesh.hpp"
+
+#include <filter_interface.h>
+
+namespace sand {
+
+// A detection box from stage 1 (or ground truth): image coordinates, pixel (i, j) inside when
+// xmin <= i < xmax and ymin <= j < ymax; c = confidence in [0, 1].
+struct Box {
+  double xmin = 0, ymin = 0, xmax = 0, ymax = 0;
+  double c = 1.0;
+};
+
+// Annealed perturbation: sigma(k) = max(sigma_min, sigma_0 * decay^k) at iteration k.
+struct NoiseSchedule {
+  double sigma_t0 = 0.02;        // metres, translation std-dev per axis at iteration 0
+  double sigma_t_min = 0.002;    // metres
+  double sigma_r0_deg = 20.0;    // degrees, rotation std-dev per axis at iteration 0
+  double sigma_r_min_deg = 1.5;  // degrees
+  double decay = 0.97;           // per iteration
+  double sigma_t(uint32_t k) const;
+  double sigma_r(uint32_t k) const;  // radians
+};
+
+struct FilterParams {
+  uint32_t particles = 625;         // per object (paper: 625)
+  uint32_t max_iterations = 200;    // paper: 200
+  uint32_t min_iterations = 5;      // convergence is not tested before this many iterations
+  double alpha = 1.0;               // weight of N_in_box / N_b (how much of the box is explained)
+  double beta = 1.0;                // weight of N_in / N_r (how much of the hypothesis is confirmed)
+  double gamma = 0.1;               // weight of the box confidence c
+  double epsilon = 0.01;            // metres: inlier distance (sensor resolution)
+  double tau = 1.5;                 // convergence: mean weight of an object's particles above tau
+  double presence_threshold = 0.6;  // best weight below this: the object is reported absent
+  uint32_t tile_size = 64;          // T: tile side in samples
+  size_t lod_triangles = 1000;      // triangle budget of the rendered level of detail
+  float z_near = 0.05f, z_far = 20.0f;  // metres
+  double init_depth_offset = 0.5;   // initial translation: robust box depth + this x model radius
+  NoiseSchedule noise;
+  uint64_t seed = 1;
+};
+
+// What to look for: one object with its model and its boxes.
+struct ObjectQuery {
+  int obj_id = 0;             // the dataset's id, carried through to results
+  uint32_t mesh = 0;          // index into the meshes given to the filter
+  std::vector<Box> boxes;     // at least one; confidences need not sum to 1
+};
+
+struct ObjectEstimate {
+  int obj_id = 0;
+  glm::mat4 T_cam_obj{1.0f};  // the maximum-weight particle of the last scored generation
+  double best_weight = 0, mean_weight = 0;
+  uint32_t iterations = 0;    // iterations run (scored generations)
+  bool converged = false;     // mean weight passed tau before the iteration limit
+  bool present = false;       // best weight >= presence_threshold
+  std::string reason;         // why absent (or why it could not run), empty otherwise
+  Box refined_box;            // projected footprint of the estimate (c = best weight)
+};
+
+struct Progress {
+  uint32_t iteration = 0, max_iterations = 0, active_objects = 0;
+  double best_mean_weight = 0;
+};
+using ProgressFn = std::function<void(const Progress&)>;
+
+// Per-stage GPU time of the last iteration (timestamps), milliseconds.
+struct StageTimings {
+  double resample_ms = 0, instances_ms = 0, render_ms = 0, score_ms = 0, reduce_ms = 0, wall_ms = 0;
+};
+
+// The observed frame: depth in metres (0 = invalid) with its intrinsics.
+struct Observation {
+  const DepthImage* depth = nullptr;
+  Intrinsics K;
+};
+
+class ParticleFilter {
+ public:
+  // `meshes`: the models to render (the filter makes their LOD with params.lod_triangles).
+  // Throws sand::Error for empty meshes or impossible parameters (zero particles, tile too big).
+  ParticleFilter(const Context& ctx, std::span<const Mesh> meshes, const FilterParams& params);
+  ~ParticleFilter();
+  ParticleFilter(const ParticleFilter&) = delete;
+  ParticleFilter& operator=(const ParticleFilter&) = delete;
+
+  // The whole filter: initialise from the boxes, iterate to convergence or the limit, estimate.
+  // Objects whose boxes hold no valid depth come back absent with the reason, without running.
+  // Throws sand::Error for a depth image of the wrong size, an unknown mesh, or no boxes.
+  std::vector<ObjectEstimate> estimate(const Observation& obs, std::span<const ObjectQuery> objects,
+                                       const ProgressFn& progress = {});
+
+  // Step-wise access for tests and benchmarks. load() uploads the depth, the boxes and the
+  // initial particles; score() builds windows and instances, renders, scores and reduces the
+  // current generation of the active objects; resample() draws the next generation from the
+  // scores (systematic resampling) and perturbs it with the noise of `iteration`.
+  void load(const Observation& obs, std::span<const ObjectQuery> objects);
+  void set_particles(std::span<const gpu::Particle> particles);  // replaces the current generation
+  void set_active(uint32_t object, bool active);
+  void score();
+  void resample(uint32_t iteration);
+  std::vector<gpu::Particle> particles() const;
+  std::vector<gpu::TileScore> scores() const;
+  std::vector<glm::vec4> windows() const;       // per particle: u0, v0, w, h (pixels)
+  std::vector<gpu::ObjectReduction> reductions() const;
+  std::vector<uint32_t> ancestors() const;      // per child of the last resample(): its parent
+  std::span<const float> tile(uint32_t particle) const;  // rendered depth (metres) of the last score()
+  const std::vector<gpu::BoxData>& boxes() const;
+  const std::vector<gpu::ObjectData>& objects() const;
+  const StageTimings& last_timings() const;
+  const FilterParams& params() const;
+  const Mesh& lod(uint32_t mesh) const;
+
+  struct Impl;
+
+ private:
+  std::unique_ptr<Impl> impl_;
+};
+
+// Initial particles (host side, deterministic from params.seed via Philox): per object,
+// params.particles particles; particle i takes box j with probability c_j / sum(c) (systematic
+// sampling over the confidences), translation = the box centre back-projected at the median
+// valid depth inside the box plus init_depth_offset x the model radius, rotation uniform on SO(3).
+// Boxes with no valid depth get no particles. Every object gets params.particles slots, objects
+// contiguous in query order; an object none of whose boxes has valid depth is frozen from the
+// start (ObjectData range.z = 0) with its reason. Also returns the flattened boxes and objects.
+struct InitialState {
+  std::vector<gpu::Particle> particles;
+  std::vector<gpu::BoxData> boxes;
+  std::vector<gpu::ObjectData> objects;
+  std::vector<std::string> absent_reason;  // per object, empty when it has particles
+};
+InitialState initialize_particles(const Observation& obs, std::span<const ObjectQuery> objects,
+                                  std::span<const Mesh> lods, const FilterParams& params);
+
+// Pose conversions used by both sides.
+glm::mat4 particle_pose(const gpu::Particle& p);
+gpu::Particle make_particle(const glm::mat4& T_cam_obj, uint32_t box, uint32_t object);
+
+}  // namespace sand
