@@ -1,5 +1,10 @@
 add_library(sand_core STATIC
-  src/bop.cpp)
+  src/bop.cpp
+  src/filter_init.cpp
+  src/particle_filter.cpp
+  src/boxes.cpp
+  src/results.cpp
+  src/filter_reference.cpp)
 add_library(sand::core ALIAS sand_core)
 target_include_directories(sand_core PUBLIC include)
 target_link_libraries(sand_core
@@ -10,7 +15,9 @@ add_executable(sand
   app/main.cpp
   app/cmd_info.cpp
   app/cmd_render.cpp
-  app/cmd_bench.cpp)
+  app/cmd_bench.cpp
+  app/cmd_estimate.cpp
+  app/overlay.cpp)
 target_link_libraries(sand PRIVATE sand::core sand::engine CLI11::CLI11 nlohmann_json::nlohmann_json sand::warnings)
 # The bundled real data the defaults of `sand bench` and the demo point at.
 target_compile_definitions(sand PRIVATE SAND_ASSETS_DIR="${PROJECT_SOURCE_DIR}/assets")

@@ -215,6 +215,8 @@ Context::Context(const ContextOptions& options) : options_(options), counters_(s
   vk::DeviceQueueCreateInfo qinfo{{}, queue_family_, 1, &priority};
   vk::PhysicalDeviceFeatures feats{};
   feats.shaderClipDistance = VK_TRUE;
+  // 64-bit integers make the filter's resampling prefix sums exact; enabled where available.
+  feats.shaderInt64 = physical_.getFeatures().shaderInt64;
   vk::DeviceCreateInfo dinfo{{}, qinfo, {}, {}, &feats};
   device_ = std::make_unique<vk::raii::Device>(physical_, dinfo);
   queue_ = std::make_unique<vk::raii::Queue>(*device_, queue_family_, 0);

@@ -1,0 +1,402 @@
+// The GPU particle filter: buffers, the shared descriptor set, the four compute pipelines, the
+// per-iteration command buffer, and the host loop (convergence, estimate, presence).
+#include "sand/filter.hpp"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+
+#include "sand/engine/error.hpp"
+#include "sand/engine/gpu_resources.hpp"
+#include "sand/engine/tile_renderer.hpp"
+
+namespace sand {
+
+static_assert(sizeof(gpu::Particle) == 48 && offsetof(gpu::Particle, meta) == 32);
+static_assert(sizeof(gpu::BoxData) == 32);
+static_assert(sizeof(gpu::ObjectData) == 48 && offsetof(gpu::ObjectData, noise) == 32);
+static_assert(sizeof(gpu::TileScore) == 32 && offsetof(gpu::TileScore, weight) == 16);
+static_assert(sizeof(gpu::ObjectReduction) == 32);
+static_assert(sizeof(gpu::FilterPush) == 80 && offsetof(gpu::FilterPush, render) == 64);
+
+namespace {
+constexpr uint32_t k_instances_group = 64, k_score_group = 256, k_reduce_group = 128, k_resample_group = 64;
+constexpr uint32_t k_bindings = 13;
+enum Stamp : uint32_t { t_begin, t_resampled, t_instances, t_rendered, t_scored, t_reduced, t_count };
+
+vk::DescriptorType binding_type(uint32_t b) {
+  return b == SAND_FB_ATLAS ? vk::DescriptorType::eCombinedImageSampler : vk::DescriptorType::eStorageBuffer;
+}
+}  // namespace
+
+struct ParticleFilter::Impl {
+  const Context* ctx = nullptr;
+  FilterParams params;
+  std::vector<Mesh> lods;
+  std::unique_ptr<TileRenderer> renderer;
+  uint32_t capacity = 0;  // particles the buffers hold
+
+  // Frame state.
+  Intrinsics K;
+  std::vector<gpu::BoxData> boxes;
+  std::vector<gpu::ObjectData> objects;
+  std::vector<std::string> absent_reason;
+  uint32_t total = 0;
+  uint32_t current = 0;  // which particle buffer holds the current generation
+  Buffer particles[2], box_buf, object_buf, windows, scores, reductions, cumsum, depth, ancestors;
+  Buffer dummy;  // bound where a buffer is not allocated yet
+
+  vk::raii::Sampler sampler{nullptr};
+  vk::raii::DescriptorSetLayout set_layout{nullptr};
+  vk::raii::PipelineLayout layout{nullptr};
+  vk::raii::Pipeline make_instances{nullptr}, score_tiles{nullptr}, reduce_weights{nullptr}, resample_perturb{nullptr};
+  vk::raii::DescriptorPool pool{nullptr};
+  vk::raii::DescriptorSet sets[2]{vk::raii::DescriptorSet{nullptr}, vk::raii::DescriptorSet{nullptr}};
+  vk::raii::CommandBuffer cb{nullptr};
+  Timestamps stamps;
+  StageTimings timings;
+
+  void create_pipelines();
+  void allocate(uint32_t particles, uint32_t box_count, uint32_t object_count);
+  void write_sets();
+  gpu::FilterPush push(uint32_t iteration) const;
+  void record_and_run(bool resample, uint32_t iteration, bool score);
+};
+
+void ParticleFilter::Impl::create_pipelines() {
+  const auto& dev = ctx->device();
+  std::vector<vk::DescriptorSetLayoutBinding> bindings;
+  for (uint32_t b = 0; b < k_bindings; ++b)
+    bindings.push_back({b, binding_type(b), 1, vk::ShaderStageFlagBits::eCompute});
+  set_layout = vk::raii::DescriptorSetLayout(dev, vk::DescriptorSetLayoutCreateInfo{{}, bindings});
+  const vk::PushConstantRange range{vk::ShaderStageFlagBits::eCompute, 0, sizeof(gpu::FilterPush)};
+  const vk::DescriptorSetLayout sl = *set_layout;
+  layout = vk::raii::PipelineLayout(dev, vk::PipelineLayoutCreateInfo{{}, sl, range});
+  auto make = [&](const char* name, uint32_t group) {
+    const auto module = make_shader_module(*ctx, name);
+    const vk::SpecializationMapEntry entry{0, 0, 4};
+    const vk::SpecializationInfo spec{1, &entry, 4, &group};
+    const vk::PipelineShaderStageCreateInfo stage{{}, vk::ShaderStageFlagBits::eCompute, *module, "main", &spec};
+    vk::raii::Pipeline p(dev, nullptr, vk::ComputePipelineCreateInfo{{}, stage, *layout});
+    ctx->set_name(*p, name);
+    return p;
+  };
+  make_instances = make("make_instances.comp", k_instances_group);
+  score_tiles = make("score_tiles.comp", k_score_group);
+  reduce_weights = make("reduce_weights.comp", k_reduce_group);
+  resample_perturb = make("resample_perturb.comp", k_resample_group);
+  vk::SamplerCreateInfo si{};
+  si.magFilter = si.minFilter = vk::Filter::eNearest;
+  si.addressModeU = si.addressModeV = si.addressModeW = vk::SamplerAddressMode::eClampToEdge;
+  sampler = vk::raii::Sampler(dev, si);
+  const vk::DescriptorPoolSize sizes[] = {{vk::DescriptorType::eStorageBuffer, 2 * (k_bindings - 1)},
+                                          {vk::DescriptorType::eCombinedImageSampler, 2}};
+  pool = vk::raii::DescriptorPool(dev, vk::DescriptorPoolCreateInfo{vk::DescriptorPoolCreateFlagBits::eFreeDescriptorSet, 2, sizes});
+  const vk::DescriptorSetLayout layouts[] = {sl, sl};
+  vk::raii::DescriptorSets ds(dev, vk::DescriptorSetAllocateInfo{*pool, layouts});
+  sets[0] = std::move(ds[0]);
+  sets[1] = std::move(ds[1]);
+  cb = ctx->allocate_command_buffer();
+  stamps = Timestamps(*ctx, t_count);
+}
+
+void ParticleFilter::Impl::allocate(uint32_t n, uint32_t box_count, uint32_t object_count) {
+  const auto storage = vk::BufferUsageFlagBits::eStorageBuffer;
+  if (n > capacity) {
+    TileRendererOptions ro;
+    ro.tile_size = params.tile_size;
+    ro.max_tiles = n;
+    ro.z_near = params.z_near;
+    ro.z_far = params.z_far;
+    renderer = std::make_unique<TileRenderer>(*ctx, lods, ro);
+    for (int i = 0; i < 2; ++i) particles[i] = Buffer(*ctx, n * sizeof(gpu::Particle), storage, "filter.particles" + std::to_string(i));
+    windows = Buffer(*ctx, n * sizeof(glm::vec4), storage, "filter.windows");
+    scores = Buffer(*ctx, n * sizeof(gpu::TileScore), storage, "filter.scores");
+    cumsum = Buffer(*ctx, n * sizeof(uint64_t), storage, "filter.cumsum");
+    ancestors = Buffer(*ctx, n * sizeof(uint32_t), storage, "filter.ancestors");
+    capacity = n;
+  }
+  if (box_buf.size() < box_count * sizeof(gpu::BoxData)) box_buf = Buffer(*ctx, box_count * sizeof(gpu::BoxData), storage, "filter.boxes");
+  if (object_buf.size() < object_count * sizeof(gpu::ObjectData)) {
+    object_buf = Buffer(*ctx, object_count * sizeof(gpu::ObjectData), storage, "filter.objects");
+    reductions = Buffer(*ctx, object_count * sizeof(gpu::ObjectReduction), storage, "filter.reductions");
+  }
+  const vk::DeviceSize depth_bytes = static_cast<vk::DeviceSize>(K.width) * K.height * sizeof(float);
+  if (depth.size() < depth_bytes) depth = Buffer(*ctx, depth_bytes, storage, "filter.observed_depth");
+}
+
+void ParticleFilter::Impl::write_sets() {
+  for (uint32_t s = 0; s < 2; ++s) {
+    const Buffer* bufs[k_bindings] = {&particles[s], &particles[1 - s], &box_buf, &object_buf, &renderer->instance_buffer(),
+                                      &windows, &scores, &reductions, &cumsum, &depth, nullptr, &ancestors,
+                                      &renderer->tile_buffer()};
+    std::vector<vk::DescriptorBufferInfo> infos(k_bindings);
+    std::vector<vk::WriteDescriptorSet> writes;
+    const vk::DescriptorImageInfo img{*sampler, renderer->depth_atlas().view(), vk::ImageLayout::eShaderReadOnlyOptimal};
+    for (uint32_t b = 0; b < k_bindings; ++b) {
+      if (b == SAND_FB_ATLAS) {
+        writes.push_back({*sets[s], b, 0, vk::DescriptorType::eCombinedImageSampler, img});
+        continue;
+      }
+      infos[b] = vk::DescriptorBufferInfo{bufs[b]->handle(), 0, VK_WHOLE_SIZE};
+      writes.push_back({*sets[s], b, 0, vk::DescriptorType::eStorageBuffer, {}, infos[b]});
+    }
+    ctx->device().updateDescriptorSets(writes, {});
+  }
+}
+
+gpu::FilterPush ParticleFilter::Impl::push(uint32_t iteration) const {
+  gpu::FilterPush p{};
+  p.camera = glm::vec4(static_cast<float>(K.cam.fx), static_cast<float>(K.cam.fy), static_cast<float>(K.cam.cx),
+                       static_cast<float>(K.cam.cy));
+  p.weights = glm::vec4(static_cast<float>(params.alpha), static_cast<float>(params.beta), static_cast<float>(params.gamma),
+                        static_cast<float>(params.epsilon));
+  p.image = glm::uvec4(static_cast<uint32_t>(K.width), static_cast<uint32_t>(K.height), params.tile_size, total);
+  p.rng = glm::uvec4(static_cast<uint32_t>(params.seed & 0xFFFFFFFFu), static_cast<uint32_t>(params.seed >> 32), iteration,
+                     renderer->grid_columns());
+  const vk::Extent2D ext = renderer->atlas_extent();
+  p.render = glm::vec4(static_cast<float>(ext.width), static_cast<float>(ext.height), params.z_near, params.z_far);
+  return p;
+}
+
+namespace {
+void compute_barrier(const vk::raii::CommandBuffer& cb, vk::PipelineStageFlags dst, vk::AccessFlags dst_access) {
+  const vk::MemoryBarrier b{vk::AccessFlagBits::eShaderWrite, dst_access};
+  cb.pipelineBarrier(vk::PipelineStageFlagBits::eComputeShader, dst, {}, b, {}, {});
+}
+}  // namespace
+
+// One submission: [resample + perturb] then [instances, depth pass, scores, reduction] for the
+// active objects. Timestamps between the stages; one wait at the end.
+void ParticleFilter::Impl::record_and_run(bool resample, uint32_t iteration, bool score) {
+  const auto t0 = std::chrono::steady_clock::now();
+  const gpu::FilterPush pc = push(iteration);
+  const uint32_t groups64 = (total + 63) / 64;
+  cb.reset();
+  cb.begin(vk::CommandBufferBeginInfo{vk::CommandBufferUsageFlagBits::eOneTimeSubmit});
+  stamps.reset(cb);
+  // Work of the previous submission (compute writes, host reads) happens-before this one's.
+  const vk::MemoryBarrier prior{vk::AccessFlagBits::eShaderWrite | vk::AccessFlagBits::eHostRead | vk::AccessFlagBits::eHostWrite,
+                                vk::AccessFlagBits::eShaderWrite | vk::AccessFlagBits::eShaderRead};
+  cb.pipelineBarrier(vk::PipelineStageFlagBits::eComputeShader | vk::PipelineStageFlagBits::eHost,
+                     vk::PipelineStageFlagBits::eComputeShader | vk::PipelineStageFlagBits::eVertexShader, {}, prior, {}, {});
+  stamps.write(cb, t_begin, vk::PipelineStageFlagBits::eTopOfPipe);
+  if (resample) {
+    cb.bindPipeline(vk::PipelineBindPoint::eCompute, *resample_perturb);
+    cb.bindDescriptorSets(vk::PipelineBindPoint::eCompute, *layout, 0, *sets[current], {});
+    cb.pushConstants<gpu::FilterPush>(*layout, vk::ShaderStageFlagBits::eCompute, 0, pc);
+    cb.dispatch(groups64, 1, 1);
+    compute_barrier(cb, vk::PipelineStageFlagBits::eComputeShader | vk::PipelineStageFlagBits::eHost,
+                    vk::AccessFlagBits::eShaderRead | vk::AccessFlagBits::eHostRead);
+    current = 1 - current;
+  }
+  stamps.write(cb, t_resampled, vk::PipelineStageFlagBits::eBottomOfPipe);
+  std::vector<TileRenderer::DrawRange> draws;
+  for (const auto& o : objects)
+    if (o.range.z && o.range.y) draws.push_back({o.range.w, o.range.x, o.range.y});
+  if (score) {
+    cb.bindPipeline(vk::PipelineBindPoint::eCompute, *make_instances);
+    cb.bindDescriptorSets(vk::PipelineBindPoint::eCompute, *layout, 0, *sets[current], {});
+    cb.pushConstants<gpu::FilterPush>(*layout, vk::ShaderStageFlagBits::eCompute, 0, pc);
+    cb.dispatch(groups64, 1, 1);
+    compute_barrier(cb, vk::PipelineStageFlagBits::eVertexShader | vk::PipelineStageFlagBits::eComputeShader,
+                    vk::AccessFlagBits::eShaderRead);
+  }
+  stamps.write(cb, t_instances, vk::PipelineStageFlagBits::eBottomOfPipe);
+  if (score) renderer->record_depth_pass(cb, draws);
+  stamps.write(cb, t_rendered, vk::PipelineStageFlagBits::eBottomOfPipe);
+  if (score) {
+    cb.bindPipeline(vk::PipelineBindPoint::eCompute, *score_tiles);
+    cb.dispatch(total, 1, 1);
+    compute_barrier(cb, vk::PipelineStageFlagBits::eComputeShader, vk::AccessFlagBits::eShaderRead);
+  }
+  stamps.write(cb, t_scored, vk::PipelineStageFlagBits::eBottomOfPipe);
+  if (score) {
+    cb.bindPipeline(vk::PipelineBindPoint::eCompute, *reduce_weights);
+    cb.dispatch(static_cast<uint32_t>(objects.size()), 1, 1);
+  }
+  compute_barrier(cb, vk::PipelineStageFlagBits::eHost, vk::AccessFlagBits::eHostRead);
+  stamps.write(cb, t_reduced, vk::PipelineStageFlagBits::eBottomOfPipe);
+  cb.end();
+  ctx->submit_and_wait(cb);
+  const auto ns = stamps.read_ns();
+  timings.resample_ms = (ns[t_resampled] - ns[t_begin]) * 1e-6;
+  timings.instances_ms = (ns[t_instances] - ns[t_resampled]) * 1e-6;
+  timings.render_ms = (ns[t_rendered] - ns[t_instances]) * 1e-6;
+  timings.score_ms = (ns[t_scored] - ns[t_rendered]) * 1e-6;
+  timings.reduce_ms = (ns[t_reduced] - ns[t_scored]) * 1e-6;
+  timings.wall_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+}
+
+ParticleFilter::ParticleFilter(const Context& ctx, std::span<const Mesh> meshes, const FilterParams& params)
+    : impl_(std::make_unique<Impl>()) {
+  if (params.particles == 0) throw Error("the filter needs at least one particle per object (--particles)");
+  if (params.tile_size == 0 || params.tile_size > 1024) throw Error("tile size must be between 1 and 1024");
+  if (!(params.epsilon > 0)) throw Error("epsilon must be positive (metres)");
+  if (meshes.empty()) throw Error("the filter needs at least one model");
+  if (!ctx.physical_device().getFeatures().shaderInt64)
+    throw Error(ctx.chosen().name + " lacks shaderInt64, which the filter's exact resampling needs");
+  Impl& m = *impl_;
+  m.ctx = &ctx;
+  m.params = params;
+  for (const Mesh& mesh : meshes) {
+    if (mesh.triangle_count() == 0) throw Error("model '" + mesh.name + "' has no triangles");
+    m.lods.push_back(simplify_mesh(mesh, LodOptions{params.lod_triangles}));
+  }
+  m.create_pipelines();
+}
+
+ParticleFilter::~ParticleFilter() = default;
+
+void ParticleFilter::load(const Observation& obs, std::span<const ObjectQuery> objects) {
+  Impl& m = *impl_;
+  if (!obs.depth) throw Error("no depth image");
+  if (obs.depth->width != obs.K.width || obs.depth->height != obs.K.height)
+    throw Error("depth image is " + std::to_string(obs.depth->width) + "x" + std::to_string(obs.depth->height) +
+                " but the camera is " + std::to_string(obs.K.width) + "x" + std::to_string(obs.K.height));
+  if (objects.empty()) throw Error("no objects to look for");
+  // NaN, infinite or negative depth counts as invalid (0), like a hole.
+  DepthImage clean = *obs.depth;
+  for (float& d : clean.depth)
+    if (!std::isfinite(d) || d < 0) d = 0;
+  const Observation cleaned{&clean, obs.K};
+  InitialState init = initialize_particles(cleaned, objects, m.lods, m.params);
+  m.K = obs.K;
+  m.boxes = std::move(init.boxes);
+  m.objects = std::move(init.objects);
+  m.absent_reason = std::move(init.absent_reason);
+  m.total = static_cast<uint32_t>(init.particles.size());
+  m.allocate(m.total, static_cast<uint32_t>(m.boxes.size()), static_cast<uint32_t>(m.objects.size()));
+  m.write_sets();
+  m.current = 0;
+  m.particles[0].write(init.particles.data(), init.particles.size() * sizeof(gpu::Particle));
+  m.box_buf.write(m.boxes.data(), m.boxes.size() * sizeof(gpu::BoxData));
+  m.object_buf.write(m.objects.data(), m.objects.size() * sizeof(gpu::ObjectData));
+  m.depth.write(clean.depth.data(), clean.depth.size() * sizeof(float));
+  std::vector<gpu::TileScore> zero(m.total);
+  m.scores.write(zero.data(), zero.size() * sizeof(gpu::TileScore));
+  std::vector<gpu::ObjectReduction> zred(m.objects.size());
+  m.reductions.write(zred.data(), zred.size() * sizeof(gpu::ObjectReduction));
+}
+
+void ParticleFilter::set_particles(std::span<const gpu::Particle> p) {
+  Impl& m = *impl_;
+  if (p.size() != m.total) throw Error("set_particles: expected " + std::to_string(m.total) + " particles");
+  m.particles[m.current].write(p.data(), p.size() * sizeof(gpu::Particle));
+}
+
+void ParticleFilter::set_active(uint32_t object, bool active) {
+  Impl& m = *impl_;
+  m.objects.at(object).range.z = active ? 1u : 0u;
+  m.object_buf.write(&m.objects[object], sizeof(gpu::ObjectData), object * sizeof(gpu::ObjectData));
+}
+
+void ParticleFilter::score() { impl_->record_and_run(false, 0, true); }
+
+void ParticleFilter::resample(uint32_t iteration) {
+  Impl& m = *impl_;
+  for (uint32_t o = 0; o < m.objects.size(); ++o) {
+    m.objects[o].noise = glm::vec4(static_cast<float>(m.params.noise.sigma_t(iteration)),
+                                   static_cast<float>(m.params.noise.sigma_r(iteration)), 0.0f, 0.0f);
+  }
+  m.object_buf.write(m.objects.data(), m.objects.size() * sizeof(gpu::ObjectData));
+  m.record_and_run(true, iteration, false);
+}
+
+namespace {
+template <typename T>
+std::vector<T> read_all(const Buffer& b, size_t n) {
+  std::vector<T> out(n);
+  if (n) b.read(out.data(), n * sizeof(T));
+  return out;
+}
+}  // namespace
+
+std::vector<gpu::Particle> ParticleFilter::particles() const { return read_all<gpu::Particle>(impl_->particles[impl_->current], impl_->total); }
+std::vector<gpu::TileScore> ParticleFilter::scores() const { return read_all<gpu::TileScore>(impl_->scores, impl_->total); }
+std::vector<glm::vec4> ParticleFilter::windows() const { return read_all<glm::vec4>(impl_->windows, impl_->total); }
+std::vector<gpu::ObjectReduction> ParticleFilter::reductions() const {
+  return read_all<gpu::ObjectReduction>(impl_->reductions, impl_->objects.size());
+}
+std::vector<uint32_t> ParticleFilter::ancestors() const { return read_all<uint32_t>(impl_->ancestors, impl_->total); }
+std::span<const float> ParticleFilter::tile(uint32_t particle) const {
+  const size_t tt = static_cast<size_t>(impl_->params.tile_size) * impl_->params.tile_size;
+  if (particle >= impl_->total) throw std::out_of_range("particle index out of range");
+  return {static_cast<const float*>(impl_->renderer->tile_buffer().mapped()) + particle * tt, tt};
+}
+const std::vector<gpu::BoxData>& ParticleFilter::boxes() const { return impl_->boxes; }
+const std::vector<gpu::ObjectData>& ParticleFilter::objects() const { return impl_->objects; }
+const StageTimings& ParticleFilter::last_timings() const { return impl_->timings; }
+const FilterParams& ParticleFilter::params() const { return impl_->params; }
+const Mesh& ParticleFilter::lod(uint32_t mesh) const { return impl_->lods.at(mesh); }
+
+namespace {
+// The refined box: the projected footprint of the estimate (pixels whose centre it covers).
+Box footprint_box(const Mesh& mesh, const glm::mat4& T, const Intrinsics& K, const RasterOptions& opt, double c) {
+  const DepthImage img = cpu_render_image(mesh, T, K, opt);
+  int x0 = img.width, y0 = img.height, x1 = -1, y1 = -1;
+  for (int y = 0; y < img.height; ++y)
+    for (int x = 0; x < img.width; ++x)
+      if (img.at(x, y) > 0) { x0 = std::min(x0, x); y0 = std::min(y0, y); x1 = std::max(x1, x); y1 = std::max(y1, y); }
+  if (x1 < 0) return Box{0, 0, 0, 0, c};
+  return Box{static_cast<double>(x0), static_cast<double>(y0), static_cast<double>(x1 + 1), static_cast<double>(y1 + 1), c};
+}
+}  // namespace
+
+std::vector<ObjectEstimate> ParticleFilter::estimate(const Observation& obs, std::span<const ObjectQuery> queries,
+                                                     const ProgressFn& progress) {
+  Impl& m = *impl_;
+  load(obs, queries);
+  const uint32_t n_obj = static_cast<uint32_t>(queries.size());
+  std::vector<ObjectEstimate> out(n_obj);
+  std::vector<double> best(n_obj, -1.0);
+  for (uint32_t o = 0; o < n_obj; ++o) {
+    out[o].obj_id = queries[o].obj_id;
+    if (!m.objects[o].range.z) out[o].reason = m.absent_reason[o];
+  }
+  for (uint32_t k = 0; k < m.params.max_iterations; ++k) {
+    if (k > 0) {
+      for (auto& od : m.objects)
+        od.noise = glm::vec4(static_cast<float>(m.params.noise.sigma_t(k - 1)), static_cast<float>(m.params.noise.sigma_r(k - 1)), 0.0f, 0.0f);
+      m.object_buf.write(m.objects.data(), m.objects.size() * sizeof(gpu::ObjectData));
+    }
+    m.record_and_run(k > 0, k - (k > 0 ? 1 : 0), true);
+    const auto* red = static_cast<const gpu::ObjectReduction*>(m.reductions.mapped());
+    const auto* parts = static_cast<const gpu::Particle*>(m.particles[m.current].mapped());
+    uint32_t active = 0;
+    double best_mean = 0;
+    for (uint32_t o = 0; o < n_obj; ++o) {
+      if (!m.objects[o].range.z) continue;
+      ObjectEstimate& e = out[o];
+      e.iterations = k + 1;
+      e.mean_weight = red[o].stats.z;
+      if (red[o].stats.y > best[o]) {  // best particle seen so far, any generation
+        best[o] = red[o].stats.y;
+        e.T_cam_obj = particle_pose(parts[red[o].best.x]);
+      }
+      best_mean = std::max(best_mean, e.mean_weight);
+      if (k + 1 >= m.params.min_iterations && e.mean_weight > m.params.tau) {
+        e.converged = true;
+        m.objects[o].range.z = 0;  // frozen: no more render time
+      } else {
+        ++active;
+      }
+    }
+    m.object_buf.write(m.objects.data(), m.objects.size() * sizeof(gpu::ObjectData));
+    if (progress) progress(Progress{k + 1, m.params.max_iterations, active, best_mean});
+    if (active == 0) break;
+  }
+  const RasterOptions ro{m.params.z_near, m.params.z_far};
+  for (uint32_t o = 0; o < n_obj; ++o) {
+    ObjectEstimate& e = out[o];
+    if (best[o] < 0) continue;  // never ran: reason already set
+    e.best_weight = best[o];
+    e.present = best[o] >= m.params.presence_threshold;
+    if (!e.present) e.reason = "best weight " + std::to_string(best[o]) + " is under the presence threshold " +
+                               std::to_string(m.params.presence_threshold);
+    e.refined_box = footprint_box(m.lods[queries[o].mesh], e.T_cam_obj, m.K, ro, best[o]);
+  }
+  return out;
+}
+
+}  // namespace sand
