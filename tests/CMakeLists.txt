@@ -11,7 +11,8 @@ add_executable(sand_tests
   test_context.cpp
   test_tile_renderer.cpp
   test_real_depth.cpp
-  test_cli.cpp)
+  test_cli.cpp
+  test_estimate.cpp)
 target_link_libraries(sand_tests PRIVATE
   sand::core sand::engine doctest::doctest nlohmann_json::nlohmann_json sand::warnings)
 target_compile_definitions(sand_tests PRIVATE

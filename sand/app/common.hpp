@@ -28,5 +28,6 @@ void write_image(const std::string& path, const cv::Mat& image);
 void register_info(CLI::App& app);
 void register_render(CLI::App& app);
 void register_bench(CLI::App& app);
+void register_estimate(CLI::App& app);
 
 }  // namespace sand::app

@@ -1,0 +1,432 @@
+// `sand estimate`: stage 2 (the GPU particle filter) on one RGB-D frame, from boxes (ground truth,
+// optionally made imperfect, or a detector's JSON), with poses written as BOP CSV / JSON, an
+// overlay PNG, and a table per object with ADD / ADD-S against ground truth when there is some.
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <optional>
+#include <regex>
+#include <set>
+#include <sstream>
+
+#include <nlohmann/json.hpp>
+#include <opencv2/imgcodecs.hpp>
+
+#include "common.hpp"
+#include "overlay.hpp"
+#include "sand/bop.hpp"
+#include "sand/boxes.hpp"
+#include "sand/engine/error.hpp"
+#include "sand/filter.hpp"
+#include "sand/results.hpp"
+
+namespace sand::app {
+
+namespace {
+
+namespace fs = std::filesystem;
+using Clock = std::chrono::steady_clock;
+
+struct EstimateArgs {
+  DeviceFlags device;
+  std::string dataset;
+  int scene = 0, frame = 1;
+  std::string rgb, depth, camera, models;
+  std::string boxes = "gt", objects;
+  BoxNoise noise;
+  FilterParams params;
+  std::string out_csv, out_json, overlay, out_boxes;
+  bool quiet = false;
+};
+
+// One frame with what is known about its objects, from a BOP dataset or from explicit files.
+struct Input {
+  Frame frame;
+  std::optional<BopDataset> dataset;
+  fs::path models_dir;                 // explicit mode: obj_XXXXXX.{glb,gltf,ply}
+  std::map<int, ModelInfo> info;       // may lack ids in explicit mode (no models_info.json)
+  std::set<int> known_ids;             // ids with a model
+  std::string source;                  // for messages
+
+  fs::path model_path(int id) const;
+  std::string name(int id) const { return info.count(id) ? info.at(id).name : ""; }
+};
+
+std::string id6(int id) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%06d", id);
+  return buf;
+}
+
+fs::path Input::model_path(int id) const {
+  if (dataset) return dataset->model_path(id);
+  for (const char* ext : {".glb", ".gltf", ".ply"})
+    if (fs::path p = models_dir / ("obj_" + id6(id) + ext); fs::exists(p)) return p;
+  throw Error(models_dir.string() + ": no model obj_" + id6(id) + ".{glb,gltf,ply}");
+}
+
+// --- explicit files ---------------------------------------------------------------------------
+
+nlohmann::json read_camera_json(const fs::path& file) {
+  std::ifstream in(file);
+  if (!in) throw Error(file.string() + ": cannot open camera file");
+  try {
+    return nlohmann::json::parse(in);
+  } catch (const nlohmann::json::exception& e) {
+    throw Error(file.string() + ": malformed JSON (" + e.what() + ")");
+  }
+}
+
+// {"cam_K": [fx, 0, cx, 0, fy, cy, 0, 0, 1], "depth_scale": mm per unit (1), "width", "height"}.
+Intrinsics parse_camera_file(const fs::path& file, double& depth_scale, cv::Size fallback) {
+  const nlohmann::json j = read_camera_json(file);
+  const auto num = [&](const char* key, double dflt, bool required) {
+    if (!j.is_object() || !j.contains(key)) {
+      if (required) throw Error(file.string() + ": no \"" + key + "\"");
+      return dflt;
+    }
+    if (!j[key].is_number() || !std::isfinite(j[key].get<double>()))
+      throw Error(file.string() + ": \"" + key + "\" must be a finite number, got " + j[key].dump());
+    return j[key].get<double>();
+  };
+  if (!j.is_object() || !j.contains("cam_K") || !j["cam_K"].is_array() || j["cam_K"].size() != 9)
+    throw Error(file.string() + ": \"cam_K\" must be 9 numbers [fx, 0, cx, 0, fy, cy, 0, 0, 1]");
+  double k[9];
+  for (size_t i = 0; i < 9; ++i) {
+    if (!j["cam_K"][i].is_number()) throw Error(file.string() + ": \"cam_K\" must hold numbers");
+    k[i] = j["cam_K"][i].get<double>();
+  }
+  if (k[1] != 0 || k[3] != 0 || k[6] != 0 || k[7] != 0 || k[8] != 1 || !(k[0] > 0) || !(k[4] > 0))
+    throw Error(file.string() + ": \"cam_K\" is not [fx, 0, cx, 0, fy, cy, 0, 0, 1] with fx, fy > 0");
+  depth_scale = num("depth_scale", 1.0, false);
+  if (!(depth_scale > 0)) throw Error(file.string() + ": \"depth_scale\" must be > 0");
+  Intrinsics K;
+  K.cam = PinholeCamera{k[0], k[4], k[2], k[5]};
+  K.width = static_cast<int>(num("width", fallback.width, fallback.width <= 0));
+  K.height = static_cast<int>(num("height", fallback.height, fallback.height <= 0));
+  if (K.width <= 0 || K.height <= 0) throw Error(file.string() + ": \"width\" and \"height\" must be > 0");
+  return K;
+}
+
+// A 16-bit PNG in units of depth_scale mm, or a 32-bit float image (TIFF, EXR) in metres. Every
+// value must be finite and >= 0: a NaN would silently poison the inlier test.
+DepthImage read_depth_file(const fs::path& file, double depth_scale) {
+  if (!fs::exists(file)) throw Error(file.string() + ": no such file");
+  const cv::Mat raw = cv::imread(file.string(), cv::IMREAD_ANYDEPTH);
+  if (raw.empty()) throw Error(file.string() + ": cannot decode depth image");
+  if (raw.channels() != 1 || (raw.depth() != CV_16U && raw.depth() != CV_32F))
+    throw Error(file.string() + ": depth must be a 16-bit PNG (depth_scale mm) or a 32-bit float image (metres)");
+  cv::Mat metres;
+  raw.convertTo(metres, CV_32F, raw.depth() == CV_16U ? depth_scale / 1000.0 : 1.0);
+  DepthImage d{metres.cols, metres.rows, {}};
+  d.depth.assign(metres.begin<float>(), metres.end<float>());
+  for (size_t i = 0; i < d.depth.size(); ++i)
+    if (!std::isfinite(d.depth[i]) || d.depth[i] < 0)
+      throw Error(file.string() + ": depth at pixel (" + std::to_string(i % size_t(d.width)) + ", " +
+                  std::to_string(i / size_t(d.width)) + ") is " + std::to_string(d.depth[i]) + ", not a finite value >= 0");
+  return d;
+}
+
+void check_size(const fs::path& file, int w, int h, const Intrinsics& K, const fs::path& camera, const char* what) {
+  if (w != K.width || h != K.height)
+    throw Error(file.string() + ": " + what + " is " + std::to_string(w) + "x" + std::to_string(h) + ", the camera (" +
+                camera.string() + ") is " + std::to_string(K.width) + "x" + std::to_string(K.height));
+}
+
+Input load_explicit(const EstimateArgs& a) {
+  if (a.depth.empty() || a.camera.empty() || a.models.empty())
+    throw Error("give either --dataset, or --depth, --camera and --models (and --rgb for the overlay)");
+  Input in;
+  in.source = a.depth;
+  cv::Mat rgb;
+  if (!a.rgb.empty()) {
+    rgb = cv::imread(a.rgb, cv::IMREAD_COLOR);
+    if (rgb.empty()) throw Error(a.rgb + ": cannot decode image");
+  }
+  in.frame.K = parse_camera_file(a.camera, in.frame.depth_scale, rgb.size());
+  in.frame.depth = read_depth_file(a.depth, in.frame.depth_scale);
+  check_size(a.depth, in.frame.depth.width, in.frame.depth.height, in.frame.K, a.camera, "depth");
+  if (!rgb.empty()) check_size(a.rgb, rgb.cols, rgb.rows, in.frame.K, a.camera, "image");
+  in.frame.rgb = rgb;
+  in.models_dir = a.models;
+  if (!fs::is_directory(in.models_dir)) throw Error(a.models + ": not a folder");
+  if (fs::exists(in.models_dir / "models_info.json")) in.info = read_models_info(in.models_dir / "models_info.json");
+  const std::regex name(R"(obj_(\d{6})\.(glb|gltf|ply))");
+  for (const auto& e : fs::directory_iterator(in.models_dir)) {
+    std::smatch m;
+    const std::string file = e.path().filename().string();
+    if (std::regex_match(file, m, name)) in.known_ids.insert(std::stoi(m[1]));
+  }
+  return in;
+}
+
+Input load_input(const EstimateArgs& a) {
+  if (a.dataset.empty()) return load_explicit(a);
+  if (!a.depth.empty() || !a.camera.empty() || !a.models.empty() || !a.rgb.empty())
+    throw Error("--dataset and --rgb/--depth/--camera/--models exclude each other");
+  Input in;
+  in.dataset.emplace(a.dataset);
+  in.frame = in.dataset->load_frame(a.scene, a.frame);
+  in.info = in.dataset->models();
+  for (const auto& [id, info] : in.info) in.known_ids.insert(id);
+  in.source = a.dataset + " scene " + std::to_string(a.scene) + " frame " + std::to_string(a.frame);
+  return in;
+}
+
+// --- boxes and queries ------------------------------------------------------------------------
+
+std::vector<int> parse_ids(const std::string& list) {
+  std::vector<int> ids;
+  std::stringstream ss(list);
+  for (std::string item; std::getline(ss, item, ',');) {
+    size_t used = 0;
+    int id = 0;
+    try {
+      id = std::stoi(item, &used);
+    } catch (const std::exception&) {
+      used = 0;
+    }
+    if (used == 0 || used != item.size()) throw Error("--objects: \"" + item + "\" is not an object id");
+    ids.push_back(id);
+  }
+  return ids;
+}
+
+BoxMap input_boxes(const EstimateArgs& a, const Input& in) {
+  BoxMap boxes;
+  if (a.boxes == "gt") {
+    if (!in.dataset) throw Error("--boxes gt needs --dataset (ground truth); give a boxes JSON file instead");
+    const auto info = read_gt_info_boxes(in.dataset->scene_dir(a.scene) / "scene_gt_info.json", a.frame);
+    boxes = gt_boxes(in.frame, info);
+  } else {
+    boxes = read_boxes_json(a.boxes, in.known_ids);
+  }
+  return perturb_boxes(boxes, a.noise, in.frame.K.width, in.frame.K.height);
+}
+
+ObjectEstimate absent(int obj_id, std::string reason) {
+  ObjectEstimate e;
+  e.obj_id = obj_id;
+  e.reason = std::move(reason);
+  return e;
+}
+
+// The objects to look for, in order, each either a query (with its mesh) or absent already.
+struct Plan {
+  std::vector<int> ids;
+  std::vector<ObjectQuery> queries;
+  std::vector<Mesh> meshes;                 // per query
+  std::map<int, ObjectEstimate> skipped;    // absent before the filter, with the reason
+  std::map<int, size_t> query_of;
+};
+
+Plan make_plan(const EstimateArgs& a, const Input& in, const BoxMap& boxes) {
+  Plan p;
+  if (!a.objects.empty()) p.ids = parse_ids(a.objects);
+  else for (const auto& [id, list] : boxes) p.ids.push_back(id);
+  if (p.ids.empty()) throw Error("no objects to look for (no boxes in " + (a.boxes == "gt" ? in.source : a.boxes) + ")");
+  for (int id : p.ids) {
+    if (!in.known_ids.count(id))
+      throw Error("object " + std::to_string(id) + " has no model in " + (in.dataset ? a.dataset + "/models" : a.models));
+    const auto it = boxes.find(id);
+    const std::vector<Box> clipped =
+        clip_boxes(it == boxes.end() ? std::vector<Box>{} : it->second, in.frame.K.width, in.frame.K.height);
+    if (clipped.empty()) {
+      const bool had = it != boxes.end() && !it->second.empty();
+      p.skipped[id] = absent(id, had ? "every box lies outside the image" : "no box for this object");
+      continue;
+    }
+    p.query_of[id] = p.queries.size();
+    p.queries.push_back(ObjectQuery{id, static_cast<uint32_t>(p.meshes.size()), clipped});
+    p.meshes.push_back(load_mesh(in.model_path(id)));
+  }
+  return p;
+}
+
+// --- running and reporting --------------------------------------------------------------------
+
+void check_params(const FilterParams& p) {
+  const auto need = [](bool ok, const std::string& what) {
+    if (!ok) throw Error(what);
+  };
+  need(p.particles >= 1, "--particles must be at least 1, got " + std::to_string(p.particles));
+  need(p.max_iterations >= 1, "--iterations must be at least 1");
+  need(p.tile_size >= 1, "--tile must be at least 1");
+  need(p.lod_triangles >= 1, "--lod-triangles must be at least 1");
+  need(p.epsilon > 0, "--epsilon must be > 0 metres, got " + std::to_string(p.epsilon));
+  need(p.z_near > 0 && p.z_near < p.z_far, "need 0 < --z-near < --z-far");
+  need(p.noise.sigma_t0 >= 0 && p.noise.sigma_t_min >= 0 && p.noise.sigma_r0_deg >= 0 && p.noise.sigma_r_min_deg >= 0,
+       "noise sigmas must be >= 0");
+  need(p.noise.decay > 0 && p.noise.decay <= 1, "--decay must be in (0, 1]");
+}
+
+ProgressFn progress_line(bool quiet) {
+  if (quiet) return {};
+  return [](const Progress& p) {
+    std::fprintf(stderr, "\r  iteration %4u/%u  active objects %u  best mean weight %.3f   ", p.iteration,
+                 p.max_iterations, p.active_objects, p.best_mean_weight);
+    std::fflush(stderr);
+  };
+}
+
+struct Timing {
+  double setup_s = 0, estimate_s = 0;
+};
+
+std::vector<ObjectEstimate> run_filter(const EstimateArgs& a, const Input& in, const Plan& p, Timing& t,
+                                       std::string& device) {
+  std::vector<ObjectEstimate> out;
+  if (p.queries.empty()) return out;
+  const Context ctx(context_options(a.device));
+  device = ctx.chosen().name;
+  const auto t0 = Clock::now();
+  ParticleFilter filter(ctx, p.meshes, a.params);
+  const auto t1 = Clock::now();
+  out = filter.estimate(Observation{&in.frame.depth, in.frame.K}, p.queries, progress_line(a.quiet));
+  const auto t2 = Clock::now();
+  if (!a.quiet) std::fprintf(stderr, "\n");
+  t.setup_s = std::chrono::duration<double>(t1 - t0).count();
+  t.estimate_s = std::chrono::duration<double>(t2 - t1).count();
+  if (ctx.validation_enabled() && ctx.validation_errors() > 0)
+    throw Error(std::to_string(ctx.validation_errors()) + " Vulkan validation error(s)");
+  return out;
+}
+
+// ADD (ADD-S for symmetric objects) against the nearest ground-truth instance of the object.
+void evaluate(ObjectResult& r, const Input& in) {
+  if (!in.dataset || r.estimate.iterations == 0) return;
+  const bool sym = in.info.count(r.estimate.obj_id) && in.info.at(r.estimate.obj_id).symmetric;
+  std::optional<std::vector<glm::vec3>> points;
+  for (const GtPose& g : in.frame.gt) {
+    if (g.obj_id != r.estimate.obj_id) continue;
+    if (!points) points = model_points(*in.dataset, g.obj_id);
+    const double e = sym ? adds_error(*points, r.estimate.T_cam_obj, g.T_cam_obj)
+                         : add_error(*points, r.estimate.T_cam_obj, g.T_cam_obj);
+    if (!r.error_m || e < *r.error_m) r.error_m = e;
+    r.metric = sym ? "ADD-S" : "ADD";
+  }
+}
+
+void print_table(const FrameResult& f, const Input& in) {
+  std::printf("%-7s %-22s %-7s %7s %7s %6s %5s %10s %6s  %s\n", "obj_id", "name", "present", "best", "mean",
+              "iters", "conv", "error(mm)", "<0.1d", "reason");
+  for (const ObjectResult& r : f.objects) {
+    const ObjectEstimate& e = r.estimate;
+    char err[32] = "-", ok[8] = "-";
+    if (r.error_m) {
+      std::snprintf(err, sizeof err, "%s %.1f", r.metric == "ADD-S" ? "S" : "", *r.error_m * 1000);
+      const double d = in.info.count(e.obj_id) ? in.info.at(e.obj_id).diameter : 0;
+      if (d > 0) std::snprintf(ok, sizeof ok, "%s", *r.error_m < 0.1 * d ? "yes" : "no");
+    }
+    std::printf("%-7d %-22s %-7s %7.3f %7.3f %6u %5s %10s %6s  %s\n", e.obj_id, r.name.c_str(), e.present ? "yes" : "no",
+                e.best_weight, e.mean_weight, e.iterations, e.converged ? "yes" : "no", err, ok, e.reason.c_str());
+  }
+}
+
+void write_outputs(const EstimateArgs& a, const Input& in, const Plan& p, const FrameResult& f, const BoxMap& boxes) {
+  if (!a.out_csv.empty()) write_bop_csv(a.out_csv, std::span(&f, 1));
+  if (!a.out_json.empty()) write_results_json(a.out_json, std::span(&f, 1), &a.params);
+  if (!a.out_boxes.empty()) write_boxes_json(a.out_boxes, boxes);
+  if (a.overlay.empty()) return;
+  std::vector<OverlayItem> items;
+  for (const ObjectResult& r : f.objects) {
+    OverlayItem item;
+    item.estimate = r.estimate;
+    if (const auto q = p.query_of.find(r.estimate.obj_id); q != p.query_of.end()) {
+      item.mesh = &p.meshes[p.queries[q->second].mesh];
+      const auto& list = p.queries[q->second].boxes;
+      item.input_box = *std::max_element(list.begin(), list.end(), [](const Box& x, const Box& y) { return x.c < y.c; });
+    }
+    items.push_back(item);
+  }
+  cv::Mat base = in.frame.rgb;
+  if (base.empty()) {
+    const cv::Mat d(in.frame.K.height, in.frame.K.width, CV_32F, const_cast<float*>(in.frame.depth.depth.data()));
+    base = colorize_depth(d, 0.3, 2.0);
+  }
+  write_image(a.overlay, draw_overlay(base, in.frame.K, items));
+}
+
+void run_estimate(const EstimateArgs& a) {
+  check_params(a.params);
+  const Input in = load_input(a);
+  const BoxMap boxes = input_boxes(a, in);
+  const Plan plan = make_plan(a, in, boxes);
+  Timing t;
+  std::string device;
+  const std::vector<ObjectEstimate> est = run_filter(a, in, plan, t, device);
+  FrameResult f{in.frame.scene, in.frame.im_id, t.estimate_s, {}};
+  for (int id : plan.ids) {
+    ObjectResult r;
+    r.estimate = plan.query_of.count(id) ? est.at(plan.query_of.at(id)) : plan.skipped.at(id);
+    r.name = in.name(id);
+    evaluate(r, in);
+    f.objects.push_back(r);
+  }
+  print_table(f, in);
+  std::printf("stage 2: %.3f s for %zu object(s) x %u particles (setup %.3f s: LOD and pipelines)%s%s\n", t.estimate_s,
+              plan.queries.size(), a.params.particles, t.setup_s, device.empty() ? "" : ", device ", device.c_str());
+  write_outputs(a, in, plan, f, boxes);
+}
+
+void add_filter_options(CLI::App& cmd, FilterParams& p) {
+  const char* g = "Filter parameters";
+  cmd.add_option("--particles", p.particles, "Particles per object (paper: 625)")->capture_default_str()->group(g);
+  cmd.add_option("--iterations", p.max_iterations, "Iteration limit (paper: 200)")->capture_default_str()->group(g);
+  cmd.add_option("--min-iterations", p.min_iterations, "Convergence is not tested before this many iterations")->capture_default_str()->group(g);
+  cmd.add_option("--alpha", p.alpha, "Weight of N_in_box / N_b: how much of the box the pose explains")->capture_default_str()->group(g);
+  cmd.add_option("--beta", p.beta, "Weight of N_in / N_r: how much of the rendered pose the depth confirms")->capture_default_str()->group(g);
+  cmd.add_option("--gamma", p.gamma, "Weight of the box confidence c")->capture_default_str()->group(g);
+  cmd.add_option("--epsilon", p.epsilon, "Inlier distance between rendered and observed 3-D points (metres)")->capture_default_str()->group(g);
+  cmd.add_option("--tau", p.tau, "Convergence: stop when an object's mean weight exceeds tau")->capture_default_str()->group(g);
+  cmd.add_option("--presence", p.presence_threshold, "Best weight under this: the object is reported absent")->capture_default_str()->group(g);
+  cmd.add_option("--tile", p.tile_size, "Tile side T (samples) of each particle's window")->capture_default_str()->group(g);
+  cmd.add_option("--lod-triangles", p.lod_triangles, "Triangle budget of the rendered level of detail")->capture_default_str()->group(g);
+  cmd.add_option("--z-near", p.z_near, "Near clipping plane (metres)")->capture_default_str()->group(g);
+  cmd.add_option("--z-far", p.z_far, "Far clipping plane (metres)")->capture_default_str()->group(g);
+  cmd.add_option("--init-depth-offset", p.init_depth_offset, "Initial depth: box median depth + this x model radius")->capture_default_str()->group(g);
+  cmd.add_option("--sigma-t0", p.noise.sigma_t0, "Perturbation: translation std-dev per axis at iteration 0 (metres)")->capture_default_str()->group(g);
+  cmd.add_option("--sigma-t-min", p.noise.sigma_t_min, "Perturbation: smallest translation std-dev (metres)")->capture_default_str()->group(g);
+  cmd.add_option("--sigma-r0", p.noise.sigma_r0_deg, "Perturbation: rotation std-dev per axis at iteration 0 (degrees)")->capture_default_str()->group(g);
+  cmd.add_option("--sigma-r-min", p.noise.sigma_r_min_deg, "Perturbation: smallest rotation std-dev (degrees)")->capture_default_str()->group(g);
+  cmd.add_option("--decay", p.noise.decay, "Perturbation: sigma(k) = max(sigma_min, sigma_0 x decay^k)")->capture_default_str()->group(g);
+}
+
+}  // namespace
+
+void register_estimate(CLI::App& app) {
+  auto* cmd = app.add_subcommand("estimate",
+      "Stage 2 on one RGB-D frame: the GPU particle filter refines boxes into 6-DoF poses (or finds the object "
+      "absent). Prints per object the weights, iterations and, with ground truth, ADD (ADD-S for symmetric "
+      "objects) in mm; writes BOP CSV, JSON and an overlay PNG on request");
+  auto a = std::make_shared<EstimateArgs>();
+  const char* in = "Input";
+  cmd->add_option("--dataset", a->dataset, "BOP dataset folder (models/, test/<scene>/...)")->group(in);
+  cmd->add_option("--scene", a->scene, "Scene id (folder test/%06d)")->capture_default_str()->group(in);
+  cmd->add_option("--frame", a->frame, "Image id within the scene")->capture_default_str()->group(in);
+  cmd->add_option("--rgb", a->rgb, "Without --dataset: colour image (for the overlay)")->group(in);
+  cmd->add_option("--depth", a->depth, "Without --dataset: depth, 16-bit PNG (depth_scale mm) or 32-bit float TIFF/EXR (metres)")->group(in);
+  cmd->add_option("--camera", a->camera, "Without --dataset: camera JSON {cam_K: [9], depth_scale: mm per unit, width, height}")->group(in);
+  cmd->add_option("--models", a->models, "Without --dataset: folder of obj_XXXXXX.{glb,gltf,ply} (+ models_info.json)")->group(in);
+  const char* bx = "Boxes";
+  cmd->add_option("--boxes", a->boxes, "gt (ground-truth bbox_visib, or mask_visib) or a JSON file {\"<obj_id>\": [{xmin, ymin, xmax, ymax, c}]}; boxes are clipped to the image")->capture_default_str()->group(bx);
+  cmd->add_option("--objects", a->objects, "Objects to look for, e.g. 8,14,21. Default: every object with boxes")->group(bx);
+  cmd->add_option("--box-jitter", a->noise.jitter, "Move each box side by Gaussian noise of this x box size")->capture_default_str()->group(bx);
+  cmd->add_option("--distractors", a->noise.distractors, "Extra random boxes per object, confidence uniform in [0.1, 0.5]")->capture_default_str()->group(bx);
+  add_filter_options(*cmd, a->params);
+  cmd->add_option("--seed", a->params.seed, "Random seed of the filter and of the box noise")->capture_default_str();
+  cmd->add_option("--out-csv", a->out_csv, "BOP results CSV (present objects only; t in mm; time = stage-2 seconds)");
+  cmd->add_option("--out-json", a->out_json, "JSON with every object's pose (t in m and mm), weights, reason, refined box");
+  cmd->add_option("--out-boxes", a->out_boxes, "Write the input boxes used (after jitter and distractors) as a boxes JSON");
+  cmd->add_option("--overlay", a->overlay, "PNG of the estimated models' outlines and refined boxes on the RGB image");
+  cmd->add_flag("--quiet", a->quiet, "No progress line on stderr");
+  add_device_flags(*cmd, a->device);
+  cmd->callback([a] {
+    a->noise.seed = a->params.seed;
+    run_estimate(*a);
+  });
+}
+
+}  // namespace sand::app

@@ -1,0 +1,399 @@
+// `sand estimate` and its pieces: box lists (ground truth, jitter, distractors, JSON files), the
+// results writers (BOP CSV, JSON), the ADD / ADD-S metrics, and bad input on the command line.
+#include <doctest/doctest.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <sstream>
+
+#include <glm/gtc/matrix_transform.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "sand/bop.hpp"
+#include "sand/boxes.hpp"
+#include "sand/engine/error.hpp"
+#include "sand/results.hpp"
+#include "test_support.hpp"
+
+namespace fs = std::filesystem;
+using sand::test::run_sand;
+
+namespace {
+
+std::string ycbv() { return (sand::test::assets() / "ycbv-real").string(); }
+
+fs::path dataset_copy(const std::string& tag) {
+  const fs::path dir = sand::test::temp_dir(tag) / "ds";
+  fs::copy(ycbv(), dir, fs::copy_options::recursive);
+  return dir;
+}
+
+void write_file(const fs::path& p, const std::string& text) { std::ofstream(p) << text; }
+
+std::string read_file(const fs::path& p) {
+  std::stringstream ss;
+  ss << std::ifstream(p).rdbuf();
+  return ss.str();
+}
+
+void expect_error(const std::string& args, const std::string& needle) {
+  std::string out;
+  const int rc = run_sand(args, out);
+  INFO("sand ", args, " -> ", rc, ": ", out);
+  CHECK(rc == 2);
+  CHECK(out.find("sand: error: ") != std::string::npos);
+  CHECK(out.find(needle) != std::string::npos);
+  CHECK(out.find("internal error") == std::string::npos);
+}
+
+std::string error_of(const std::function<void()>& f) {
+  try {
+    f();
+  } catch (const sand::Error& e) {
+    return e.what();
+  }
+  return "";
+}
+
+bool same(const sand::Box& a, const sand::Box& b) {
+  return a.xmin == b.xmin && a.ymin == b.ymin && a.xmax == b.xmax && a.ymax == b.ymax && a.c == b.c;
+}
+
+bool same(const sand::BoxMap& a, const sand::BoxMap& b) {
+  if (a.size() != b.size()) return false;
+  for (const auto& [id, list] : a) {
+    if (!b.count(id) || b.at(id).size() != list.size()) return false;
+    for (size_t i = 0; i < list.size(); ++i)
+      if (!same(list[i], b.at(id)[i])) return false;
+  }
+  return true;
+}
+
+sand::BoxMap some_boxes() {
+  return {{8, {{100, 120, 200, 260, 1.0}}}, {14, {{300, 50, 420, 200, 0.9}, {10, 10, 60, 70, 0.25}}}};
+}
+
+// Camera JSON of the bundled frame for the explicit-file mode.
+fs::path camera_file(const fs::path& dir, int width = 640, int height = 480) {
+  const fs::path p = dir / "camera.json";
+  write_file(p, R"({"cam_K": [1066.778, 0.0, 312.9869, 0.0, 1067.487, 241.3109, 0.0, 0.0, 1.0], "depth_scale": 0.1, "width": )" +
+                    std::to_string(width) + R"(, "height": )" + std::to_string(height) + "}");
+  return p;
+}
+
+std::string frame_dir() { return ycbv() + "/test/000000"; }
+
+}  // namespace
+
+TEST_CASE("boxes: ground truth from scene_gt_info bbox_visib, else from mask_visib") {
+  const sand::BopDataset ds(ycbv());
+  const sand::Frame f = ds.load_frame(0, 1);
+  const auto info = sand::read_gt_info_boxes(ds.scene_dir(0) / "scene_gt_info.json", 1);
+  REQUIRE(info);
+  const sand::BoxMap from_info = sand::gt_boxes(f, info);
+  REQUIRE(from_info.size() == f.gt.size());
+  const sand::Box& b0 = from_info.at(f.gt[0].obj_id).at(0);
+  CHECK(b0.xmin == 186);  // bbox_visib [186, 132, 139, 191]
+  CHECK(b0.ymin == 132);
+  CHECK(b0.xmax == 186 + 139);
+  CHECK(b0.ymax == 132 + 191);
+  CHECK(b0.c == 1.0);
+  const sand::BoxMap from_masks = sand::gt_boxes(f, std::nullopt);
+  for (const auto& [id, list] : from_info) {
+    REQUIRE(from_masks.at(id).size() == 1);
+    CHECK(std::abs(from_masks.at(id)[0].xmin - list[0].xmin) <= 2);
+    CHECK(std::abs(from_masks.at(id)[0].ymax - list[0].ymax) <= 2);
+  }
+  CHECK_FALSE(sand::read_gt_info_boxes(ds.scene_dir(0) / "no_such_file.json", 1));
+  CHECK(error_of([&] { sand::read_gt_info_boxes(ds.scene_dir(0) / "scene_gt_info.json", 77); }).find("77") != std::string::npos);
+}
+
+TEST_CASE("boxes: jitter and distractors are deterministic by seed") {
+  sand::BoxNoise n;
+  n.jitter = 0.1;
+  n.distractors = 5;
+  n.seed = 7;
+  const auto a = sand::perturb_boxes(some_boxes(), n, 640, 480), b = sand::perturb_boxes(some_boxes(), n, 640, 480);
+  CHECK(same(a, b));
+  n.seed = 8;
+  CHECK_FALSE(same(a, sand::perturb_boxes(some_boxes(), n, 640, 480)));
+  SUBCASE("counts, ranges, and the object's own box keeps its confidence") {
+    CHECK(a.at(8).size() == 1 + 5);
+    CHECK(a.at(14).size() == 2 + 5);
+    CHECK(a.at(8)[0].c == 1.0);
+    for (const auto& [id, list] : a)
+      for (const sand::Box& box : list) {
+        CHECK(box.xmin >= 0);
+        CHECK(box.ymin >= 0);
+        CHECK(box.xmax <= 640);
+        CHECK(box.ymax <= 480);
+        CHECK(box.xmax - box.xmin >= 2);
+      }
+    for (size_t i = 1; i < a.at(8).size(); ++i) {
+      CHECK(a.at(8)[i].c >= 0.1);
+      CHECK(a.at(8)[i].c <= 0.5);
+    }
+  }
+  SUBCASE("an object's boxes do not depend on the other objects") {
+    sand::BoxMap only14{{14, some_boxes().at(14)}};
+    n.seed = 7;
+    CHECK(same(sand::perturb_boxes(only14, n, 640, 480), sand::BoxMap{{14, a.at(14)}}));
+  }
+  SUBCASE("no noise: unchanged") { CHECK(same(sand::perturb_boxes(some_boxes(), sand::BoxNoise{}, 640, 480), some_boxes())); }
+  SUBCASE("negative jitter is an error") {
+    n.jitter = -1;
+    CHECK(error_of([&] { sand::perturb_boxes(some_boxes(), n, 640, 480); }).find("jitter") != std::string::npos);
+  }
+}
+
+TEST_CASE("boxes: clipping to the image drops boxes entirely outside") {
+  const auto out = sand::clip_boxes({{-50, -20, 100, 90, 0.5}, {700, 10, 800, 50, 1.0}, {600, 400, 700, 500, 1.0}}, 640, 480);
+  REQUIRE(out.size() == 2);
+  CHECK(same(out[0], sand::Box{0, 0, 100, 90, 0.5}));
+  CHECK(same(out[1], sand::Box{600, 400, 640, 480, 1.0}));
+}
+
+TEST_CASE("boxes: JSON file round trip and validation naming the file and the entry") {
+  const fs::path dir = sand::test::temp_dir("boxes");
+  const fs::path file = dir / "boxes.json";
+  sand::write_boxes_json(file, some_boxes());
+  CHECK(same(sand::read_boxes_json(file, {8, 14}), some_boxes()));
+  const auto bad = [&](const std::string& text, const std::string& needle) {
+    write_file(file, text);
+    const std::string msg = error_of([&] { sand::read_boxes_json(file, {8, 14}); });
+    INFO(text, " -> ", msg);
+    CHECK(msg.find(file.string()) != std::string::npos);
+    CHECK(msg.find(needle) != std::string::npos);
+  };
+  bad("{\"8\": [{\"xmin\": 1, \"ymin\": 2", "malformed JSON");
+  bad("[1, 2]", "must be an object");
+  bad(R"({"eight": []})", "\"eight\"");
+  bad(R"({"99": [{"xmin": 1, "ymin": 2, "xmax": 3, "ymax": 4}]})", "object 99 has no model");
+  bad(R"({"8": {"xmin": 1}})", "list of boxes");
+  bad(R"({"8": [{"xmin": 1, "ymin": 2, "xmax": 3, "ymax": 4}, {"xmin": "1", "ymin": 2, "xmax": 3, "ymax": 4}]})", "object 8 box 1 \"xmin\"");
+  bad(R"({"8": [{"xmin": 5, "ymin": 2, "xmax": 3, "ymax": 4}]})", "xmin < xmax");
+  bad(R"({"8": [{"xmin": 1, "ymin": 2, "xmax": 3, "ymax": 4, "c": 1.5}]})", "[0, 1]");
+  bad(R"({"8": [{"xmin": 1, "ymin": 2, "xmax": 3}]})", "no \"ymax\"");
+  write_file(file, R"({"8": [{"xmin": 1, "ymin": 2, "xmax": 3, "ymax": 4}], "14": []})");
+  const auto ok = sand::read_boxes_json(file, {8, 14});
+  CHECK(ok.at(8)[0].c == 1.0);  // c defaults to 1
+  CHECK(ok.at(14).empty());
+}
+
+namespace {
+sand::FrameResult sample_result() {
+  sand::FrameResult f;
+  f.scene_id = 3;
+  f.im_id = 42;
+  f.time_s = 1.25;
+  sand::ObjectResult present;
+  present.name = "009_gelatin_box";
+  present.estimate.obj_id = 8;
+  // R = rotation by 90 degrees about z: row-major (0 -1 0; 1 0 0; 0 0 1).
+  present.estimate.T_cam_obj = glm::rotate(glm::mat4(1.0f), glm::radians(90.0f), glm::vec3(0, 0, 1));
+  present.estimate.T_cam_obj[3] = glm::vec4(0.1f, -0.2f, 0.5f, 1.0f);
+  present.estimate.best_weight = 1.75;
+  present.estimate.mean_weight = 1.5;
+  present.estimate.iterations = 37;
+  present.estimate.converged = true;
+  present.estimate.present = true;
+  present.estimate.refined_box = {10, 20, 110, 220, 1.75};
+  present.error_m = 0.0123;
+  present.metric = "ADD";
+  sand::ObjectResult absent;
+  absent.estimate.obj_id = 14;
+  absent.estimate.reason = "best weight 0.2 < presence threshold 0.6";
+  f.objects = {present, absent};
+  return f;
+}
+}  // namespace
+
+TEST_CASE("results: BOP CSV has a header, R row-major, t in mm, and omits absent objects") {
+  const sand::FrameResult f = sample_result();
+  const std::string csv = sand::bop_csv(std::span(&f, 1));
+  std::istringstream in(csv);
+  std::string header, row, extra;
+  std::getline(in, header);
+  std::getline(in, row);
+  CHECK(header == "scene_id,im_id,obj_id,score,R,t,time");
+  CHECK_FALSE(std::getline(in, extra));  // the absent object has no row
+  std::vector<std::string> cols;
+  std::stringstream rs(row);
+  for (std::string c; std::getline(rs, c, ',');) cols.push_back(c);
+  REQUIRE(cols.size() == 7);
+  CHECK(cols[0] == "3");
+  CHECK(cols[1] == "42");
+  CHECK(cols[2] == "8");
+  CHECK(std::stod(cols[3]) == doctest::Approx(1.75));
+  std::istringstream R(cols[4]), t(cols[5]);
+  const double R_expected[9] = {0, -1, 0, 1, 0, 0, 0, 0, 1};
+  for (double r : R_expected) {
+    double v = 99;
+    R >> v;
+    CHECK(v == doctest::Approx(r).epsilon(1e-6));
+  }
+  for (double mm : {100.0, -200.0, 500.0}) {
+    double v = 0;
+    t >> v;
+    CHECK(v == doctest::Approx(mm).epsilon(1e-4));
+  }
+  CHECK(std::stod(cols[6]) == doctest::Approx(1.25));
+}
+
+TEST_CASE("results: JSON round trip") {
+  const fs::path file = sand::test::temp_dir("results") / "r.json";
+  const sand::FrameResult f = sample_result();
+  sand::FilterParams params;
+  sand::write_results_json(file, std::span(&f, 1), &params);
+  CHECK(read_file(file).find("\"t_mm\"") != std::string::npos);
+  const auto back = sand::read_results_json(file);
+  REQUIRE(back.size() == 1);
+  CHECK(back[0].scene_id == 3);
+  CHECK(back[0].im_id == 42);
+  CHECK(back[0].time_s == 1.25);
+  REQUIRE(back[0].objects.size() == 2);
+  const auto& a = back[0].objects[0];
+  const auto& b = f.objects[0];
+  CHECK(a.name == b.name);
+  CHECK(a.estimate.present);
+  CHECK(a.estimate.converged);
+  CHECK(a.estimate.iterations == 37);
+  CHECK(a.estimate.best_weight == 1.75);
+  CHECK(same(a.estimate.refined_box, b.estimate.refined_box));
+  for (int c = 0; c < 4; ++c)
+    for (int r = 0; r < 4; ++r) CHECK(a.estimate.T_cam_obj[c][r] == doctest::Approx(b.estimate.T_cam_obj[c][r]).epsilon(1e-6));
+  REQUIRE(a.error_m);
+  CHECK(*a.error_m == doctest::Approx(0.0123));
+  CHECK(a.metric == "ADD");
+  CHECK_FALSE(back[0].objects[1].estimate.present);
+  CHECK(back[0].objects[1].estimate.reason == f.objects[1].estimate.reason);
+  CHECK_FALSE(back[0].objects[1].error_m);
+  write_file(file, R"({"frames": [{"scene_id": 0, "im_id": 1, "time_s": 0, "objects": [{"obj_id": 5}]}]})");
+  CHECK(error_of([&] { sand::read_results_json(file); }).find("frame 0 object 0 has no \"name\"") != std::string::npos);
+}
+
+TEST_CASE("metrics: ADD and ADD-S on the real models_eval points") {
+  const sand::BopDataset ds(ycbv());
+  const auto points = sand::model_points(ds, 8);
+  CHECK(points.size() == 2621);
+  const glm::mat4 T = glm::translate(glm::rotate(glm::mat4(1.0f), 0.7f, glm::vec3(0.3f, 1, 0.2f)), glm::vec3(0.05f, -0.02f, 0.8f));
+  SUBCASE("identical poses: 0") {
+    CHECK(sand::add_error(points, T, T) == 0.0);
+    CHECK(sand::adds_error(points, T, T) == 0.0);
+  }
+  SUBCASE("a pure translation: its length") {
+    glm::mat4 moved = T;
+    moved[3] += glm::vec4(0.003f, -0.004f, 0.0f, 0.0f);
+    CHECK(sand::add_error(points, moved, T) == doctest::Approx(0.005).epsilon(1e-4));
+  }
+  SUBCASE("ADD-S <= ADD") {
+    for (float angle : {0.05f, 0.5f, 2.0f}) {
+      const glm::mat4 est = glm::rotate(T, angle, glm::vec3(1, 0, 0));
+      const double add = sand::add_error(points, est, T), adds = sand::adds_error(points, est, T);
+      CHECK(add > 0);
+      CHECK(adds <= add);
+    }
+  }
+  SUBCASE("ADD-S forgives a symmetry of the points, ADD does not") {
+    std::vector<glm::vec3> ring;
+    for (int i = 0; i < 36; ++i) {
+      const float a = glm::radians(10.0f * static_cast<float>(i));
+      ring.emplace_back(0.05f * std::cos(a), 0.05f * std::sin(a), 0.0f);
+    }
+    const glm::mat4 turned = glm::rotate(T, glm::radians(30.0f), glm::vec3(0, 0, 1));  // 3 steps of the ring
+    CHECK(sand::adds_error(ring, turned, T) < 1e-5);
+    CHECK(sand::add_error(ring, turned, T) > 0.02);
+  }
+}
+
+TEST_CASE("metrics: model points from .xyz and PLY, with errors naming the file and line") {
+  CHECK(sand::load_model_points(sand::test::assets() / "lmo-models/models_eval/obj_000001.ply").size() > 1000);
+  const fs::path xyz = sand::test::temp_dir("xyz") / "obj.xyz";
+  write_file(xyz, "0.1 0.2 0.3\n\n0.4 0.5 0.6 1 0 0\n");
+  const auto pts = sand::load_model_points(xyz);
+  REQUIRE(pts.size() == 2);
+  CHECK(pts[1].z == doctest::Approx(0.6));
+  write_file(xyz, "0.1 0.2 0.3\n0.4 nope 0.6\n");
+  const std::string msg = error_of([&] { sand::load_model_points(xyz); });
+  CHECK(msg.find(xyz.string()) != std::string::npos);
+  CHECK(msg.find("line 2") != std::string::npos);
+  CHECK_THROWS_AS(sand::adds_error({}, glm::mat4(1.0f), glm::mat4(1.0f)), sand::Error);
+}
+
+TEST_CASE("estimate cli: bad input gives one clear error and exit code 2") {
+  const std::string base = "estimate --quiet --dataset " + ycbv() + " --scene 0 --frame 1 ";
+  const fs::path dir = sand::test::temp_dir("estbad");
+  SUBCASE("zero particles") { expect_error(base + "--particles 0", "--particles must be at least 1"); }
+  SUBCASE("an object id without a model") { expect_error(base + "--objects 8,99", "object 99 has no model"); }
+  SUBCASE("a malformed --objects list") { expect_error(base + "--objects 8,x", "\"x\" is not an object id"); }
+  SUBCASE("malformed boxes JSON") {
+    write_file(dir / "b.json", "{\"8\": [");
+    expect_error(base + "--boxes " + (dir / "b.json").string(), (dir / "b.json").string() + ": malformed JSON");
+  }
+  SUBCASE("a boxes entry that is not a box") {
+    write_file(dir / "b.json", R"({"8": [{"xmin": 10, "ymin": 10, "xmax": 5, "ymax": 50}]})");
+    expect_error(base + "--boxes " + (dir / "b.json").string(), "object 8 box 0 needs xmin < xmax");
+  }
+  SUBCASE("boxes of an object without a model") {
+    write_file(dir / "b.json", R"({"77": [{"xmin": 10, "ymin": 10, "xmax": 50, "ymax": 50}]})");
+    expect_error(base + "--boxes " + (dir / "b.json").string(), "object 77 has no model");
+  }
+  SUBCASE("--boxes gt without ground truth") {
+    expect_error("estimate --depth " + frame_dir() + "/depth/000001.png --camera " + camera_file(dir).string() +
+                     " --models " + ycbv() + "/models",
+                 "--boxes gt needs --dataset");
+  }
+  SUBCASE("a depth image of the wrong size for the camera") {
+    write_file(dir / "b.json", R"({"8": [{"xmin": 10, "ymin": 10, "xmax": 50, "ymax": 50}]})");
+    expect_error("estimate --depth " + frame_dir() + "/depth/000001.png --camera " + camera_file(dir, 320, 240).string() +
+                     " --models " + ycbv() + "/models --boxes " + (dir / "b.json").string(),
+                 "depth is 640x480, the camera");
+  }
+  SUBCASE("a depth PNG of the wrong size in a dataset") {
+    const fs::path ds = dataset_copy("estsmall");
+    const fs::path png = ds / "test/000000/depth/000001.png";
+    cv::Mat d = cv::imread(png.string(), cv::IMREAD_ANYDEPTH), small;
+    cv::resize(d, small, {320, 240}, 0, 0, cv::INTER_NEAREST);
+    cv::imwrite(png.string(), small);
+    expect_error("estimate --quiet --dataset " + ds.string() + " --scene 0 --frame 1", "depth is 320x240");
+  }
+  SUBCASE("NaN depth (a float TIFF)") {
+    cv::Mat d(480, 640, CV_32F, cv::Scalar(0.8f));
+    d.at<float>(100, 200) = std::nanf("");
+    const fs::path tif = dir / "depth.tiff";
+    REQUIRE(cv::imwrite(tif.string(), d));
+    write_file(dir / "b.json", R"({"8": [{"xmin": 10, "ymin": 10, "xmax": 50, "ymax": 50}]})");
+    expect_error("estimate --depth " + tif.string() + " --camera " + camera_file(dir).string() + " --models " + ycbv() +
+                     "/models --boxes " + (dir / "b.json").string(),
+                 "depth at pixel (200, 100) is");
+  }
+}
+
+TEST_CASE("estimate cli: a box entirely outside the image makes the object absent with the reason") {
+  const fs::path dir = sand::test::temp_dir("estout");
+  write_file(dir / "b.json", R"({"8": [{"xmin": 700, "ymin": 10, "xmax": 800, "ymax": 80, "c": 0.9}]})");
+  std::string out;
+  const int rc = run_sand("estimate --quiet --dataset " + ycbv() + " --boxes " + (dir / "b.json").string() +
+                              " --out-csv " + (dir / "r.csv").string() + " --out-json " + (dir / "r.json").string(), out);
+  INFO(out);
+  CHECK(rc == 0);
+  CHECK(out.find("every box lies outside the image") != std::string::npos);
+  CHECK(read_file(dir / "r.csv") == "scene_id,im_id,obj_id,score,R,t,time\n");
+  const auto back = sand::read_results_json(dir / "r.json");
+  REQUIRE(back.size() == 1);
+  REQUIRE(back[0].objects.size() == 1);
+  CHECK_FALSE(back[0].objects[0].estimate.present);
+}
+
+TEST_CASE("estimate cli: --help shows the filter defaults with units") {
+  std::string out;
+  REQUIRE(run_sand("estimate --help", out) == 0);
+  CHECK(out.find("625") != std::string::npos);
+  CHECK(out.find("200") != std::string::npos);
+  CHECK(out.find("metres") != std::string::npos);
+  CHECK(out.find("degrees") != std::string::npos);
+  CHECK(out.find("--box-jitter") != std::string::npos);
+}
