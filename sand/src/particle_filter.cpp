@@ -61,6 +61,7 @@ struct ParticleFilter::Impl {
   void write_sets();
   gpu::FilterPush push(uint32_t iteration) const;
   void record_and_run(bool resample, uint32_t iteration, bool score);
+  void set_noise(uint32_t iteration);
 };
 
 void ParticleFilter::Impl::create_pipelines() {
@@ -293,14 +294,21 @@ void ParticleFilter::set_active(uint32_t object, bool active) {
 
 void ParticleFilter::score() { impl_->record_and_run(false, 0, true); }
 
+void ParticleFilter::Impl::set_noise(uint32_t iteration) {
+  for (auto& od : objects)
+    od.noise = glm::vec4(static_cast<float>(params.noise.sigma_t(iteration)), static_cast<float>(params.noise.sigma_r(iteration)),
+                         0.0f, 0.0f);
+  object_buf.write(objects.data(), objects.size() * sizeof(gpu::ObjectData));
+}
+
 void ParticleFilter::resample(uint32_t iteration) {
-  Impl& m = *impl_;
-  for (uint32_t o = 0; o < m.objects.size(); ++o) {
-    m.objects[o].noise = glm::vec4(static_cast<float>(m.params.noise.sigma_t(iteration)),
-                                   static_cast<float>(m.params.noise.sigma_r(iteration)), 0.0f, 0.0f);
-  }
-  m.object_buf.write(m.objects.data(), m.objects.size() * sizeof(gpu::ObjectData));
-  m.record_and_run(true, iteration, false);
+  impl_->set_noise(iteration);
+  impl_->record_and_run(true, iteration, false);
+}
+
+void ParticleFilter::step(uint32_t iteration) {
+  impl_->set_noise(iteration);
+  impl_->record_and_run(true, iteration, true);
 }
 
 namespace {
@@ -355,12 +363,8 @@ std::vector<ObjectEstimate> ParticleFilter::estimate(const Observation& obs, std
     if (!m.objects[o].range.z) out[o].reason = m.absent_reason[o];
   }
   for (uint32_t k = 0; k < m.params.max_iterations; ++k) {
-    if (k > 0) {
-      for (auto& od : m.objects)
-        od.noise = glm::vec4(static_cast<float>(m.params.noise.sigma_t(k - 1)), static_cast<float>(m.params.noise.sigma_r(k - 1)), 0.0f, 0.0f);
-      m.object_buf.write(m.objects.data(), m.objects.size() * sizeof(gpu::ObjectData));
-    }
-    m.record_and_run(k > 0, k - (k > 0 ? 1 : 0), true);
+    // Generation k is generation k-1 resampled with the noise of iteration k-1, then scored.
+    if (k == 0) score(); else step(k - 1);
     const auto* red = static_cast<const gpu::ObjectReduction*>(m.reductions.mapped());
     const auto* parts = static_cast<const gpu::Particle*>(m.particles[m.current].mapped());
     uint32_t active = 0;

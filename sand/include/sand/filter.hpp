@@ -119,6 +119,8 @@ class ParticleFilter {
   void set_active(uint32_t object, bool active);
   void score();
   void resample(uint32_t iteration);
+  // resample(iteration) then score() in one submission, as estimate() iterates.
+  void step(uint32_t iteration);
   std::vector<gpu::Particle> particles() const;
   std::vector<gpu::TileScore> scores() const;
   std::vector<glm::vec4> windows() const;       // per particle: u0, v0, w, h (pixels)
