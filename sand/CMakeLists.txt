@@ -16,6 +16,7 @@ add_executable(sand
   app/cmd_info.cpp
   app/cmd_render.cpp
   app/cmd_bench.cpp
+  app/bench_filter.cpp
   app/cmd_estimate.cpp
   app/overlay.cpp)
 target_link_libraries(sand PRIVATE sand::core sand::engine CLI11::CLI11 nlohmann_json::nlohmann_json sand::warnings)

@@ -8,7 +8,7 @@
 
 #include <glm/gtc/quaternion.hpp>
 
-#include "common.hpp"
+#include "bench.hpp"
 #include "sand/engine/cpu_raster.hpp"
 #include "sand/engine/error.hpp"
 #include "sand/engine/footprint.hpp"
@@ -95,8 +95,6 @@ Row bench_one(const Context& ctx, const Mesh& mesh, const std::string& label, ui
 }
 
 void run_bench(const BenchArgs& a) {
-  if (!a.render_only)
-    throw Error("only `sand bench --render-only` exists so far (the full filter iteration comes with stage 2)");
   const Context ctx(context_options(a.device));
   const Mesh full = load_mesh(a.model);
   const Mesh lod = simplify_mesh(full, LodOptions{a.lod_triangles});
@@ -129,20 +127,41 @@ void run_bench(const BenchArgs& a) {
 }  // namespace
 
 void register_bench(CLI::App& app) {
-  auto* cmd = app.add_subcommand("bench", "Measure throughput (hypotheses per second, ms per pass from GPU timestamps) "
-                                          "against the CPU reference in the same run");
+  auto* cmd = app.add_subcommand("bench", "Measure throughput: the full filter iteration (default) or the depth renderer alone "
+                                          "(--render-only); hypotheses per second and ms per stage from GPU timestamps, and the "
+                                          "CPU reference on the same work in the same run, as a ratio");
   auto a = std::make_shared<BenchArgs>();
+  auto f = std::make_shared<FilterBenchArgs>();
   a->model = std::string(SAND_ASSETS_DIR) + "/ycbv-real/models/obj_000014.glb";
+  f->dataset = std::string(SAND_ASSETS_DIR) + "/ycbv-real";
   cmd->add_flag("--render-only", a->render_only, "Benchmark the tiled depth renderer alone");
-  cmd->add_option("--model", a->model, "Model to render (.glb metres or .ply millimetres)")->capture_default_str();
-  cmd->add_option("--hypotheses", a->hypotheses, "Hypotheses (tiles) per pass")->capture_default_str()->check(CLI::PositiveNumber);
-  cmd->add_option("--tiles", a->tiles, "Tile sizes T to measure")->capture_default_str();
-  cmd->add_option("--passes", a->passes, "Timed GPU passes per configuration")->capture_default_str()->check(CLI::PositiveNumber);
-  cmd->add_option("--cpu-passes", a->cpu_passes, "Timed CPU reference passes per configuration")->capture_default_str()->check(CLI::PositiveNumber);
-  cmd->add_option("--lod-triangles", a->lod_triangles, "Triangle budget of the LOD")->capture_default_str();
-  cmd->add_option("--seed", a->seed, "Seed of the hypothesis scatter")->capture_default_str();
+  cmd->add_option("--model", a->model, "--render-only: model to render (.glb metres or .ply millimetres)")->capture_default_str();
+  cmd->add_option("--hypotheses", a->hypotheses, "--render-only: hypotheses (tiles) per pass")->capture_default_str()->check(CLI::PositiveNumber);
+  cmd->add_option("--passes", a->passes, "--render-only: timed GPU passes per configuration")->capture_default_str()->check(CLI::PositiveNumber);
+  cmd->add_option("--cpu-passes", a->cpu_passes, "--render-only: timed CPU reference passes per configuration")->capture_default_str()->check(CLI::PositiveNumber);
+  cmd->add_option("--tiles", f->tiles, "Tile sizes T to measure")->capture_default_str();
+  cmd->add_option("--lod-triangles", f->params.lod_triangles, "Triangle budget of the LOD")->capture_default_str();
+  cmd->add_option("--seed", f->params.seed, "Random seed")->capture_default_str();
+  cmd->add_option("--dataset", f->dataset, "Filter: BOP dataset of the benchmark frame (boxes from its ground truth)")->capture_default_str();
+  cmd->add_option("--scene", f->scene, "Filter: scene id")->capture_default_str();
+  cmd->add_option("--frame", f->frame, "Filter: image id")->capture_default_str();
+  cmd->add_option("--objects", f->object_counts, "Filter: object counts to measure (the frame's first N objects)")->capture_default_str();
+  cmd->add_option("--particles", f->params.particles, "Filter: particles per object")->capture_default_str()->check(CLI::PositiveNumber);
+  cmd->add_option("--iterations", f->iterations, "Filter: timed iterations per configuration (median)")->capture_default_str()->check(CLI::PositiveNumber);
+  cmd->add_option("--cpu-iterations", f->cpu_iterations, "Filter: CPU reference iterations per configuration (0 = skip)")->capture_default_str();
+  cmd->add_option("--paper-objects", f->paper_objects, "Filter: objects to time in the paper's configuration, 625 particles x 200 iterations (0 = skip)")->capture_default_str();
   add_device_flags(*cmd, a->device);
-  cmd->callback([a] { run_bench(*a); });
+  cmd->callback([a, f] {
+    a->tiles = f->tiles;
+    a->lod_triangles = f->params.lod_triangles;
+    a->seed = static_cast<uint32_t>(f->params.seed);
+    if (a->render_only) {
+      run_bench(*a);
+    } else {
+      f->device = a->device;
+      run_filter_bench(*f);
+    }
+  });
 }
 
 }  // namespace sand::app

@@ -337,6 +337,7 @@ const std::vector<gpu::ObjectData>& ParticleFilter::objects() const { return imp
 const StageTimings& ParticleFilter::last_timings() const { return impl_->timings; }
 const FilterParams& ParticleFilter::params() const { return impl_->params; }
 const Mesh& ParticleFilter::lod(uint32_t mesh) const { return impl_->lods.at(mesh); }
+uint32_t ParticleFilter::atlas_columns() const { return impl_->renderer ? impl_->renderer->grid_columns() : 0; }
 
 namespace {
 // The refined box: the projected footprint of the estimate (pixels whose centre it covers).

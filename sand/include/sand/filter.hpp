@@ -132,6 +132,7 @@ class ParticleFilter {
   const StageTimings& last_timings() const;
   const FilterParams& params() const;
   const Mesh& lod(uint32_t mesh) const;
+  uint32_t atlas_columns() const;  // tile k sits at atlas cell (k % columns, k / columns)
 
   struct Impl;
 

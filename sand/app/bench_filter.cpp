@@ -1,0 +1,142 @@
+// `sand bench` (the full filter iteration): GPU stage times from timestamps, hypotheses per
+// second, the CPU reference doing the same iteration in the same run, and the wall time of the
+// paper's configuration (625 particles x 200 iterations) per object.
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+
+#include "bench.hpp"
+#include "sand/bop.hpp"
+#include "sand/boxes.hpp"
+#include "sand/engine/error.hpp"
+#include "sand/filter_reference.hpp"
+
+namespace sand::app {
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double ms_since(Clock::time_point t0) { return std::chrono::duration<double, std::milli>(Clock::now() - t0).count(); }
+
+double median_of(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  return v.empty() ? 0.0 : v[v.size() / 2];
+}
+
+struct Scene {
+  Frame frame;
+  std::vector<Mesh> meshes;
+  std::vector<ObjectQuery> queries;
+};
+
+Scene load_scene(const FilterBenchArgs& a) {
+  const BopDataset ds(a.dataset);
+  Scene s{ds.load_frame(a.scene, a.frame), {}, {}};
+  const BoxMap boxes = gt_boxes(s.frame, read_gt_info_boxes(ds.scene_dir(a.scene) / "scene_gt_info.json", a.frame));
+  for (const auto& [obj_id, list] : boxes) {
+    s.queries.push_back({obj_id, static_cast<uint32_t>(s.meshes.size()), list});
+    s.meshes.push_back(load_mesh(ds.model_path(obj_id)));
+  }
+  if (s.queries.empty()) throw Error("the benchmark frame has no ground-truth boxes");
+  return s;
+}
+
+struct Row {
+  uint32_t objects = 0, T = 0;
+  StageTimings gpu;
+  double cpu_ms = 0;
+};
+
+// Median GPU stage times over `a.iterations` steps, and the CPU reference of one iteration.
+Row bench_config(const Context& ctx, const Scene& s, uint32_t n_obj, uint32_t T, const FilterBenchArgs& a) {
+  FilterParams p = a.params;
+  p.tile_size = T;
+  const std::span<const ObjectQuery> queries(s.queries.data(), n_obj);
+  ParticleFilter pf(ctx, s.meshes, p);
+  const Observation obs{&s.frame.depth, s.frame.K};
+  pf.load(obs, queries);
+  pf.score();
+  std::vector<StageTimings> runs;
+  for (uint32_t k = 0; k < a.iterations; ++k) {
+    pf.step(k);
+    runs.push_back(pf.last_timings());
+  }
+  auto med = [&](double StageTimings::*f) {
+    std::vector<double> v;
+    for (const auto& r : runs) v.push_back(r.*f);
+    return median_of(v);
+  };
+  Row row{n_obj, T, {}, 0};
+  row.gpu = {med(&StageTimings::resample_ms), med(&StageTimings::instances_ms), med(&StageTimings::render_ms),
+             med(&StageTimings::score_ms), med(&StageTimings::reduce_ms), med(&StageTimings::wall_ms)};
+  if (a.cpu_iterations > 0) {
+    std::vector<Mesh> lods;
+    for (uint32_t i = 0; i < s.meshes.size(); ++i) lods.push_back(pf.lod(i));
+    const reference::FilterFrame f{obs, p, pf.boxes(), pf.objects(), lods, pf.atlas_columns()};
+    auto parts = pf.particles();
+    std::vector<double> cpu;
+    for (uint32_t k = 0; k < a.cpu_iterations; ++k) {
+      const auto t0 = Clock::now();
+      const auto win = reference::windows(f, parts);
+      const auto tiles = reference::render_tiles(f, parts, win);
+      const auto sc = reference::scores(f, parts, win, tiles);
+      const auto red = reference::reduce(f, sc);
+      parts = reference::resample(f, parts, red, k).children;
+      cpu.push_back(ms_since(t0));
+    }
+    row.cpu_ms = median_of(cpu);
+  }
+  return row;
+}
+
+void print_row(const Row& r, uint32_t particles) {
+  const StageTimings& g = r.gpu;
+  const double hyps = static_cast<double>(r.objects) * particles;
+  std::printf("%7u %4u | %8.2f %8.2f %8.2f %8.2f %8.2f | %8.2f %10.0f |", r.objects, r.T, g.resample_ms, g.instances_ms,
+              g.render_ms, g.score_ms, g.reduce_ms, g.wall_ms, 1000.0 * hyps / g.wall_ms);
+  if (r.cpu_ms > 0)
+    std::printf(" %9.1f %10.0f %7.2f\n", r.cpu_ms, 1000.0 * hyps / r.cpu_ms, r.cpu_ms / g.wall_ms);
+  else
+    std::printf(" %9s %10s %7s\n", "-", "-", "-");
+  std::fflush(stdout);
+}
+
+// The paper's configuration for one object: 625 particles, 200 iterations, no early stop.
+void paper_config(const Context& ctx, const Scene& s, const FilterBenchArgs& a) {
+  FilterParams p = a.params;
+  p.particles = 625;
+  p.max_iterations = 200;
+  p.tau = 1e9;  // never converges early: all 200 iterations run
+  for (uint32_t i = 0; i < std::min<size_t>(a.paper_objects, s.queries.size()); ++i) {
+    ParticleFilter pf(ctx, s.meshes, p);
+    const auto t0 = Clock::now();
+    const auto est = pf.estimate({&s.frame.depth, s.frame.K}, std::span<const ObjectQuery>(&s.queries[i], 1));
+    std::printf("paper configuration (625 x 200), object %d, T=%u, %zu LOD triangles: %.2f s wall (%u iterations)\n",
+                s.queries[i].obj_id, p.tile_size, pf.lod(s.queries[i].mesh).triangle_count(), ms_since(t0) / 1000.0,
+                est[0].iterations);
+    std::fflush(stdout);
+  }
+}
+
+}  // namespace
+
+void run_filter_bench(const FilterBenchArgs& a) {
+  const Context ctx(context_options(a.device));
+  const Scene s = load_scene(a);
+  std::printf("sand bench: full filter iteration (resample+perturb, instances, depth pass, scores, reduction) on %s\n"
+              "frame %d of scene %d, %u particles per object, %zu LOD triangles budget, median of %u iterations; "
+              "CPU reference: %u iteration(s)\n",
+              a.dataset.c_str(), a.frame, a.scene, a.params.particles, a.params.lod_triangles, a.iterations, a.cpu_iterations);
+  std::printf("device: %s (%s)\n", ctx.chosen().name.c_str(), ctx.chosen().driver_info.c_str());
+  std::printf("%7s %4s | %8s %8s %8s %8s %8s | %8s %10s | %9s %10s %7s\n", "objects", "T", "resample", "instanc", "render",
+              "score", "reduce", "wall ms", "hyp/s", "CPU ms", "CPU hyp/s", "CPU/GPU");
+  for (uint32_t n : a.object_counts) {
+    if (n == 0 || n > s.queries.size()) throw Error("the frame has " + std::to_string(s.queries.size()) + " objects, asked for " + std::to_string(n));
+    for (uint32_t T : a.tiles) print_row(bench_config(ctx, s, n, T, a), a.params.particles);
+  }
+  std::printf("stage columns: GPU timestamps (ms); wall: record + submit + wait of one iteration; CPU: the scalar\n"
+              "single-thread reference (sand/src/filter_reference.cpp) of the same iteration; CPU/GPU > 1: the device is faster.\n");
+  if (a.paper_objects > 0) paper_config(ctx, s, a);
+}
+
+}  // namespace sand::app
