@@ -12,7 +12,8 @@ add_executable(sand_tests
   test_tile_renderer.cpp
   test_real_depth.cpp
   test_cli.cpp
-  test_estimate.cpp)
+  test_estimate.cpp
+  test_filter_reference.cpp)
 target_link_libraries(sand_tests PRIVATE
   sand::core sand::engine doctest::doctest nlohmann_json::nlohmann_json sand::warnings)
 target_compile_definitions(sand_tests PRIVATE
