@@ -15,6 +15,7 @@
 #include "sand/bop.hpp"
 #include "sand/boxes.hpp"
 #include "sand/engine/error.hpp"
+#include "sand/filter.hpp"
 #include "sand/results.hpp"
 #include "test_support.hpp"
 
@@ -396,4 +397,99 @@ TEST_CASE("estimate cli: --help shows the filter defaults with units") {
   CHECK(out.find("metres") != std::string::npos);
   CHECK(out.find("degrees") != std::string::npos);
   CHECK(out.find("--box-jitter") != std::string::npos);
+}
+
+TEST_CASE("estimate library: NaN or zero depth makes the objects absent with a reason, never a crash") {
+  const sand::BopDataset ds(ycbv());
+  sand::Frame f = ds.load_frame(0, 1);
+  const sand::BoxMap boxes = sand::gt_boxes(f, sand::read_gt_info_boxes(ds.scene_dir(0) / "scene_gt_info.json", 1));
+  std::vector<sand::Mesh> meshes;
+  std::vector<sand::ObjectQuery> queries;
+  for (const auto& [id, list] : boxes) {
+    queries.push_back({id, static_cast<uint32_t>(meshes.size()), list});
+    meshes.push_back(sand::load_mesh(ds.model_path(id)));
+  }
+  sand::FilterParams params;
+  params.particles = 8;
+  params.max_iterations = 2;
+  params.tile_size = 16;
+  sand::ParticleFilter filter(sand::test::gpu(), meshes, params);
+  for (const float bad : {std::nanf(""), 0.0f, -1.0f}) {
+    CAPTURE(bad);
+    std::fill(f.depth.depth.begin(), f.depth.depth.end(), bad);
+    const auto est = filter.estimate(sand::Observation{&f.depth, f.K}, queries);
+    REQUIRE(est.size() == queries.size());
+    for (const auto& e : est) {
+      CHECK_FALSE(e.present);
+      CHECK(e.iterations == 0);
+      CHECK(e.reason.find("no valid depth") != std::string::npos);
+    }
+  }
+}
+
+TEST_CASE("estimate cli: all-zero depth is not an error: every object is absent with the reason") {
+  const fs::path ds = dataset_copy("estzero");
+  const fs::path png = ds / "test/000000/depth/000001.png";
+  cv::Mat d = cv::imread(png.string(), cv::IMREAD_ANYDEPTH);
+  d.setTo(0);
+  cv::imwrite(png.string(), d);
+  std::string out;
+  const int rc = run_sand("estimate --quiet --dataset " + ds.string() + " --particles 8 --iterations 2 --tile 16", out);
+  INFO(out);
+  CHECK(rc == 0);
+  size_t rows = 0;
+  for (size_t at = out.find("no valid depth"); at != std::string::npos; at = out.find("no valid depth", at + 1)) ++rows;
+  CHECK(rows == 3);
+}
+
+namespace {
+// The CSV rows without the frame ids and the time: obj_id, score, R, t.
+std::vector<std::string> pose_columns(const std::string& csv) {
+  std::vector<std::string> rows;
+  std::istringstream in(csv);
+  std::string line;
+  std::getline(in, line);
+  while (std::getline(in, line)) {
+    std::vector<std::string> cols;
+    std::stringstream rs(line);
+    for (std::string c; std::getline(rs, c, ',');) cols.push_back(c);
+    REQUIRE(cols.size() == 7);
+    rows.push_back(cols[2] + "," + cols[3] + "," + cols[4] + "," + cols[5]);
+  }
+  return rows;
+}
+}  // namespace
+
+TEST_CASE("estimate cli: a small run writes CSV, JSON, boxes and overlay, and the explicit-file mode agrees") {
+  const fs::path dir = sand::test::temp_dir("estrun");
+  const std::string small = " --particles 16 --iterations 3 --tile 32 --seed 5 --presence 0";
+  std::string out;
+  const int rc = run_sand("estimate --dataset " + ycbv() + " --scene 0 --frame 1" + small + " --out-csv " +
+                              (dir / "a.csv").string() + " --out-json " + (dir / "a.json").string() + " --out-boxes " +
+                              (dir / "boxes.json").string() + " --overlay " + (dir / "o.png").string(), out);
+  INFO(out);
+  REQUIRE(rc == 0);
+  CHECK(out.find("iteration    3/3") != std::string::npos);  // the progress line
+  for (const char* name : {"009_gelatin_box", "025_mug", "061_foam_brick", "ADD-S", "stage 2:"})
+    CHECK(out.find(name) != std::string::npos);
+  const cv::Mat overlay = cv::imread((dir / "o.png").string());
+  CHECK(overlay.cols == 640);
+  CHECK(overlay.rows == 480);
+  const auto rows = pose_columns(read_file(dir / "a.csv"));
+  CHECK(rows.size() == 3);  // --presence 0: every object present
+  const auto json = sand::read_results_json(dir / "a.json");
+  REQUIRE(json.size() == 1);
+  CHECK(json[0].im_id == 1);
+  CHECK(json[0].objects.size() == 3);
+  for (const auto& o : json[0].objects) CHECK(o.error_m);
+
+  // The same frame and boxes through explicit files give the same poses (same seed, same device).
+  std::string out2;
+  const int rc2 = run_sand("estimate --quiet --rgb " + frame_dir() + "/rgb/000001.png --depth " + frame_dir() +
+                               "/depth/000001.png --camera " + camera_file(dir).string() + " --models " + ycbv() +
+                               "/models --boxes " + (dir / "boxes.json").string() + small + " --out-csv " +
+                               (dir / "b.csv").string(), out2);
+  INFO(out2);
+  REQUIRE(rc2 == 0);
+  CHECK(pose_columns(read_file(dir / "b.csv")) == rows);
 }

@@ -310,18 +310,19 @@ void evaluate(ObjectResult& r, const Input& in) {
 }
 
 void print_table(const FrameResult& f, const Input& in) {
-  std::printf("%-7s %-22s %-7s %7s %7s %6s %5s %10s %6s  %s\n", "obj_id", "name", "present", "best", "mean",
-              "iters", "conv", "error(mm)", "<0.1d", "reason");
+  std::printf("%-7s %-22s %-7s %7s %7s %6s %5s %-6s %9s %6s  %s\n", "obj_id", "name", "present", "best", "mean",
+              "iters", "conv", "metric", "error(mm)", "<0.1d", "reason");
   for (const ObjectResult& r : f.objects) {
     const ObjectEstimate& e = r.estimate;
     char err[32] = "-", ok[8] = "-";
     if (r.error_m) {
-      std::snprintf(err, sizeof err, "%s %.1f", r.metric == "ADD-S" ? "S" : "", *r.error_m * 1000);
+      std::snprintf(err, sizeof err, "%.1f", *r.error_m * 1000);
       const double d = in.info.count(e.obj_id) ? in.info.at(e.obj_id).diameter : 0;
       if (d > 0) std::snprintf(ok, sizeof ok, "%s", *r.error_m < 0.1 * d ? "yes" : "no");
     }
-    std::printf("%-7d %-22s %-7s %7.3f %7.3f %6u %5s %10s %6s  %s\n", e.obj_id, r.name.c_str(), e.present ? "yes" : "no",
-                e.best_weight, e.mean_weight, e.iterations, e.converged ? "yes" : "no", err, ok, e.reason.c_str());
+    std::printf("%-7d %-22s %-7s %7.3f %7.3f %6u %5s %-6s %9s %6s  %s\n", e.obj_id, r.name.c_str(), e.present ? "yes" : "no",
+                e.best_weight, e.mean_weight, e.iterations, e.converged ? "yes" : "no", r.error_m ? r.metric.c_str() : "-", err,
+                ok, e.reason.c_str());
   }
 }
 
