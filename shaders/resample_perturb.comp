@@ -33,7 +33,8 @@ void main() {
   uint parent = j;
   if (S > 0ul) {
     uint U = philox4x32_10(uvec4(o, iteration, 0u, 1u), key).x;
-    uint64_t r = (uint64_t(U) * S) >> 32;
+    // floor(U * S / 2^32) without overflowing 64 bits (S may exceed 2^32).
+    uint64_t r = uint64_t(U) * (S >> 32) + ((uint64_t(U) * (S & 0xFFFFFFFFul)) >> 32);
     uint64_t t = (uint64_t(j) * S + r) / uint64_t(count);
     uint lo = 0u, hi = count - 1u;  // smallest i with cumsum[i] > t
     while (lo < hi) {
