@@ -44,8 +44,10 @@ glm::uvec2 rng_key(uint64_t seed) {
   return {static_cast<uint32_t>(seed & 0xFFFFFFFFu), static_cast<uint32_t>(seed >> 32)};
 }
 
-// Median valid depth (metres) inside the box clipped to the image; 0 if none is valid.
-double box_depth(const DepthImage& depth, const Box& b) {
+// A low quantile of the valid depth (metres) inside the box clipped to the image; 0 if none is
+// valid. Not the median: a box around an object usually holds more background (behind it)
+// than object, and the object is what is in front.
+double box_depth(const DepthImage& depth, const Box& b, double quantile) {
   const int x0 = std::max(0, static_cast<int>(std::ceil(b.xmin))), y0 = std::max(0, static_cast<int>(std::ceil(b.ymin)));
   const int x1 = std::min(depth.width, static_cast<int>(std::ceil(b.xmax)));
   const int y1 = std::min(depth.height, static_cast<int>(std::ceil(b.ymax)));
@@ -54,8 +56,9 @@ double box_depth(const DepthImage& depth, const Box& b) {
     for (int x = x0; x < x1; ++x)
       if (const float d = depth.at(x, y); d > 0.0f && std::isfinite(d)) valid.push_back(d);
   if (valid.empty()) return 0.0;
-  std::nth_element(valid.begin(), valid.begin() + static_cast<long>(valid.size() / 2), valid.end());
-  return valid[valid.size() / 2];
+  const size_t k = std::min(valid.size() - 1, static_cast<size_t>(quantile * static_cast<double>(valid.size())));
+  std::nth_element(valid.begin(), valid.begin() + static_cast<long>(k), valid.end());
+  return valid[k];
 }
 
 // Uniform rotation from three uniforms (Shoemake, Graphics Gems III), as (x, y, z, w).
@@ -93,7 +96,7 @@ InitialState initialize_particles(const Observation& obs, std::span<const Object
     for (size_t j = 0; j < q.boxes.size(); ++j) {
       const Box& b = q.boxes[j];
       check_box(b, q.obj_id, j);
-      depth[j] = box_depth(*obs.depth, b);
+      depth[j] = box_depth(*obs.depth, b, params.init_depth_quantile);
       weight[j] = depth[j] > 0 ? b.c : 0.0;
       total += weight[j];
       gpu::BoxData bd{};

@@ -55,7 +55,8 @@ struct FilterParams {
   uint32_t tile_size = 64;          // T: tile side in samples
   size_t lod_triangles = 1000;      // triangle budget of the rendered level of detail
   float z_near = 0.05f, z_far = 20.0f;  // metres
-  double init_depth_offset = 0.5;   // initial translation: robust box depth + this x model radius
+  double init_depth_quantile = 0.25;  // initial translation: this quantile of the box's valid depth
+  double init_depth_offset = 0.5;   // ... plus this x model radius (the visible surface is in front)
   NoiseSchedule noise;
   uint64_t seed = 1;
 };
@@ -142,8 +143,9 @@ class ParticleFilter {
 
 // Initial particles (host side, deterministic from params.seed via Philox): per object,
 // params.particles particles; particle i takes box j with probability c_j / sum(c) (systematic
-// sampling over the confidences), translation = the box centre back-projected at the median
-// valid depth inside the box plus init_depth_offset x the model radius, rotation uniform on SO(3).
+// sampling over the confidences), translation = the box centre back-projected at the
+// init_depth_quantile of the valid depth inside the box plus init_depth_offset x the model
+// radius, rotation uniform on SO(3).
 // Boxes with no valid depth get no particles. Every object gets params.particles slots, objects
 // contiguous in query order; an object none of whose boxes has valid depth is frozen from the
 // start (ObjectData range.z = 0) with its reason. Also returns the flattened boxes and objects.
