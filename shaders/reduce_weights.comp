@@ -13,7 +13,10 @@ shared float s_max[k_group];
 shared uint s_arg[k_group];
 shared uint64_t s_scan[k_group];
 
-uint64_t fixed_weight(float w) { return uint64_t(max(w, 0.0) * SAND_WEIGHT_ONE); }
+uint64_t fixed_weight(float w) {
+  precise float v = sharpened_weight(w, pc.extra.x);
+  return uint64_t(v * SAND_WEIGHT_ONE);
+}
 
 void main() {
   uint o = gl_WorkGroupID.x;

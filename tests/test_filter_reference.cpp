@@ -72,6 +72,7 @@ struct Synthetic {
 
   explicit Synthetic(const std::vector<uint32_t>& counts) {
     params.seed = 0x1234'5678'9ABCull;
+    params.sharpness = 1;  // the fixed-point expectations below are written for q = W * 2^24
     uint32_t first = 0;
     for (uint32_t o = 0; o < counts.size(); ++o) {
       objects.push_back(gpu::ObjectData{glm::vec4(0, 0, 0, 0.05f), glm::uvec4(first, counts[o], 1u, 0u), glm::vec4(0)});
@@ -153,6 +154,19 @@ TEST_CASE("filter reference: reduction per object") {
   CHECK(red.objects[1].stats == glm::vec4(0.0f));
   CHECK(red.objects[1].best.x == 5);
 
+  SUBCASE("sharpness s resamples in proportion to W^s") {
+    Synthetic sharp({4});
+    sharp.params.sharpness = 3;
+    const std::vector<float> w3{0.5f, 2.0f, 0.0f, 1.25f};
+    const auto red3 = reference::reduce(sharp.frame(), sharp.with_weights(w3));
+    uint64_t running = 0;
+    for (size_t i = 0; i < w3.size(); ++i) {
+      running += static_cast<uint64_t>(w3[i] * w3[i] * w3[i] * 16777216.0);
+      CHECK(red3.cumsum[i] == running);
+    }
+    CHECK(red3.objects[0].stats.y == 2.0f);  // max and mean stay those of W itself
+    CHECK(red3.objects[0].stats.z == doctest::Approx(3.75 / 4));
+  }
   SUBCASE("fixed point truncates and the total spans both words") {
     Synthetic big({625});
     const auto red2 = reference::reduce(big.frame(), big.with_weights(std::vector<float>(625, 2.1f)));

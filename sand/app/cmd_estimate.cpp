@@ -381,13 +381,15 @@ void add_filter_options(CLI::App& cmd, FilterParams& p) {
   cmd.add_option("--beta", p.beta, "Weight of N_in / N_r: how much of the rendered pose the depth confirms")->capture_default_str()->group(g);
   cmd.add_option("--gamma", p.gamma, "Weight of the box confidence c")->capture_default_str()->group(g);
   cmd.add_option("--epsilon", p.epsilon, "Inlier distance between rendered and observed 3-D points (metres)")->capture_default_str()->group(g);
+  cmd.add_option("--sharpness", p.sharpness, "Resample in proportion to W^sharpness (integer 1-16; 1 = the paper's W)")->capture_default_str()->check(CLI::Range(1, 16))->group(g);
   cmd.add_option("--tau", p.tau, "Convergence: stop when an object's mean weight exceeds tau")->capture_default_str()->group(g);
   cmd.add_option("--presence", p.presence_threshold, "Best weight under this: the object is reported absent")->capture_default_str()->group(g);
   cmd.add_option("--tile", p.tile_size, "Tile side T (samples) of each particle's window")->capture_default_str()->group(g);
   cmd.add_option("--lod-triangles", p.lod_triangles, "Triangle budget of the rendered level of detail")->capture_default_str()->group(g);
   cmd.add_option("--z-near", p.z_near, "Near clipping plane (metres)")->capture_default_str()->group(g);
   cmd.add_option("--z-far", p.z_far, "Far clipping plane (metres)")->capture_default_str()->group(g);
-  cmd.add_option("--init-depth-offset", p.init_depth_offset, "Initial depth: box median depth + this x model radius")->capture_default_str()->group(g);
+  cmd.add_option("--init-depth-quantile", p.init_depth_quantile, "Initial depth: this quantile of the box's valid depth (0-1)")->capture_default_str()->check(CLI::Range(0.0, 1.0))->group(g);
+  cmd.add_option("--init-depth-offset", p.init_depth_offset, "Initial depth: ... plus this x model radius")->capture_default_str()->group(g);
   cmd.add_option("--sigma-t0", p.noise.sigma_t0, "Perturbation: translation std-dev per axis at iteration 0 (metres)")->capture_default_str()->group(g);
   cmd.add_option("--sigma-t-min", p.noise.sigma_t_min, "Perturbation: smallest translation std-dev (metres)")->capture_default_str()->group(g);
   cmd.add_option("--sigma-r0", p.noise.sigma_r0_deg, "Perturbation: rotation std-dev per axis at iteration 0 (degrees)")->capture_default_str()->group(g);

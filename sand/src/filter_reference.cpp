@@ -256,7 +256,7 @@ Reduction reduce(const FilterFrame& f, std::span<const gpu::TileScore> scores) {
         best = w;
         arg = i;
       }
-      running += static_cast<uint64_t>(std::max(w, 0.0f) * SAND_WEIGHT_ONE);
+      running += static_cast<uint64_t>(gpu::sharpened_weight(w, f.params.sharpness) * SAND_WEIGHT_ONE);
       red.cumsum[i] = running;
     }
     const float mean = count > 0 ? sum / static_cast<float>(count) : 0.0f;

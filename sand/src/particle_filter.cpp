@@ -17,7 +17,7 @@ static_assert(sizeof(gpu::BoxData) == 32);
 static_assert(sizeof(gpu::ObjectData) == 48 && offsetof(gpu::ObjectData, noise) == 32);
 static_assert(sizeof(gpu::TileScore) == 32 && offsetof(gpu::TileScore, weight) == 16);
 static_assert(sizeof(gpu::ObjectReduction) == 32);
-static_assert(sizeof(gpu::FilterPush) == 80 && offsetof(gpu::FilterPush, render) == 64);
+static_assert(sizeof(gpu::FilterPush) == 96 && offsetof(gpu::FilterPush, extra) == 80);
 
 namespace {
 constexpr uint32_t k_instances_group = 64, k_score_group = 256, k_reduce_group = 128, k_resample_group = 64;
@@ -157,6 +157,7 @@ gpu::FilterPush ParticleFilter::Impl::push(uint32_t iteration) const {
                      renderer->grid_columns());
   const vk::Extent2D ext = renderer->atlas_extent();
   p.render = glm::vec4(static_cast<float>(ext.width), static_cast<float>(ext.height), params.z_near, params.z_far);
+  p.extra = glm::uvec4(params.sharpness, 0u, 0u, 0u);
   return p;
 }
 
@@ -234,6 +235,7 @@ ParticleFilter::ParticleFilter(const Context& ctx, std::span<const Mesh> meshes,
   if (params.particles == 0) throw Error("the filter needs at least one particle per object (--particles)");
   if (params.tile_size == 0 || params.tile_size > 1024) throw Error("tile size must be between 1 and 1024");
   if (!(params.epsilon > 0)) throw Error("epsilon must be positive (metres)");
+  if (params.sharpness < 1 || params.sharpness > 16) throw Error("sharpness must be an integer from 1 to 16");
   if (meshes.empty()) throw Error("the filter needs at least one model");
   if (!ctx.physical_device().getFeatures().shaderInt64)
     throw Error(ctx.chosen().name + " lacks shaderInt64, which the filter's exact resampling needs");

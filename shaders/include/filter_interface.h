@@ -27,7 +27,7 @@ using uint = uint32_t;
 #define SAND_FB_ANCESTORS 11      // uint[] per child: index of its parent (global particle index)
 #define SAND_FB_TILES 12          // float[] per particle T*T: rendered depth (metres), written by score_tiles.comp
 
-// Fixed-point scale of weights for resampling: integer prefix sums are exact and independent of
+// Fixed-point scale of (sharpened) weights for resampling: integer prefix sums are exact and independent of
 // summation order, so the GPU and the CPU reference pick identical ancestors.
 #define SAND_WEIGHT_ONE 16777216.0
 
@@ -69,7 +69,21 @@ struct FilterPush {
   uvec4 image;   // width, height, tile size T, total particle count
   uvec4 rng;     // seed low, seed high, iteration, atlas columns
   vec4 render;   // atlas width, atlas height (pixels), z_near, z_far (metres)
+  uvec4 extra;   // x: resampling sharpness s (integer), yzw unused
 };
+
+// The resampling weight W^s for an integer s >= 1, by repeated multiplication in float (the
+// same rounding on every device and on the CPU), then in fixed point.
+#ifdef __cplusplus
+inline float sharpened_weight(float w, uint s) {
+#else
+float sharpened_weight(float w, uint s) {
+#endif
+  float v = w > 0.0f ? w : 0.0f;
+  float r = v;
+  for (uint i = 1u; i < s; ++i) r = r * v;
+  return r;
+}
 
 #ifdef __cplusplus
 }  // namespace sand::gpu

@@ -50,6 +50,11 @@ struct FilterParams {
   double beta = 1.0;                // weight of N_in / N_r (how much of the hypothesis is confirmed)
   double gamma = 0.1;               // weight of the box confidence c
   double epsilon = 0.01;            // metres: inlier distance (sensor resolution)
+  // Resampling draws children in proportion to W^sharpness. 1 is the paper's rule read
+  // literally; with W in [0, alpha + beta + gamma] its selection pressure is too weak for 625
+  // particles to concentrate in 200 iterations (measured on the real YCB-Video frames: see
+  // the issue notes). Integer, 1..16, so the GPU and the CPU reference agree bit for bit.
+  uint32_t sharpness = 8;
   double tau = 1.5;                 // convergence: mean weight of an object's particles above tau
   double presence_threshold = 0.6;  // best weight below this: the object is reported absent
   uint32_t tile_size = 64;          // T: tile side in samples

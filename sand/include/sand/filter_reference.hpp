@@ -39,7 +39,8 @@
 // sums in index order, the GPU by a tree, so sums agree to float rounding), max W and argmax (the
 // smallest index among equal maxima; an object with no particles has max -1 and argmax
 // 0xFFFFFFFF), and the inclusive prefix sum over the object's particles of the fixed-point
-// weights q_i = uint64(max(W_i, 0) * SAND_WEIGHT_ONE) (uint64, exact); best.yz = the total S.
+// weights q_i = uint64(sharpened_weight(W_i, sharpness) * SAND_WEIGHT_ONE) (filter_interface.h:
+// max(W, 0)^s by repeated float multiplication; uint64, exact); best.yz = the total S.
 //
 // Resampling of object o with N particles from `first` (resample_perturb.comp), iteration k:
 //   S = total of q over the object. If S == 0 or the object is frozen, child j's ancestor is j.
