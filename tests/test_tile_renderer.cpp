@@ -110,12 +110,13 @@ TileDiff compare_tile(std::span<const float> gpu, std::span<const float> cpu, in
 
 // Renders `hyps` on the GPU and on the CPU and checks every tile.
 void check_against_cpu(const std::vector<Hypothesis>& hyps, uint32_t T,
-                       Confinement confinement = Confinement::clip_distances) {
+                       Confinement confinement = Confinement::clip_distances, bool cull_closed = false) {
   const auto& meshes = lod_meshes();
   TileRendererOptions opt;
   opt.tile_size = T;
   opt.max_tiles = static_cast<uint32_t>(std::max<size_t>(hyps.size(), 1));
   opt.confinement = confinement;
+  opt.cull_closed_meshes = cull_closed;
   TileRenderer renderer(test::gpu(), meshes, opt);
   renderer.render(k_ycbv.cam, hyps);
   REQUIRE(renderer.last_count() == hyps.size());
@@ -199,6 +200,13 @@ TEST_CASE("tile renderer: GPU tiles equal the CPU reference") {
       hyps.push_back({i % 3, T, Window{300.0 + i, 220.0, 40, 40}});
     }
     check_against_cpu(hyps, 32);
+  }
+  SUBCASE("culling the back faces of closed meshes gives the same tiles") {
+    // 8 and 21 are closed at this LOD, 14 is not (non-manifold edges): both pipelines are used.
+    CHECK(is_closed(lod_meshes()[0]));
+    CHECK_FALSE(is_closed(lod_meshes()[1]));
+    CHECK(is_closed(lod_meshes()[2]));
+    check_against_cpu(random_hypotheses(60, 15), 64, Confinement::clip_distances, true);
   }
   SUBCASE("scissor confinement gives the same tiles") {
     check_against_cpu(random_hypotheses(30, 9), 64, Confinement::scissor);

@@ -4,6 +4,8 @@
 #include <cfloat>
 #include <cmath>
 
+#include <map>
+
 #include <meshoptimizer.h>
 
 #include "sand/engine/mesh.hpp"
@@ -89,9 +91,12 @@ std::vector<glm::dvec3> cube_directions(int g) {
 
 Mesh simplify_mesh(const Mesh& mesh, const LodOptions& options) {
   Mesh welded = weld_by_position(mesh);
-  if (welded.triangle_count() <= options.target_triangles) return welded;
-  std::vector<uint32_t> indices =
-      simplify_indices(welded, options.target_triangles, options.max_error);
+  std::vector<uint32_t> indices = welded.triangle_count() <= options.target_triangles
+                                      ? welded.indices
+                                      : simplify_indices(welded, options.target_triangles, options.max_error);
+  // Order triangles for the post-transform vertex cache: lavapipe shades vertices on one thread
+  // per draw, so fewer vertex invocations per triangle is time saved on every particle.
+  meshopt_optimizeVertexCache(indices.data(), indices.data(), indices.size(), welded.positions.size());
   // Compact: keep only the vertices the simplified triangles still use.
   std::vector<glm::vec3> positions(welded.positions.size());
   const size_t used = meshopt_optimizeVertexFetch(positions.data(), indices.data(), indices.size(),
@@ -101,6 +106,24 @@ Mesh simplify_mesh(const Mesh& mesh, const LodOptions& options) {
   welded.positions = std::move(positions);
   welded.indices = std::move(indices);
   return welded;
+}
+
+bool is_closed(const Mesh& mesh) {
+  // Every directed edge (a, b) must be matched by exactly one (b, a): closed and consistently
+  // oriented, so back faces are always hidden behind front faces.
+  std::map<std::pair<uint32_t, uint32_t>, int> edges;
+  for (size_t t = 0; t + 2 < mesh.indices.size(); t += 3)
+    for (int e = 0; e < 3; ++e) {
+      const uint32_t a = mesh.indices[t + e], b = mesh.indices[t + (e + 1) % 3];
+      if (a == b) return false;
+      ++edges[{a, b}];
+    }
+  for (const auto& [edge, n] : edges) {
+    if (n != 1) return false;
+    const auto twin = edges.find({edge.second, edge.first});
+    if (twin == edges.end() || twin->second != 1) return false;
+  }
+  return !edges.empty();
 }
 
 // Exact. The diameter's endpoints p, q satisfy, for the grid direction u nearest to (p - q) / D:

@@ -37,7 +37,8 @@ struct TileRenderer::Impl {
   vk::raii::Framebuffer framebuffer{nullptr};
   vk::raii::DescriptorSetLayout render_set_layout{nullptr};
   vk::raii::PipelineLayout render_layout{nullptr};
-  vk::raii::Pipeline render_pipeline{nullptr};
+  vk::raii::Pipeline render_pipeline{nullptr}, render_pipeline_culled{nullptr};
+  std::vector<bool> cull;  // per mesh: draw with back faces culled
   ComputePipeline linearize;
   vk::raii::DescriptorPool descriptor_pool{nullptr};
   vk::raii::DescriptorSet render_set{nullptr}, linearize_set{nullptr};
@@ -101,13 +102,15 @@ vk::raii::RenderPass make_render_pass(const Context& ctx) {
   return rp;
 }
 
-void make_render_pipeline(const Context& ctx, TileRenderer::Impl& m, Confinement confinement) {
+vk::raii::Pipeline make_render_pipeline(const Context& ctx, TileRenderer::Impl& m, Confinement confinement, bool cull_back) {
   const vk::DescriptorSetLayoutBinding binding{SAND_BINDING_INSTANCES, vk::DescriptorType::eStorageBuffer, 1,
                                                vk::ShaderStageFlagBits::eVertex};
-  m.render_set_layout = vk::raii::DescriptorSetLayout(ctx.device(), vk::DescriptorSetLayoutCreateInfo{{}, binding});
-  const vk::PushConstantRange push{vk::ShaderStageFlagBits::eVertex, 0, sizeof(gpu::RenderPush)};
-  const vk::DescriptorSetLayout set = *m.render_set_layout;
-  m.render_layout = vk::raii::PipelineLayout(ctx.device(), vk::PipelineLayoutCreateInfo{{}, set, push});
+  if (!*m.render_layout) {
+    m.render_set_layout = vk::raii::DescriptorSetLayout(ctx.device(), vk::DescriptorSetLayoutCreateInfo{{}, binding});
+    const vk::PushConstantRange push{vk::ShaderStageFlagBits::eVertex, 0, sizeof(gpu::RenderPush)};
+    const vk::DescriptorSetLayout set = *m.render_set_layout;
+    m.render_layout = vk::raii::PipelineLayout(ctx.device(), vk::PipelineLayoutCreateInfo{{}, set, push});
+  }
 
   const auto vert = make_shader_module(ctx, "render_depth.vert");
   const uint32_t clip = confinement == Confinement::clip_distances ? 1u : 0u;
@@ -122,7 +125,12 @@ void make_render_pipeline(const Context& ctx, TileRenderer::Impl& m, Confinement
   const vk::PipelineViewportStateCreateInfo viewport{{}, 1, nullptr, 1, nullptr};
   vk::PipelineRasterizationStateCreateInfo raster{};
   raster.polygonMode = vk::PolygonMode::eFill;
-  raster.cullMode = vk::CullModeFlagBits::eNone;  // both faces, like the CPU reference
+  // Both faces like the CPU reference, unless the caller knows its meshes are closed: then back
+  // faces are hidden anyway and culling them halves the triangles set up (the pass is bound by
+  // lavapipe's one-thread front end). Counter-clockwise (glTF/PLY outside) is front here: the
+  // y-down framebuffer and the z-forward camera flip handedness twice.
+  raster.cullMode = cull_back ? vk::CullModeFlagBits::eBack : vk::CullModeFlagBits::eNone;
+  raster.frontFace = vk::FrontFace::eCounterClockwise;
   raster.lineWidth = 1.0f;
   const vk::PipelineMultisampleStateCreateInfo ms{{}, vk::SampleCountFlagBits::e1};
   const vk::PipelineDepthStencilStateCreateInfo ds{{}, VK_TRUE, VK_TRUE, vk::CompareOp::eLess};
@@ -131,8 +139,9 @@ void make_render_pipeline(const Context& ctx, TileRenderer::Impl& m, Confinement
   const vk::PipelineDynamicStateCreateInfo dynamic{{}, dyn};
   const vk::GraphicsPipelineCreateInfo info{{}, stage, &input, &assembly, nullptr, &viewport, &raster, &ms, &ds,
                                             &blend, &dynamic, *m.render_layout, *m.render_pass, 0};
-  m.render_pipeline = vk::raii::Pipeline(ctx.device(), nullptr, info);
-  ctx.set_name(*m.render_pipeline, "render_depth");
+  vk::raii::Pipeline p(ctx.device(), nullptr, info);
+  ctx.set_name(*p, cull_back ? "render_depth.cull" : "render_depth");
+  return p;
 }
 
 void make_descriptors(const Context& ctx, TileRenderer::Impl& m) {
@@ -191,7 +200,10 @@ TileRenderer::TileRenderer(const Context& ctx, std::span<const Mesh> meshes, con
   const vk::ImageView view = m.atlas.view();
   m.framebuffer = vk::raii::Framebuffer(ctx.device(), vk::FramebufferCreateInfo{{}, *m.render_pass, view,
                                                                                columns_ * T, rows_ * T, 1});
-  make_render_pipeline(ctx, m, options.confinement);
+  m.render_pipeline = make_render_pipeline(ctx, m, options.confinement, false);
+  for (const Mesh& mesh : meshes) m.cull.push_back(options.cull_closed_meshes && is_closed(mesh));
+  if (std::find(m.cull.begin(), m.cull.end(), true) != m.cull.end())
+    m.render_pipeline_culled = make_render_pipeline(ctx, m, options.confinement, true);
   const vk::DescriptorSetLayoutBinding lin_bindings[] = {
       {SAND_BINDING_DEPTH_IN, vk::DescriptorType::eCombinedImageSampler, 1, vk::ShaderStageFlagBits::eCompute},
       {SAND_BINDING_TILES_OUT, vk::DescriptorType::eStorageBuffer, 1, vk::ShaderStageFlagBits::eCompute}};
@@ -274,8 +286,13 @@ void TileRenderer::record_depth_pass(const vk::raii::CommandBuffer& cb, std::spa
     count = std::max(count, d.first_instance + d.count);
   }
   begin_pass(m, cb, push_constants(count));
+  bool culled = false;
   for (const auto& d : draws) {
     if (d.count == 0) continue;
+    if (m.cull[d.mesh] != culled) {
+      culled = m.cull[d.mesh];
+      cb.bindPipeline(vk::PipelineBindPoint::eGraphics, culled ? *m.render_pipeline_culled : *m.render_pipeline);
+    }
     const MeshRange& r = m.ranges[d.mesh];
     cb.drawIndexed(r.index_count, d.count, r.first_index, r.vertex_offset, d.first_instance);
   }

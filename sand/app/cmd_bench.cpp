@@ -60,12 +60,13 @@ struct Row {
 };
 
 Row bench_one(const Context& ctx, const Mesh& mesh, const std::string& label, uint32_t T, Confinement conf,
-              const BenchArgs& a, bool with_cpu) {
+              bool cull, const BenchArgs& a, bool with_cpu) {
   const auto hyps = scattered(mesh, a.hypotheses, a.seed);
   TileRendererOptions opt;
   opt.tile_size = T;
   opt.max_tiles = a.hypotheses;
   opt.confinement = conf;
+  opt.cull_closed_meshes = cull;
   TileRenderer r(ctx, std::span<const Mesh>(&mesh, 1), opt);
   r.render(k_camera.cam, hyps);  // warm-up: pipeline caches, first-touch of the atlas
   std::vector<double> render, lin, wall;
@@ -101,27 +102,36 @@ void run_bench(const BenchArgs& a) {
   std::printf("sand bench --render-only: %u hypotheses of %s, %u timed passes (median), CPU reference %u passes\n",
               a.hypotheses, a.model.c_str(), a.passes, a.cpu_passes);
   std::printf("device: %s (%s)\n", ctx.chosen().name.c_str(), ctx.chosen().driver_info.c_str());
-  std::printf("%-5s %-8s %9s %5s | %10s %10s %10s %12s | %10s %12s | %7s\n", "mesh", "confine", "triangles", "T",
+  std::printf("%-5s %-12s %9s %5s | %10s %10s %10s %12s | %10s %12s | %7s\n", "mesh", "confine", "triangles", "T",
               "render ms", "linear ms", "wall ms", "hyp/s (wall)", "CPU ms", "CPU hyp/s", "CPU/GPU");
-  for (const auto* m : {&lod, &full})
+  struct Variant {
+    Confinement confinement;
+    bool cull;
+  };
+  for (const auto* m : {&lod, &full}) {
+    std::vector<Variant> variants{{Confinement::clip_distances, false}};
+    if (a.both_confinements) variants.push_back({Confinement::scissor, false});
+    if (is_closed(*m)) variants.push_back({Confinement::clip_distances, true});
     for (uint32_t T : a.tiles)
-      for (Confinement c : {Confinement::clip_distances, Confinement::scissor}) {
-        if (c == Confinement::scissor && !a.both_confinements) continue;
-        const bool cpu = c == Confinement::clip_distances;
-        const Row r = bench_one(ctx, *m, m == &lod ? "LOD" : "full", T, c, a, cpu);
+      for (const Variant& v : variants) {
+        const bool cpu = v.confinement == Confinement::clip_distances && !v.cull;  // the CPU does one of them
+        Row r = bench_one(ctx, *m, m == &lod ? "LOD" : "full", T, v.confinement, v.cull, a, cpu);
+        if (v.cull) r.confinement += "+cull";
         const double hps = 1000.0 * a.hypotheses / r.gpu_wall;
         if (cpu)
-          std::printf("%-5s %-8s %9zu %5u | %10.2f %10.2f %10.2f %12.0f | %10.2f %12.0f | %7.2f\n", r.mesh.c_str(),
+          std::printf("%-5s %-12s %9zu %5u | %10.2f %10.2f %10.2f %12.0f | %10.2f %12.0f | %7.2f\n", r.mesh.c_str(),
                       r.confinement.c_str(), r.triangles, T, r.gpu_render, r.gpu_linearize, r.gpu_wall, hps, r.cpu,
                       1000.0 * a.hypotheses / r.cpu, r.cpu / r.gpu_wall);
         else
-          std::printf("%-5s %-8s %9zu %5u | %10.2f %10.2f %10.2f %12.0f | %10s %12s | %7s\n", r.mesh.c_str(),
+          std::printf("%-5s %-12s %9zu %5u | %10.2f %10.2f %10.2f %12.0f | %10s %12s | %7s\n", r.mesh.c_str(),
                       r.confinement.c_str(), r.triangles, T, r.gpu_render, r.gpu_linearize, r.gpu_wall, hps, "-", "-", "-");
         std::fflush(stdout);
       }
+  }
   std::printf("render/linear ms: GPU timestamps; wall ms: record + submit + wait on the host; CPU: the scalar\n"
               "single-thread reference rasterizer (engine/src/cpu_raster.cpp) on the same tiles; CPU/GPU > 1 means\n"
-              "the device is faster.\n");
+              "the device is faster. +cull: back faces culled, done for meshes closed by index (is_closed), where\n"
+              "the depth is the same.\n");
 }
 
 }  // namespace

@@ -306,23 +306,26 @@ void evaluate(ObjectResult& r, const Input& in) {
                          : add_error(*points, r.estimate.T_cam_obj, g.T_cam_obj);
     if (!r.error_m || e < *r.error_m) r.error_m = e;
     r.metric = sym ? "ADD-S" : "ADD";
+    const double s = sym ? e : adds_error(*points, r.estimate.T_cam_obj, g.T_cam_obj);
+    if (!r.adds_m || s < *r.adds_m) r.adds_m = s;
   }
 }
 
 void print_table(const FrameResult& f, const Input& in) {
-  std::printf("%-7s %-22s %-7s %7s %7s %6s %5s %-6s %9s %6s  %s\n", "obj_id", "name", "present", "best", "mean",
-              "iters", "conv", "metric", "error(mm)", "<0.1d", "reason");
+  std::printf("%-7s %-22s %-7s %7s %7s %6s %5s %-6s %9s %6s %9s  %s\n", "obj_id", "name", "present", "best", "mean",
+              "iters", "conv", "metric", "error(mm)", "<0.1d", "ADD-S(mm)", "reason");
   for (const ObjectResult& r : f.objects) {
     const ObjectEstimate& e = r.estimate;
-    char err[32] = "-", ok[8] = "-";
+    char err[32] = "-", ok[8] = "-", adds[32] = "-";
+    if (r.adds_m) std::snprintf(adds, sizeof adds, "%.1f", *r.adds_m * 1000);
     if (r.error_m) {
       std::snprintf(err, sizeof err, "%.1f", *r.error_m * 1000);
       const double d = in.info.count(e.obj_id) ? in.info.at(e.obj_id).diameter : 0;
       if (d > 0) std::snprintf(ok, sizeof ok, "%s", *r.error_m < 0.1 * d ? "yes" : "no");
     }
-    std::printf("%-7d %-22s %-7s %7.3f %7.3f %6u %5s %-6s %9s %6s  %s\n", e.obj_id, r.name.c_str(), e.present ? "yes" : "no",
+    std::printf("%-7d %-22s %-7s %7.3f %7.3f %6u %5s %-6s %9s %6s %9s  %s\n", e.obj_id, r.name.c_str(), e.present ? "yes" : "no",
                 e.best_weight, e.mean_weight, e.iterations, e.converged ? "yes" : "no", r.error_m ? r.metric.c_str() : "-", err,
-                ok, e.reason.c_str());
+                ok, adds, e.reason.c_str());
   }
 }
 

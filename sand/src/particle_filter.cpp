@@ -109,6 +109,7 @@ void ParticleFilter::Impl::allocate(uint32_t n, uint32_t box_count, uint32_t obj
     ro.max_tiles = n;
     ro.z_near = params.z_near;
     ro.z_far = params.z_far;
+    ro.cull_closed_meshes = true;
     renderer = std::make_unique<TileRenderer>(*ctx, lods, ro);
     for (int i = 0; i < 2; ++i) particles[i] = Buffer(*ctx, n * sizeof(gpu::Particle), storage, "filter.particles" + std::to_string(i));
     windows = Buffer(*ctx, n * sizeof(glm::vec4), storage, "filter.windows");

@@ -23,6 +23,7 @@ struct ObjectResult {
   std::string name;               // model name if known (models_info "name"), else ""
   std::optional<double> error_m;  // pose error against ground truth (metres), if it exists
   std::string metric;             // "ADD" or "ADD-S" when error_m is set
+  std::optional<double> adds_m;   // ADD-S whatever the symmetry (shows pose ambiguities), metres
 };
 
 struct FrameResult {

@@ -72,7 +72,12 @@ struct LodOptions {
 // bounds the render cost; collapses still go cheapest first), and vertex clustering
 // (meshopt_simplifySloppy) is the last resort for meshes whose topology blocks collapses. On the
 // 14 real models at 1000 triangles the silhouette IoU against the full mesh is >= 0.98. A mesh
-// already under the budget is returned welded but otherwise unchanged.
+// already under the budget keeps its triangles (welded). Triangles come out in vertex-cache order.
 Mesh simplify_mesh(const Mesh& mesh, const LodOptions& options = {});
+
+// True when the mesh is closed and consistently oriented by index (every directed edge has
+// exactly one opposite twin): then back faces never show and may be culled. Weld first
+// (simplify_mesh output is welded) or seams make a closed surface look open.
+bool is_closed(const Mesh& mesh);
 
 }  // namespace sand

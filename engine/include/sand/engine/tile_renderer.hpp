@@ -34,6 +34,8 @@ struct TileRendererOptions {
   float z_near = 0.05f;               // metres
   float z_far = 20.0f;                // metres
   Confinement confinement = Confinement::clip_distances;
+  bool cull_closed_meshes = false;    // cull back faces of the meshes that are closed (is_closed):
+                                      // the same depth with about half the triangles set up
 };
 
 struct Hypothesis {
