@@ -202,10 +202,7 @@ TEST_CASE("tile renderer: GPU tiles equal the CPU reference") {
     check_against_cpu(hyps, 32);
   }
   SUBCASE("culling the back faces of closed meshes gives the same tiles") {
-    // 8 and 21 are closed at this LOD, 14 is not (non-manifold edges): both pipelines are used.
-    CHECK(is_closed(lod_meshes()[0]));
-    CHECK_FALSE(is_closed(lod_meshes()[1]));
-    CHECK(is_closed(lod_meshes()[2]));
+    for (const Mesh& m : lod_meshes()) CHECK(is_closed(m));
     check_against_cpu(random_hypotheses(60, 15), 64, Confinement::clip_distances, true);
   }
   SUBCASE("scissor confinement gives the same tiles") {
@@ -297,4 +294,38 @@ TEST_CASE("tile renderer: the comparison itself catches wrong depth and coverage
   bad = cpu;
   bad[centre + 64 * 8 + 8] = 0.0f;  // a hole inside the object
   CHECK(compare_tile(bad, cpu, 64).interior_mismatch == 1);
+}
+
+TEST_CASE("tile renderer: closedness decides culling per mesh") {
+  Mesh tetra;
+  tetra.positions = {{0, 0, 0}, {0.05f, 0, 0}, {0, 0.05f, 0}, {0, 0, 0.05f}};
+  tetra.indices = {0, 2, 1, 0, 1, 3, 0, 3, 2, 1, 2, 3};  // outward, counter-clockwise
+  CHECK(is_closed(tetra));
+  Mesh open = tetra;
+  open.indices.resize(9);  // one face missing
+  CHECK_FALSE(is_closed(open));
+  Mesh flipped = tetra;
+  std::swap(flipped.indices[10], flipped.indices[11]);  // one face turned inside out
+  CHECK_FALSE(is_closed(flipped));
+
+  // An open mesh (the mug with a hole cut in it) next to a closed one: the open one must be
+  // drawn with both faces (seen through the hole, its inside shows), the closed one culled.
+  std::vector<Mesh> meshes{lod_meshes()[0], lod_meshes()[1]};
+  meshes[1].indices.erase(meshes[1].indices.begin(), meshes[1].indices.begin() + 3 * 60);
+  REQUIRE_FALSE(is_closed(meshes[1]));
+  TileRendererOptions opt;
+  opt.tile_size = 64;
+  opt.max_tiles = 40;
+  opt.cull_closed_meshes = true;
+  TileRenderer renderer(test::gpu(), meshes, opt);
+  auto hyps = random_hypotheses(40, 16);
+  for (auto& h : hyps) h.mesh %= 2;
+  renderer.render(k_ycbv.cam, hyps);
+  for (uint32_t k = 0; k < hyps.size(); ++k) {
+    const auto cpu = cpu_render_tile(meshes[hyps[k].mesh], hyps[k].T_cam_obj, k_ycbv, hyps[k].window, 64);
+    const TileDiff d = compare_tile(renderer.tile(k), cpu, 64);
+    CHECK(d.depth_interior == 0);
+    CHECK(d.interior_mismatch == 0);
+  }
+  CHECK(test::gpu().validation_errors() == 0);
 }

@@ -109,8 +109,9 @@ Mesh simplify_mesh(const Mesh& mesh, const LodOptions& options) {
 }
 
 bool is_closed(const Mesh& mesh) {
-  // Every directed edge (a, b) must be matched by exactly one (b, a): closed and consistently
-  // oriented, so back faces are always hidden behind front faces.
+  // Every directed edge (a, b) must be used as often as (b, a): the triangles then form a
+  // closed, consistently oriented surface (non-manifold edges allowed, as simplification makes
+  // them), so a ray from outside always meets a front face first and back faces never show.
   std::map<std::pair<uint32_t, uint32_t>, int> edges;
   for (size_t t = 0; t + 2 < mesh.indices.size(); t += 3)
     for (int e = 0; e < 3; ++e) {
@@ -119,9 +120,8 @@ bool is_closed(const Mesh& mesh) {
       ++edges[{a, b}];
     }
   for (const auto& [edge, n] : edges) {
-    if (n != 1) return false;
     const auto twin = edges.find({edge.second, edge.first});
-    if (twin == edges.end() || twin->second != 1) return false;
+    if (twin == edges.end() || twin->second != n) return false;
   }
   return !edges.empty();
 }

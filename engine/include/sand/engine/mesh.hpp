@@ -75,8 +75,8 @@ struct LodOptions {
 // already under the budget keeps its triangles (welded). Triangles come out in vertex-cache order.
 Mesh simplify_mesh(const Mesh& mesh, const LodOptions& options = {});
 
-// True when the mesh is closed and consistently oriented by index (every directed edge has
-// exactly one opposite twin): then back faces never show and may be culled. Weld first
+// True when the mesh is closed and consistently oriented by index (every directed edge is used
+// as often as its opposite): then back faces never show and may be culled. Weld first
 // (simplify_mesh output is welded) or seams make a closed surface look open.
 bool is_closed(const Mesh& mesh);
 
