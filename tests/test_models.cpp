@@ -4,6 +4,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -537,7 +538,7 @@ TEST_CASE("mesh_lod: other budgets") {
   }
 }
 
-TEST_CASE("mesh_lod: a mesh under the budget comes back welded, otherwise unchanged") {
+TEST_CASE("mesh_lod: a mesh under the budget keeps its triangles, welded and in vertex-cache order") {
   // A cube with split vertices per face (24), as glTF exporters write it: 12 triangles.
   Mesh cube;
   cube.name = "cube";
@@ -557,8 +558,23 @@ TEST_CASE("mesh_lod: a mesh under the budget comes back welded, otherwise unchan
   const Mesh lod = simplify_mesh(cube);
   CHECK(lod.vertex_count() == 8);
   REQUIRE(lod.triangle_count() == 12);
-  for (size_t i = 0; i < lod.indices.size(); ++i)
-    CHECK(lod.positions[lod.indices[i]] == cube.positions[cube.indices[i]]);
+  // The same triangles (as position triples, in any order: the LOD is in vertex-cache order).
+  auto triangles = [](const Mesh& m) {
+    std::vector<std::array<float, 9>> t;
+    for (size_t i = 0; i + 2 < m.indices.size(); i += 3) {
+      std::array<std::array<float, 3>, 3> v;
+      for (int k = 0; k < 3; ++k) v[k] = {m.positions[m.indices[i + k]].x, m.positions[m.indices[i + k]].y, m.positions[m.indices[i + k]].z};
+      // Rotate the corners so the smallest comes first: same winding, canonical start.
+      const size_t first = static_cast<size_t>(std::min_element(v.begin(), v.end()) - v.begin());
+      std::array<float, 9> flat{};
+      for (size_t k = 0; k < 3; ++k)
+        for (size_t c = 0; c < 3; ++c) flat[3 * k + c] = v[(first + k) % 3][c];
+      t.push_back(flat);
+    }
+    std::sort(t.begin(), t.end());
+    return t;
+  };
+  CHECK(triangles(lod) == triangles(cube));
   check_lod_shape(cube, lod);
   CHECK(simplify_mesh(Mesh{}).triangle_count() == 0);
 }

@@ -118,10 +118,10 @@ DepthImage read_depth_file(const fs::path& file, double depth_scale) {
   if (raw.empty()) throw Error(file.string() + ": cannot decode depth image");
   if (raw.channels() != 1 || (raw.depth() != CV_16U && raw.depth() != CV_32F))
     throw Error(file.string() + ": depth must be a 16-bit PNG (depth_scale mm) or a 32-bit float image (metres)");
-  cv::Mat metres;
-  raw.convertTo(metres, CV_32F, raw.depth() == CV_16U ? depth_scale / 1000.0 : 1.0);
-  DepthImage d{metres.cols, metres.rows, {}};
-  d.depth.assign(metres.begin<float>(), metres.end<float>());
+  // 16-bit: the BOP reader's conversion, so explicit files and datasets give identical metres.
+  if (raw.depth() == CV_16U) return read_depth_png(file, depth_scale);
+  DepthImage d{raw.cols, raw.rows, {}};
+  d.depth.assign(raw.begin<float>(), raw.end<float>());
   for (size_t i = 0; i < d.depth.size(); ++i)
     if (!std::isfinite(d.depth[i]) || d.depth[i] < 0)
       throw Error(file.string() + ": depth at pixel (" + std::to_string(i % size_t(d.width)) + ", " +

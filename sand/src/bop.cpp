@@ -151,25 +151,6 @@ fs::path find_rgb(const fs::path& scene_dir, int im_id) {
 }
 
 // uint16 depth PNG -> metres; 0 stays 0 (invalid).
-DepthImage read_depth(const fs::path& file, double depth_scale) {
-  if (!fs::exists(file)) throw Error(file.string() + ": no such file");
-  const cv::Mat raw = read_image(file, cv::IMREAD_ANYDEPTH);
-  if (raw.type() != CV_16UC1)
-    throw Error(file.string() + ": depth must be a 16-bit single-channel PNG");
-  DepthImage d;
-  d.width = raw.cols;
-  d.height = raw.rows;
-  d.depth.resize(static_cast<size_t>(raw.cols) * static_cast<size_t>(raw.rows));
-  const double to_metres = depth_scale / 1000.0;
-  for (int y = 0; y < raw.rows; ++y) {
-    const auto* row = raw.ptr<uint16_t>(y);
-    for (int x = 0; x < raw.cols; ++x) {
-      d.depth[static_cast<size_t>(y) * static_cast<size_t>(raw.cols) + static_cast<size_t>(x)] =
-          static_cast<float>(row[x] * to_metres);
-    }
-  }
-  return d;
-}
 
 std::vector<GtPose> parse_gt(const json& list, const fs::path& file, const std::string& where) {
   if (!list.is_array()) throw Error(file.string() + ": " + where + " is not a list");
@@ -205,6 +186,26 @@ std::vector<cv::Mat> read_masks(const fs::path& scene_dir, int im_id, size_t cou
 }
 
 }  // namespace
+
+DepthImage read_depth_png(const fs::path& file, double depth_scale) {
+  if (!fs::exists(file)) throw Error(file.string() + ": no such file");
+  const cv::Mat raw = read_image(file, cv::IMREAD_ANYDEPTH);
+  if (raw.type() != CV_16UC1)
+    throw Error(file.string() + ": depth must be a 16-bit single-channel PNG");
+  DepthImage d;
+  d.width = raw.cols;
+  d.height = raw.rows;
+  d.depth.resize(static_cast<size_t>(raw.cols) * static_cast<size_t>(raw.rows));
+  const double to_metres = depth_scale / 1000.0;
+  for (int y = 0; y < raw.rows; ++y) {
+    const auto* row = raw.ptr<uint16_t>(y);
+    for (int x = 0; x < raw.cols; ++x) {
+      d.depth[static_cast<size_t>(y) * static_cast<size_t>(raw.cols) + static_cast<size_t>(x)] =
+          static_cast<float>(row[x] * to_metres);
+    }
+  }
+  return d;
+}
 
 std::map<int, ModelInfo> read_models_info(const fs::path& file) {
   if (!fs::exists(file)) throw Error(file.string() + ": no such file");
@@ -304,7 +305,7 @@ Frame BopDataset::load_frame(int scene, int im_id) const {
 
   f.rgb = read_image(find_rgb(dir, im_id), cv::IMREAD_COLOR);
   const fs::path depth_file = dir / "depth" / (id6(im_id) + ".png");
-  f.depth = read_depth(depth_file, f.depth_scale);
+  f.depth = read_depth_png(depth_file, f.depth_scale);
   if (f.depth.width != f.rgb.cols || f.depth.height != f.rgb.rows) {
     throw Error(depth_file.string() + ": depth is " + std::to_string(f.depth.width) + "x" +
                 std::to_string(f.depth.height) + " but the RGB image is " +

@@ -65,6 +65,10 @@ class BopDataset {
   std::map<int, ModelInfo> models_;
 };
 
+// Reads a BOP depth image: 16-bit PNG, value x depth_scale = millimetres; returns metres (0 stays
+// invalid). Throws sand::Error naming the file if it is missing or not 16-bit single-channel.
+DepthImage read_depth_png(const std::filesystem::path& file, double depth_scale);
+
 // Reads models_info.json (diameters and extents in mm -> metres).
 std::map<int, ModelInfo> read_models_info(const std::filesystem::path& file);
 
