@@ -23,14 +23,6 @@ using namespace sand;
 
 namespace {
 
-gpu::Particle particle_at(const glm::mat4& T_cam_obj, uint32_t box, uint32_t object) {
-  const glm::quat q = glm::normalize(glm::quat_cast(glm::mat3(T_cam_obj)));
-  gpu::Particle p{};
-  p.rotation = glm::vec4(q.x, q.y, q.z, q.w);
-  p.translation = glm::vec4(glm::vec3(T_cam_obj[3]), 0.0f);
-  p.meta = glm::uvec4(box, object, 0u, 0u);
-  return p;
-}
 
 glm::mat4 pose_of(const gpu::Particle& p) {
   glm::mat4 T = glm::mat4_cast(glm::quat(p.rotation.w, p.rotation.x, p.rotation.y, p.rotation.z));
@@ -421,7 +413,7 @@ TEST_CASE("filter reference: windows contain the box and the footprint, square")
   RealFrame rf;
   const auto f = rf.view();
   std::vector<gpu::Particle> ps;
-  for (uint32_t i = 0; i < 3; ++i) ps.push_back(particle_at(rf.frame.gt[i].T_cam_obj, i, i));
+  for (uint32_t i = 0; i < 3; ++i) ps.push_back(make_particle(rf.frame.gt[i].T_cam_obj, i, i));
   const auto wins = reference::windows(f, ps);
   for (uint32_t i = 0; i < 3; ++i) {
     const glm::vec4 r = rf.boxes[i].rect;
@@ -448,12 +440,12 @@ TEST_CASE("filter reference: tiled weights agree with the full-resolution defini
   auto random_dir = [&] { return glm::normalize(glm::vec3(normal(rng), normal(rng), normal(rng))); };
   for (uint32_t i = 0; i < 3; ++i) {
     const glm::mat4& gt = rf.frame.gt[i].T_cam_obj;
-    ps.push_back(particle_at(gt, i, i));
-    for (int n = 0; n < 6; ++n) ps.push_back(particle_at(moved(gt, 0.005f * random_dir(), glm::radians(3.0f) * random_dir()), i, i));
-    ps.push_back(particle_at(moved(gt, {0.03f, 0.0f, 0.0f}, glm::radians(20.0f) * random_dir()), i, i));
-    ps.push_back(particle_at(moved(gt, {0.0f, -0.02f, 0.05f}, glm::radians(45.0f) * random_dir()), i, i));
-    ps.push_back(particle_at(moved(gt, {0.0f, 0.0f, -0.03f}, glm::radians(90.0f) * random_dir()), i, i));
-    ps.push_back(particle_at(moved(gt, {-0.08f, 0.04f, 0.0f}, glm::vec3(0.0f)), i, i));
+    ps.push_back(make_particle(gt, i, i));
+    for (int n = 0; n < 6; ++n) ps.push_back(make_particle(moved(gt, 0.005f * random_dir(), glm::radians(3.0f) * random_dir()), i, i));
+    ps.push_back(make_particle(moved(gt, {0.03f, 0.0f, 0.0f}, glm::radians(20.0f) * random_dir()), i, i));
+    ps.push_back(make_particle(moved(gt, {0.0f, -0.02f, 0.05f}, glm::radians(45.0f) * random_dir()), i, i));
+    ps.push_back(make_particle(moved(gt, {0.0f, 0.0f, -0.03f}, glm::radians(90.0f) * random_dir()), i, i));
+    ps.push_back(make_particle(moved(gt, {-0.08f, 0.04f, 0.0f}, glm::vec3(0.0f)), i, i));
   }
   const auto f0 = rf.view();
   std::vector<gpu::TileScore> full;
@@ -525,7 +517,7 @@ TEST_CASE("filter reference: score edge cases") {
   const glm::vec4 gt_box = rf.boxes[0].rect;
 
   SUBCASE("an empty box: n_b = 0, the first term is 0") {
-    const auto [t, fr] = score_one(particle_at(gt, 0, 0), glm::vec4(300, 200, 300, 200));
+    const auto [t, fr] = score_one(make_particle(gt, 0, 0), glm::vec4(300, 200, 300, 200));
     for (const auto& s : {t, fr}) {
       CHECK(s.n_b == 0);
       CHECK(s.n_in_box == 0);
@@ -535,7 +527,7 @@ TEST_CASE("filter reference: score edge cases") {
     }
   }
   SUBCASE("a box outside the image") {
-    const auto [t, fr] = score_one(particle_at(gt, 0, 0), glm::vec4(700, 500, 760, 560));
+    const auto [t, fr] = score_one(make_particle(gt, 0, 0), glm::vec4(700, 500, 760, 560));
     for (const auto& s : {t, fr}) {
       CHECK(s.n_b == 0);
       CHECK(s.n_in_box == 0);
@@ -545,7 +537,7 @@ TEST_CASE("filter reference: score edge cases") {
   }
   SUBCASE("a particle behind the camera: n_r = 0, the window is the box") {
     const glm::mat4 behind = moved(gt, {0.0f, 0.0f, -2.0f * gt[3].z}, glm::vec3(0.0f));
-    const gpu::Particle p = particle_at(behind, 0, 0);
+    const gpu::Particle p = make_particle(behind, 0, 0);
     rf.boxes[0].rect = gt_box;
     const auto win = reference::windows(rf.view(), std::vector<gpu::Particle>{p})[0];
     const float side = std::max(gt_box.z - gt_box.x, gt_box.w - gt_box.y);
@@ -559,7 +551,7 @@ TEST_CASE("filter reference: score edge cases") {
     }
   }
   SUBCASE("an empty box and a particle behind the camera: an empty window renders nothing") {
-    const gpu::Particle p = particle_at(moved(gt, {0.0f, 0.0f, -2.0f * gt[3].z}, glm::vec3(0.0f)), 0, 0);
+    const gpu::Particle p = make_particle(moved(gt, {0.0f, 0.0f, -2.0f * gt[3].z}, glm::vec3(0.0f)), 0, 0);
     const auto [t, fr] = score_one(p, glm::vec4(300, 200, 300, 200));
     CHECK(t.n_r == 0);
     CHECK(t.n_b == 0);

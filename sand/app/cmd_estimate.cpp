@@ -17,6 +17,7 @@
 #include "common.hpp"
 #include "overlay.hpp"
 #include "sand/bop.hpp"
+#include "sand/json_file.hpp"
 #include "sand/boxes.hpp"
 #include "sand/engine/error.hpp"
 #include "sand/filter.hpp"
@@ -69,15 +70,7 @@ fs::path Input::model_path(int id) const {
 
 // --- explicit files ---------------------------------------------------------------------------
 
-nlohmann::json read_camera_json(const fs::path& file) {
-  std::ifstream in(file);
-  if (!in) throw Error(file.string() + ": cannot open camera file");
-  try {
-    return nlohmann::json::parse(in);
-  } catch (const nlohmann::json::exception& e) {
-    throw Error(file.string() + ": malformed JSON (" + e.what() + ")");
-  }
-}
+nlohmann::json read_camera_json(const fs::path& file) { return read_json_file(file); }
 
 // {"cam_K": [fx, 0, cx, 0, fy, cy, 0, 0, 1], "depth_scale": mm per unit (1), "width", "height"}.
 Intrinsics parse_camera_file(const fs::path& file, double& depth_scale, cv::Size fallback) {

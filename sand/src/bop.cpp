@@ -1,4 +1,5 @@
 #include "sand/bop.hpp"
+#include "sand/json_file.hpp"
 
 #include <algorithm>
 #include <charconv>
@@ -23,15 +24,7 @@ std::string id6(int id) {
   return buf;
 }
 
-json read_json(const fs::path& file) {
-  std::ifstream in(file);
-  if (!in) throw Error(file.string() + ": cannot open file");
-  try {
-    return json::parse(in);
-  } catch (const json::exception& e) {
-    throw Error(file.string() + ": malformed JSON (" + e.what() + ")");
-  }
-}
+json read_json(const fs::path& file) { return read_json_file(file); }
 
 // BOP files key objects and frames by decimal strings ("8", "1"); anything else is corrupt.
 int parse_key(const std::string& key, const fs::path& file) {

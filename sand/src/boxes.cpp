@@ -1,4 +1,5 @@
 #include "sand/boxes.hpp"
+#include "sand/json_file.hpp"
 
 #include <algorithm>
 #include <charconv>
@@ -18,15 +19,7 @@ using nlohmann::json;
 
 namespace {
 
-json parse_json_file(const fs::path& file) {
-  std::ifstream in(file);
-  if (!in) throw Error(file.string() + ": cannot open file");
-  try {
-    return json::parse(in);
-  } catch (const json::exception& e) {
-    throw Error(file.string() + ": malformed JSON (" + e.what() + ")");
-  }
-}
+json parse_json_file(const fs::path& file) { return read_json_file(file); }
 
 int parse_id(const std::string& key, const fs::path& file) {
   int value = 0;

@@ -1,4 +1,5 @@
 #include "sand/results.hpp"
+#include "sand/json_file.hpp"
 
 #include <cmath>
 #include <cstdio>
@@ -179,14 +180,7 @@ void write_results_json(const fs::path& file, std::span<const FrameResult> frame
 }
 
 std::vector<FrameResult> read_results_json(const fs::path& file) {
-  std::ifstream in(file);
-  if (!in) throw Error(file.string() + ": cannot open file");
-  json doc;
-  try {
-    doc = json::parse(in);
-  } catch (const json::exception& e) {
-    throw Error(file.string() + ": malformed JSON (" + e.what() + ")");
-  }
+  const json doc = read_json_file(file);
   const Reader rd{file};
   const json& frames = rd.at(doc, "frames", "the file");
   if (!frames.is_array()) throw Error(file.string() + ": \"frames\" must be a list");

@@ -1,0 +1,24 @@
+#pragma once
+// Reading a JSON file with errors that name it: the one way sand opens BOP JSON, box lists,
+// results and camera files.
+#include <filesystem>
+#include <fstream>
+
+#include <nlohmann/json.hpp>
+
+#include "sand/engine/error.hpp"
+
+namespace sand {
+
+// Throws sand::Error "<file>: cannot open file" or "<file>: malformed JSON (...)".
+inline nlohmann::json read_json_file(const std::filesystem::path& file) {
+  std::ifstream in(file);
+  if (!in) throw Error(file.string() + ": cannot open file");
+  try {
+    return nlohmann::json::parse(in);
+  } catch (const nlohmann::json::exception& e) {
+    throw Error(file.string() + ": malformed JSON (" + e.what() + ")");
+  }
+}
+
+}  // namespace sand
