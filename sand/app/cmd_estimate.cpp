@@ -384,7 +384,8 @@ void add_filter_options(CLI::App& cmd, FilterParams& p) {
   cmd.add_option("--lod-triangles", p.lod_triangles, "Triangle budget of the rendered level of detail")->capture_default_str()->group(g);
   cmd.add_option("--z-near", p.z_near, "Near clipping plane (metres)")->capture_default_str()->group(g);
   cmd.add_option("--z-far", p.z_far, "Far clipping plane (metres)")->capture_default_str()->group(g);
-  cmd.add_option("--init-depth-quantile", p.init_depth_quantile, "Initial depth: this quantile of the box's valid depth (0-1)")->capture_default_str()->check(CLI::Range(0.0, 1.0))->group(g);
+  cmd.add_option("--init-depth-qmin", p.init_depth_quantile_min, "Initial depth: a quantile of the box's valid depth, drawn per particle from [qmin, qmax]")->capture_default_str()->check(CLI::Range(0.0, 1.0))->group(g);
+  cmd.add_option("--init-depth-qmax", p.init_depth_quantile_max, "Initial depth: upper end of that quantile range")->capture_default_str()->check(CLI::Range(0.0, 1.0))->group(g);
   cmd.add_option("--init-depth-offset", p.init_depth_offset, "Initial depth: ... plus this x model radius")->capture_default_str()->group(g);
   cmd.add_option("--sigma-t0", p.noise.sigma_t0, "Perturbation: translation std-dev per axis at iteration 0 (metres)")->capture_default_str()->group(g);
   cmd.add_option("--sigma-t-min", p.noise.sigma_t_min, "Perturbation: smallest translation std-dev (metres)")->capture_default_str()->group(g);

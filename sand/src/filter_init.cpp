@@ -44,10 +44,8 @@ glm::uvec2 rng_key(uint64_t seed) {
   return {static_cast<uint32_t>(seed & 0xFFFFFFFFu), static_cast<uint32_t>(seed >> 32)};
 }
 
-// A low quantile of the valid depth (metres) inside the box clipped to the image; 0 if none is
-// valid. Not the median: a box around an object usually holds more background (behind it)
-// than object, and the object is what is in front.
-double box_depth(const DepthImage& depth, const Box& b, double quantile) {
+// The valid depths (metres) inside the box clipped to the image, sorted; empty if none.
+std::vector<float> box_depths(const DepthImage& depth, const Box& b) {
   const int x0 = std::max(0, static_cast<int>(std::ceil(b.xmin))), y0 = std::max(0, static_cast<int>(std::ceil(b.ymin)));
   const int x1 = std::min(depth.width, static_cast<int>(std::ceil(b.xmax)));
   const int y1 = std::min(depth.height, static_cast<int>(std::ceil(b.ymax)));
@@ -55,10 +53,13 @@ double box_depth(const DepthImage& depth, const Box& b, double quantile) {
   for (int y = y0; y < y1; ++y)
     for (int x = x0; x < x1; ++x)
       if (const float d = depth.at(x, y); d > 0.0f && std::isfinite(d)) valid.push_back(d);
-  if (valid.empty()) return 0.0;
-  const size_t k = std::min(valid.size() - 1, static_cast<size_t>(quantile * static_cast<double>(valid.size())));
-  std::nth_element(valid.begin(), valid.begin() + static_cast<long>(k), valid.end());
-  return valid[k];
+  std::sort(valid.begin(), valid.end());
+  return valid;
+}
+
+double quantile_of(const std::vector<float>& sorted, double q) {
+  const size_t k = std::min(sorted.size() - 1, static_cast<size_t>(q * static_cast<double>(sorted.size())));
+  return sorted[k];
 }
 
 // Uniform rotation from three uniforms (Shoemake, Graphics Gems III), as (x, y, z, w).
@@ -91,12 +92,14 @@ InitialState initialize_particles(const Observation& obs, std::span<const Object
     const BoundingSphere sphere = bounding_sphere(lods[q.mesh]);
     // Boxes that can seed particles: valid depth inside, weight c.
     const uint32_t first_box = static_cast<uint32_t>(s.boxes.size());
+    std::vector<std::vector<float>> depths(q.boxes.size());
     std::vector<double> depth(q.boxes.size()), weight(q.boxes.size());
     double total = 0;
     for (size_t j = 0; j < q.boxes.size(); ++j) {
       const Box& b = q.boxes[j];
       check_box(b, q.obj_id, j);
-      depth[j] = box_depth(*obs.depth, b, params.init_depth_quantile);
+      depths[j] = box_depths(*obs.depth, b);
+      depth[j] = depths[j].empty() ? 0.0 : 1.0;  // > 0: the box has valid depth
       weight[j] = depth[j] > 0 ? b.c : 0.0;
       total += weight[j];
       gpu::BoxData bd{};
@@ -128,7 +131,12 @@ InitialState initialize_particles(const Observation& obs, std::span<const Object
       const glm::uvec4 r = gpu::philox4x32_10({o, k_init_stream, i, 6u}, key);
       gpu::Particle p{};
       p.rotation = uniform_rotation(gpu::philox_unit(r.x), gpu::philox_unit(r.y), gpu::philox_unit(r.z));
-      const double z = (usable ? depth[j] : 1.0) + params.init_depth_offset * sphere.radius;
+      // Depth: a quantile of the box's valid depth drawn per particle from [min, max]. A box holds
+      // the object, the background behind it and occluders in front of it; no one quantile is
+      // the object's in every scene, a spread of them puts some particles on it.
+      const double qd = params.init_depth_quantile_min +
+                        (params.init_depth_quantile_max - params.init_depth_quantile_min) * gpu::philox_unit(r.w);
+      const double z = (usable ? quantile_of(depths[j], qd) : 1.0) + params.init_depth_offset * sphere.radius;
       const double uc = 0.5 * (b.xmin + b.xmax - 1.0), vc = 0.5 * (b.ymin + b.ymax - 1.0);
       const glm::vec3 centre(static_cast<float>((uc - K.cx) / K.fx * z), static_cast<float>((vc - K.cy) / K.fy * z),
                              static_cast<float>(z));

@@ -60,7 +60,12 @@ struct FilterParams {
   uint32_t tile_size = 64;          // T: tile side in samples
   size_t lod_triangles = 1000;      // triangle budget of the rendered level of detail
   float z_near = 0.05f, z_far = 20.0f;  // metres
-  double init_depth_quantile = 0.25;  // initial translation: this quantile of the box's valid depth
+  // Initial translation: a quantile of the box's valid depth, drawn per particle uniformly in
+  // [min, max]. Default: the 0.25 quantile for all (a box holds more background behind the
+  // object than object). A spread (e.g. 0.1-0.6) rescues objects behind an occluder that fills
+  // the low quantiles, but in our synthetic test lets early resampling lock onto far poses.
+  double init_depth_quantile_min = 0.25;
+  double init_depth_quantile_max = 0.25;
   double init_depth_offset = 0.5;   // ... plus this x model radius (the visible surface is in front)
   NoiseSchedule noise;
   uint64_t seed = 1;
@@ -148,9 +153,9 @@ class ParticleFilter {
 
 // Initial particles (host side, deterministic from params.seed via Philox): per object,
 // params.particles particles; particle i takes box j with probability c_j / sum(c) (systematic
-// sampling over the confidences), translation = the box centre back-projected at the
-// init_depth_quantile of the valid depth inside the box plus init_depth_offset x the model
-// radius, rotation uniform on SO(3).
+// sampling over the confidences), translation = the box centre back-projected at a quantile of
+// the valid depth inside the box, drawn per particle in [init_depth_quantile_min, _max], plus
+// init_depth_offset x the model radius, rotation uniform on SO(3).
 // Boxes with no valid depth get no particles. Every object gets params.particles slots, objects
 // contiguous in query order; an object none of whose boxes has valid depth is frozen from the
 // start (ObjectData range.z = 0) with its reason. Also returns the flattened boxes and objects.
