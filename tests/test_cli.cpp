@@ -9,17 +9,12 @@
 #include "test_support.hpp"
 
 namespace fs = std::filesystem;
+using sand::test::dataset_copy;
 using sand::test::run_sand;
+using sand::test::ycbv;
 
 namespace {
-std::string ycbv() { return (sand::test::assets() / "ycbv-real").string(); }
 
-// A copy of the bundled dataset that a test may damage.
-fs::path dataset_copy(const std::string& tag) {
-  const fs::path dir = sand::test::temp_dir(tag) / "ds";
-  fs::copy(ycbv(), dir, fs::copy_options::recursive);
-  return dir;
-}
 
 void expect_error(const std::string& args, const std::string& needle, const std::string& env = "") {
   std::string out;

@@ -20,17 +20,13 @@
 #include "test_support.hpp"
 
 namespace fs = std::filesystem;
+using sand::test::dataset_copy;
 using sand::test::run_sand;
+using sand::test::ycbv;
 
 namespace {
 
-std::string ycbv() { return (sand::test::assets() / "ycbv-real").string(); }
 
-fs::path dataset_copy(const std::string& tag) {
-  const fs::path dir = sand::test::temp_dir(tag) / "ds";
-  fs::copy(ycbv(), dir, fs::copy_options::recursive);
-  return dir;
-}
 
 void write_file(const fs::path& p, const std::string& text) { std::ofstream(p) << text; }
 

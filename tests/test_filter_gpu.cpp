@@ -27,18 +27,6 @@ using namespace sand;
 
 namespace {
 
-// Bounding rectangle of a mask: pixel (i, j) inside when xmin <= i < xmax, ymin <= j < ymax.
-Box mask_box(const cv::Mat& mask, double c) {
-  REQUIRE(!mask.empty());
-  int x0 = mask.cols, y0 = mask.rows, x1 = -1, y1 = -1;
-  for (int y = 0; y < mask.rows; ++y)
-    for (int x = 0; x < mask.cols; ++x)
-      if (mask.at<uint8_t>(y, x)) {
-        x0 = std::min(x0, x), y0 = std::min(y0, y), x1 = std::max(x1, x), y1 = std::max(y1, y);
-      }
-  REQUIRE(x1 >= 0);
-  return Box{double(x0), double(y0), double(x1 + 1), double(y1 + 1), c};
-}
 
 struct RealScene {
   Frame frame;
@@ -96,7 +84,7 @@ struct Harness {
     params.seed = 0xC0FFEE'0000'0042ull;
     if (c.zero_weights) params.alpha = params.beta = params.gamma = 0.0;
     for (uint32_t o = 0; o < c.objects; ++o)
-      queries.push_back(ObjectQuery{s.frame.gt[o].obj_id, o, {mask_box(s.frame.mask_visib.at(o), 0.8)}});
+      queries.push_back(ObjectQuery{s.frame.gt[o].obj_id, o, {test::mask_box(s.frame.mask_visib.at(o), 0.8)}});
     filter = std::make_unique<ParticleFilter>(test::gpu(), std::span(s.meshes).first(c.objects), params);
     filter->load(observation(), queries);
     for (uint32_t o = 0; o < c.objects; ++o) lods.push_back(filter->lod(o));

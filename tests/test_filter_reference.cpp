@@ -22,6 +22,12 @@
 using namespace sand;
 
 namespace {
+glm::vec4 box_rect(const Box& b) {
+  return {static_cast<float>(b.xmin), static_cast<float>(b.ymin), static_cast<float>(b.xmax), static_cast<float>(b.ymax)};
+}
+}  // namespace
+
+namespace {
 
 
 glm::mat4 pose_of(const gpu::Particle& p) {
@@ -378,20 +384,8 @@ struct RealFrame {
       lods.push_back(simplify_mesh(load_mesh(ds.model_path(frame.gt[i].obj_id)), {params.lod_triangles}));
       const BoundingSphere bs = bounding_sphere(lods.back());
       objects.push_back(gpu::ObjectData{glm::vec4(bs.centre, bs.radius), glm::uvec4(i, 1u, 1u, i), glm::vec4(0)});
-      boxes.push_back(gpu::BoxData{mask_box(frame.mask_visib.at(i)), glm::vec4(0.9f, static_cast<float>(i), 0, 0)});
+      boxes.push_back(gpu::BoxData{box_rect(test::mask_box(frame.mask_visib.at(i))), glm::vec4(0.9f, static_cast<float>(i), 0, 0)});
     }
-  }
-  // Bounding rectangle of the mask: pixel (i, j) inside when xmin <= i < xmax, ymin <= j < ymax.
-  static glm::vec4 mask_box(const cv::Mat& mask) {
-    REQUIRE(!mask.empty());
-    int x0 = mask.cols, y0 = mask.rows, x1 = -1, y1 = -1;
-    for (int y = 0; y < mask.rows; ++y)
-      for (int x = 0; x < mask.cols; ++x)
-        if (mask.at<uint8_t>(y, x)) {
-          x0 = std::min(x0, x), y0 = std::min(y0, y), x1 = std::max(x1, x), y1 = std::max(y1, y);
-        }
-    REQUIRE(x1 >= 0);
-    return glm::vec4(x0, y0, x1 + 1, y1 + 1);
   }
   reference::FilterFrame view() const {
     return reference::FilterFrame{Observation{&frame.depth, frame.K}, params, boxes, objects, lods, 1};

@@ -1,5 +1,6 @@
 #include "test_support.hpp"
 
+#include <algorithm>
 #include <array>
 #include <cstdio>
 #include <cstdlib>
@@ -43,6 +44,26 @@ int run_sand(const std::string& args, std::string& output, const std::string& en
   while ((n = fread(buf.data(), 1, buf.size(), pipe)) > 0) output.append(buf.data(), n);
   const int status = pclose(pipe);
   return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+}
+
+std::string ycbv() { return (assets() / "ycbv-real").string(); }
+
+std::filesystem::path dataset_copy(const std::string& tag) {
+  const std::filesystem::path dir = temp_dir(tag) / "ds";
+  std::filesystem::copy(ycbv(), dir, std::filesystem::copy_options::recursive);
+  return dir;
+}
+
+Box mask_box(const cv::Mat& mask, double c) {
+  if (mask.empty()) throw std::runtime_error("mask_box of an empty mask");
+  int x0 = mask.cols, y0 = mask.rows, x1 = -1, y1 = -1;
+  for (int y = 0; y < mask.rows; ++y)
+    for (int x = 0; x < mask.cols; ++x)
+      if (mask.at<uint8_t>(y, x)) {
+        x0 = std::min(x0, x), y0 = std::min(y0, y), x1 = std::max(x1, x), y1 = std::max(y1, y);
+      }
+  if (x1 < 0) throw std::runtime_error("mask_box of a mask with no pixel set");
+  return Box{double(x0), double(y0), double(x1 + 1), double(y1 + 1), c};
 }
 
 std::filesystem::path temp_dir(const std::string& tag) {

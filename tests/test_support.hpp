@@ -3,7 +3,10 @@
 #include <filesystem>
 #include <string>
 
+#include <opencv2/core.hpp>
+
 #include "sand/engine/context.hpp"
+#include "sand/filter.hpp"
 
 namespace sand::test {
 
@@ -21,5 +24,12 @@ int run_sand(const std::string& args, std::string& output, const std::string& en
 
 // A fresh empty folder under the system temp dir, removed at exit of the process.
 std::filesystem::path temp_dir(const std::string& tag);
+
+// assets/ycbv-real (the bundled real frames) as a string, and a copy of it a test may damage.
+std::string ycbv();
+std::filesystem::path dataset_copy(const std::string& tag);
+
+// Bounding rectangle of a mask: pixel (i, j) inside when xmin <= i < xmax, ymin <= j < ymax.
+Box mask_box(const cv::Mat& mask, double c = 1.0);
 
 }  // namespace sand::test
