@@ -4,6 +4,8 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+
+#include <unistd.h>
 #include <filesystem>
 #include <fstream>
 #include <optional>
@@ -257,9 +259,13 @@ void check_params(const FilterParams& p) {
 
 ProgressFn progress_line(bool quiet) {
   if (quiet) return {};
-  return [](const Progress& p) {
-    std::fprintf(stderr, "\r  iteration %4u/%u  active objects %u  best mean weight %.3f   ", p.iteration,
-                 p.max_iterations, p.active_objects, p.best_mean_weight);
+  // A terminal gets one line rewritten in place; a log file gets a line every 25 iterations.
+  const bool tty = isatty(fileno(stderr)) != 0;
+  return [tty](const Progress& p) {
+    const bool last = p.iteration == p.max_iterations || p.active_objects == 0;
+    if (!tty && p.iteration % 25 != 0 && !last) return;
+    std::fprintf(stderr, "%s  iteration %4u/%u  active objects %u  best mean weight %.3f   %s", tty ? "\r" : "",
+                 p.iteration, p.max_iterations, p.active_objects, p.best_mean_weight, tty ? "" : "\n");
     std::fflush(stderr);
   };
 }
