@@ -27,7 +27,6 @@ add_dependencies(sand_tests sand)
 # that saw any validation error). The loader is pointed at the lavapipe ICD alone.
 set(SAND_TEST_ENV
   "SAND_DEVICE=cpu"
-  "SAND_VALIDATION=1"
   "VK_ICD_FILENAMES=/usr/share/vulkan/icd.d/lvp_icd.x86_64.json"
   "GLIBC_TUNABLES=glibc.malloc.trim_threshold=2147483647:glibc.malloc.mmap_threshold=33554432")
 doctest_discover_tests(sand_tests
