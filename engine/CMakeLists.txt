@@ -3,6 +3,7 @@ add_library(sand_engine STATIC
   src/mesh_io.cpp
   src/mesh_lod.cpp
   src/cpu_raster.cpp
+  src/cpu_color_raster.cpp
   src/context.cpp
   src/gpu_resources.cpp
   src/footprint.cpp

@@ -15,7 +15,8 @@ add_executable(sand_tests
   test_estimate.cpp
   test_filter_reference.cpp
   test_filter_gpu.cpp
-  test_filter_e2e.cpp)
+  test_filter_e2e.cpp
+  test_color_render.cpp)
 target_link_libraries(sand_tests PRIVATE
   sand::core sand::engine doctest::doctest nlohmann_json::nlohmann_json sand::warnings)
 target_compile_definitions(sand_tests PRIVATE

@@ -14,7 +14,9 @@
 //   with repeat wrapping, uv as stored in the mesh (glTF convention: v = 0 at the top row); vertex
 //   colours in Mesh::colors are taken as linear.
 // - Normal: the interpolated vertex normal if the mesh has normals, else the face normal; turned
-//   to face the camera (two-sided lighting), normalised, in the camera frame.
+//   to face the camera (two-sided lighting), normalised, in the camera frame. Normals are carried
+//   to the camera by the linear part of T_cam_obj (poses are rigid). Where the interpolated normal
+//   is zero (a mesh with zero normals, a degenerate face) the surface gets the ambient term only.
 // - Radiance = albedo * (ambient + sum over lights of max(0, n . l) * light colour), where l is the
 //   unit vector from the surface point towards the light (for a directional light, -direction; for
 //   a point light, (position - p) / |position - p|, no fall-off). Output colour = linear_to_srgb
@@ -72,6 +74,16 @@ struct ColorRenderOptions {
 ColorImage cpu_render_color(std::span<const Mesh> meshes, const Intrinsics& K,
                             std::span<const SceneObject> objects, const Lighting& lighting,
                             const ColorRenderOptions& options = {});
+
+// The sRGB transfer functions (IEC 61966-2-1) both renderers use; linear_to_srgb clamps to [0, 1].
+// quantize_srgb: linear -> 8-bit sRGB, round to nearest (NaN and negatives -> 0).
+float srgb_to_linear(float s);
+float linear_to_srgb(float l);
+uint8_t quantize_srgb(float linear);
+
+// The reference texture lookup: bilinear, repeat wrapping, on texels decoded to linear first
+// (what a GPU does for an _SRGB format), uv in glTF convention (v = 0 at the top row).
+glm::vec3 sample_texture_linear(const Texture& tex, glm::vec2 uv);
 
 // GPU path. Uploads the meshes (positions, normals, colours, uvs, indices, textures) once; each
 // render() draws the given objects at the given intrinsics. Images up to max_width x max_height.
