@@ -4,6 +4,7 @@ add_library(sand_core STATIC
   src/particle_filter.cpp
   src/boxes.cpp
   src/results.cpp
+  src/eval.cpp
   src/filter_reference.cpp)
 add_library(sand::core ALIAS sand_core)
 target_include_directories(sand_core PUBLIC include)
@@ -18,7 +19,9 @@ add_executable(sand
   app/cmd_bench.cpp
   app/bench_filter.cpp
   app/cmd_estimate.cpp
-  app/overlay.cpp)
+  app/overlay.cpp
+  app/cmd_eval.cpp
+  app/eval_plot.cpp)
 target_link_libraries(sand PRIVATE sand::core sand::engine CLI11::CLI11 nlohmann_json::nlohmann_json sand::warnings)
 # The bundled real data the defaults of `sand bench` and the demo point at.
 target_compile_definitions(sand PRIVATE SAND_ASSETS_DIR="${PROJECT_SOURCE_DIR}/assets")

@@ -13,6 +13,7 @@ add_executable(sand_tests
   test_real_depth.cpp
   test_cli.cpp
   test_estimate.cpp
+  test_eval.cpp
   test_filter_reference.cpp
   test_filter_gpu.cpp
   test_filter_e2e.cpp

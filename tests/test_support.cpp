@@ -1,9 +1,13 @@
 #include "test_support.hpp"
 
+#include <doctest/doctest.h>
+
 #include <algorithm>
 #include <array>
 #include <cstdio>
 #include <cstdlib>
+#include <fstream>
+#include <sstream>
 #include <memory>
 #include <stdexcept>
 #include <vector>
@@ -44,6 +48,24 @@ int run_sand(const std::string& args, std::string& output, const std::string& en
   while ((n = fread(buf.data(), 1, buf.size(), pipe)) > 0) output.append(buf.data(), n);
   const int status = pclose(pipe);
   return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+}
+
+void write_file(const std::filesystem::path& file, const std::string& text) { std::ofstream(file) << text; }
+
+std::string read_file(const std::filesystem::path& file) {
+  std::stringstream ss;
+  ss << std::ifstream(file).rdbuf();
+  return ss.str();
+}
+
+void expect_sand_error(const std::string& args, const std::string& needle, const std::string& env) {
+  std::string out;
+  const int rc = run_sand(args, out, env);
+  INFO("sand ", args, " -> ", rc, ": ", out);
+  CHECK(rc == 2);
+  CHECK(out.find("sand: error: ") != std::string::npos);
+  CHECK(out.find(needle) != std::string::npos);
+  CHECK(out.find("internal error") == std::string::npos);
 }
 
 std::string ycbv() { return (assets() / "ycbv-real").string(); }

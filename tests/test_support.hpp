@@ -29,6 +29,14 @@ std::filesystem::path temp_dir(const std::string& tag);
 std::string ycbv();
 std::filesystem::path dataset_copy(const std::string& tag);
 
+// Whole-file text I/O for fixtures (write truncates; read returns "" for a missing file).
+void write_file(const std::filesystem::path& file, const std::string& text);
+std::string read_file(const std::filesystem::path& file);
+
+// Runs `sand args` and CHECKs the contract of bad input: exit code 2, one "sand: error: "
+// message containing `needle`, no internal error.
+void expect_sand_error(const std::string& args, const std::string& needle, const std::string& env = "");
+
 // Bounding rectangle of a mask: pixel (i, j) inside when xmin <= i < xmax, ymin <= j < ymax.
 Box mask_box(const cv::Mat& mask, double c = 1.0);
 

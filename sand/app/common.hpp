@@ -29,5 +29,6 @@ void register_info(CLI::App& app);
 void register_render(CLI::App& app);
 void register_bench(CLI::App& app);
 void register_estimate(CLI::App& app);
+void register_eval(CLI::App& app);
 
 }  // namespace sand::app

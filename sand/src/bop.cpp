@@ -92,28 +92,9 @@ ModelInfo parse_model_info(int obj_id, const json& e, const fs::path& file) {
   return info;
 }
 
-// cam_R_m2c is row-major and cam_t_m2c in mm; glm matrices are column-major (T[col][row]).
 glm::mat4 pose_from_bop(const std::vector<double>& R, const std::vector<double>& t_mm,
                         const fs::path& file, const std::string& where) {
-  glm::dmat3 Rm(1.0);
-  for (int r = 0; r < 3; ++r) {
-    for (int c = 0; c < 3; ++c) Rm[c][r] = R[static_cast<size_t>(r * 3 + c)];
-  }
-  // A rotation that is far from orthonormal means a corrupt or misread file, not noise.
-  const glm::dmat3 err = glm::transpose(Rm) * Rm - glm::dmat3(1.0);
-  for (int c = 0; c < 3; ++c) {
-    for (int r = 0; r < 3; ++r) {
-      if (std::abs(err[c][r]) > 1e-2) {
-        throw Error(file.string() + ": " + where + " \"cam_R_m2c\" is not a rotation");
-      }
-    }
-  }
-  glm::mat4 T(1.0f);
-  for (int c = 0; c < 3; ++c) {
-    for (int r = 0; r < 3; ++r) T[c][r] = static_cast<float>(Rm[c][r]);
-  }
-  for (int r = 0; r < 3; ++r) T[3][r] = static_cast<float>(t_mm[static_cast<size_t>(r)] / 1000.0);
-  return T;
+  return bop_pose(R, t_mm, file.string() + ": " + where + " \"cam_R_m2c\"");
 }
 
 Intrinsics parse_camera(const json& cam, const fs::path& file, const std::string& where) {
@@ -145,19 +126,19 @@ fs::path find_rgb(const fs::path& scene_dir, int im_id) {
 
 // uint16 depth PNG -> metres; 0 stays 0 (invalid).
 
+GtPose parse_gt_entry(const json& e, const fs::path& file, const std::string& where) {
+  GtPose g;
+  g.obj_id = static_cast<int>(number(member(e, "obj_id", file, where), "obj_id", file, where));
+  const auto R = numbers(member(e, "cam_R_m2c", file, where), 9, "cam_R_m2c", file, where);
+  const auto t = numbers(member(e, "cam_t_m2c", file, where), 3, "cam_t_m2c", file, where);
+  g.T_cam_obj = pose_from_bop(R, t, file, where);
+  return g;
+}
+
 std::vector<GtPose> parse_gt(const json& list, const fs::path& file, const std::string& where) {
   if (!list.is_array()) throw Error(file.string() + ": " + where + " is not a list");
   std::vector<GtPose> gt;
-  for (size_t i = 0; i < list.size(); ++i) {
-    const std::string w = where + " entry " + std::to_string(i);
-    const json& e = list[i];
-    GtPose g;
-    g.obj_id = static_cast<int>(number(member(e, "obj_id", file, w), "obj_id", file, w));
-    const auto R = numbers(member(e, "cam_R_m2c", file, w), 9, "cam_R_m2c", file, w);
-    const auto t = numbers(member(e, "cam_t_m2c", file, w), 3, "cam_t_m2c", file, w);
-    g.T_cam_obj = pose_from_bop(R, t, file, w);
-    gt.push_back(g);
-  }
+  for (size_t i = 0; i < list.size(); ++i) gt.push_back(parse_gt_entry(list[i], file, where + " entry " + std::to_string(i)));
   return gt;
 }
 
@@ -178,7 +159,55 @@ std::vector<cv::Mat> read_masks(const fs::path& scene_dir, int im_id, size_t cou
   return masks;
 }
 
+GtInfo parse_gt_info(const json& e, const fs::path& file, const std::string& where) {
+  GtInfo g;
+  const auto box = [&](const char* key) {
+    const auto v = numbers(member(e, key, file, where), 4, key, file, where);
+    return glm::dvec4(v[0], v[1], v[2], v[3]);
+  };
+  g.bbox_obj = e.contains("bbox_obj") ? box("bbox_obj") : glm::dvec4(-1.0);
+  g.bbox_visib = box("bbox_visib");
+  g.visib_fract = number(member(e, "visib_fract", file, where), "visib_fract", file, where);
+  return g;
+}
+
+// A scene JSON keyed by image id, each value a list parsed entry by entry.
+template <class T, class Parse>
+std::map<int, std::vector<T>> per_frame_lists(const fs::path& file, Parse parse) {
+  const json j = read_json(file);
+  if (!j.is_object()) throw Error(file.string() + ": expected an object keyed by image id");
+  std::map<int, std::vector<T>> out;
+  for (const auto& [key, list] : j.items()) {
+    const std::string where = "frame \"" + key + "\"";
+    if (!list.is_array()) throw Error(file.string() + ": " + where + " is not a list");
+    auto& v = out[parse_key(key, file)];
+    for (size_t i = 0; i < list.size(); ++i) v.push_back(parse(list[i], where + " entry " + std::to_string(i)));
+  }
+  return out;
+}
+
 }  // namespace
+
+glm::mat4 bop_pose(const std::vector<double>& R, const std::vector<double>& t_mm, const std::string& what) {
+  if (R.size() != 9 || t_mm.size() != 3) throw Error(what + ": a pose needs 9 + 3 numbers");
+  // cam_R_m2c is row-major and t in mm; glm matrices are column-major (T[col][row]).
+  glm::dmat3 Rm(1.0);
+  for (int r = 0; r < 3; ++r) {
+    for (int c = 0; c < 3; ++c) Rm[c][r] = R[static_cast<size_t>(r * 3 + c)];
+  }
+  const glm::dmat3 err = glm::transpose(Rm) * Rm - glm::dmat3(1.0);
+  for (int c = 0; c < 3; ++c) {
+    for (int r = 0; r < 3; ++r) {
+      if (!(std::abs(err[c][r]) <= 1e-2)) throw Error(what + " is not a rotation");
+    }
+  }
+  glm::mat4 T(1.0f);
+  for (int c = 0; c < 3; ++c) {
+    for (int r = 0; r < 3; ++r) T[c][r] = static_cast<float>(Rm[c][r]);
+  }
+  for (int r = 0; r < 3; ++r) T[3][r] = static_cast<float>(t_mm[static_cast<size_t>(r)] / 1000.0);
+  return T;
+}
 
 DepthImage read_depth_png(const fs::path& file, double depth_scale) {
   if (!fs::exists(file)) throw Error(file.string() + ": no such file");
@@ -318,6 +347,18 @@ Frame BopDataset::load_frame(int scene, int im_id) const {
   }
   f.mask_visib = read_masks(dir, im_id, f.gt.size(), f.K.width, f.K.height);
   return f;
+}
+
+std::map<int, std::vector<GtPose>> BopDataset::scene_gt(int scene) const {
+  const fs::path file = scene_dir(scene) / "scene_gt.json";
+  if (!fs::exists(file)) throw Error(file.string() + ": no such file (the ground truth of scene " + std::to_string(scene) + ")");
+  return per_frame_lists<GtPose>(file, [&](const json& e, const std::string& where) { return parse_gt_entry(e, file, where); });
+}
+
+std::optional<std::map<int, std::vector<GtInfo>>> BopDataset::scene_gt_info(int scene) const {
+  const fs::path file = scene_dir(scene) / "scene_gt_info.json";
+  if (!fs::exists(file)) return std::nullopt;
+  return per_frame_lists<GtInfo>(file, [&](const json& e, const std::string& where) { return parse_gt_info(e, file, where); });
 }
 
 }  // namespace sand

@@ -32,6 +32,14 @@ struct GtPose {
   glm::mat4 T_cam_obj{1.0f};  // metres
 };
 
+// One entry of scene_gt_info.json (BOP): boxes [x, y, w, h] in pixels (w or h <= 0 when the
+// object is not visible; BOP writes [-1, -1, -1, -1]), the visible fraction of its silhouette.
+struct GtInfo {
+  glm::dvec4 bbox_obj{-1.0}, bbox_visib{-1.0};
+  double visib_fract = 0;
+  bool bbox_visib_valid() const { return bbox_visib[2] > 0 && bbox_visib[3] > 0; }
+};
+
 struct Frame {
   int scene = 0, im_id = 0;
   Intrinsics K;
@@ -60,6 +68,12 @@ class BopDataset {
 
   Frame load_frame(int scene, int im_id) const;
 
+  // Every frame of test/<scene>/scene_gt.json: im_id -> its ground truth, in file order (the
+  // index of an entry is its BOP gt id). Throws naming the file if it is missing or malformed.
+  std::map<int, std::vector<GtPose>> scene_gt(int scene) const;
+  // Every frame of test/<scene>/scene_gt_info.json; nullopt when the file does not exist.
+  std::optional<std::map<int, std::vector<GtInfo>>> scene_gt_info(int scene) const;
+
  private:
   std::filesystem::path root_;
   std::map<int, ModelInfo> models_;
@@ -68,6 +82,11 @@ class BopDataset {
 // Reads a BOP depth image: 16-bit PNG, value x depth_scale = millimetres; returns metres (0 stays
 // invalid). Throws sand::Error naming the file if it is missing or not 16-bit single-channel.
 DepthImage read_depth_png(const std::filesystem::path& file, double depth_scale);
+
+// A BOP pose (R row-major, t in mm) as T_cam_obj in metres. Throws sand::Error "<what> is not a
+// rotation" when R^T R differs from I by more than 1e-2 (a corrupt or misread value, not noise).
+glm::mat4 bop_pose(const std::vector<double>& R_row_major, const std::vector<double>& t_mm,
+                   const std::string& what);
 
 // Reads models_info.json (diameters and extents in mm -> metres).
 std::map<int, ModelInfo> read_models_info(const std::filesystem::path& file);
