@@ -4,6 +4,7 @@ add_library(sand_engine STATIC
   src/mesh_lod.cpp
   src/cpu_raster.cpp
   src/cpu_color_raster.cpp
+  src/color_renderer.cpp
   src/context.cpp
   src/gpu_resources.cpp
   src/footprint.cpp

@@ -1,13 +1,20 @@
-// The colour renderer: its CPU reference against analytic values (flat, lit, textured quads) and
-// the depth reference (cpu_raster).
+// The colour renderer: its CPU reference against analytic values (flat, lit, textured quads), the
+// depth reference (cpu_raster), and the GPU path against the CPU reference on the real models.
 #include <doctest/doctest.h>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
+#include <random>
 #include <stdexcept>
 
+#include <glm/gtc/quaternion.hpp>
+#include <opencv2/imgcodecs.hpp>
+
+#include "sand/bop.hpp"
 #include "sand/engine/color_renderer.hpp"
 #include "sand/engine/cpu_raster.hpp"
+#include "sand/engine/error.hpp"
 #include "test_support.hpp"
 
 using namespace sand;
@@ -244,4 +251,240 @@ TEST_CASE("CPU colour: bad arguments throw") {
   CHECK_THROWS_AS(cpu_render_color(meshes, k_square, {}, lighting), std::invalid_argument);
   lighting.lights.resize(Lighting::kMaxLights);
   CHECK_NOTHROW(cpu_render_color(meshes, k_square, {}, lighting));
+}
+
+// ---- GPU path against the CPU reference -----------------------------------------------------
+
+namespace {
+
+// Where the GPU and the CPU reference disagree. Rasterisation differs at edges (fixed-point
+// vertex positions against double edge functions), so a disagreement in label or depth counts as
+// an edge when a neighbouring sample of the other render explains it (same label / depth within
+// 1 mm); anything else is an error. Colour is compared on interior pixels only (same label in
+// both renders at the pixel and its 8 neighbours).
+struct ColorDiff {
+  size_t pixels = 0, both = 0, label_edge = 0, label_error = 0, depth_edge = 0, depth_error = 0;
+  double max_depth_error = 0;  // over both-covered, same-label pixels that are not depth edges
+  size_t interior = 0, within_1 = 0, within_2 = 0;
+  size_t colour_edge = 0;   // > 2 LSB off, but within 2 LSB of a neighbouring CPU pixel
+  size_t colour_error = 0;  // > 2 LSB off every CPU pixel of the 3x3 neighbourhood
+  int max_colour_diff = 0;  // largest channel difference on interior pixels
+  double fraction(size_t n) const { return interior ? static_cast<double>(n) / static_cast<double>(interior) : 0.0; }
+};
+
+// The tolerance. Geometry: no unexplained label or depth disagreement, depth within 1 mm where
+// both renders see the same object, at most 2% of the covered pixels on a label edge. Colour:
+// the two renderers quantise the same way (quantize_srgb), so two near-equal radiances can round
+// one LSB apart; the GPU's float interpolation and its fixed-point texture filter weights add
+// at most about one more: at least 99.5% of the interior pixels within 1 LSB, every one within
+// 2 LSB unless a neighbouring CPU pixel is (a pixel taken by the adjacent triangle across a
+// crease of face normals or a texture seam), and those at most 0.5%.
+bool within_tolerance(const ColorDiff& d) {
+  return d.label_error == 0 && d.depth_error == 0 && d.max_depth_error <= 1e-3 && d.label_edge <= d.both / 50 &&
+         d.fraction(d.within_1) >= 0.995 && d.colour_error == 0 && d.fraction(d.colour_edge) <= 0.005;
+}
+
+ColorDiff compare(const ColorImage& gpu, const ColorImage& cpu) {
+  REQUIRE(gpu.width == cpu.width);
+  REQUIRE(gpu.height == cpu.height);
+  ColorDiff d;
+  const int W = cpu.width, H = cpu.height;
+  const auto idx = [&](int x, int y) { return static_cast<size_t>(y) * W + x; };
+  // Does a pixel of `img` in the 3x3 neighbourhood of (x, y) satisfy `pred`?
+  const auto any_neighbour = [&](const ColorImage& img, int x, int y, auto pred) {
+    for (int dy = -1; dy <= 1; ++dy)
+      for (int dx = -1; dx <= 1; ++dx) {
+        const int u = x + dx, v = y + dy;
+        if (u >= 0 && v >= 0 && u < W && v < H && pred(img, idx(u, v))) return true;
+      }
+    return false;
+  };
+  for (int y = 0; y < H; ++y)
+    for (int x = 0; x < W; ++x) {
+      const size_t i = idx(x, y);
+      ++d.pixels;
+      const uint16_t lg = gpu.label[i], lc = cpu.label[i];
+      if (lg != lc) {
+        const bool explained = any_neighbour(cpu, x, y, [&](const ColorImage& c, size_t j) { return c.label[j] == lg; }) ||
+                               any_neighbour(gpu, x, y, [&](const ColorImage& g, size_t j) { return g.label[j] == lc; });
+        ++(explained ? d.label_edge : d.label_error);
+        continue;
+      }
+      if (lc == 0) continue;
+      ++d.both;
+      const float zg = gpu.depth[i];
+      const double err = std::abs(zg - cpu.depth[i]);
+      if (err > 1e-3) {
+        const bool explained = any_neighbour(cpu, x, y, [&](const ColorImage& c, size_t j) {
+          return c.label[j] != 0 && std::abs(c.depth[j] - zg) <= 1e-3;
+        });
+        ++(explained ? d.depth_edge : d.depth_error);
+        continue;
+      }
+      d.max_depth_error = std::max(d.max_depth_error, err);
+      const bool interior = !any_neighbour(cpu, x, y, [&](const ColorImage& c, size_t j) { return c.label[j] != lc; }) &&
+                            !any_neighbour(gpu, x, y, [&](const ColorImage& g, size_t j) { return g.label[j] != lc; });
+      if (!interior) continue;
+      const auto colour_diff = [&](size_t j) {
+        int diff = 0;
+        for (size_t c = 0; c < 3; ++c) diff = std::max(diff, std::abs(int(gpu.rgb[i * 3 + c]) - int(cpu.rgb[j * 3 + c])));
+        return diff;
+      };
+      const int diff = colour_diff(i);
+      ++d.interior;
+      d.within_1 += diff <= 1;
+      d.within_2 += diff <= 2;
+      d.max_colour_diff = std::max(d.max_colour_diff, diff);
+      if (diff > 2) {
+        const bool explained = any_neighbour(cpu, x, y, [&](const ColorImage&, size_t j) { return colour_diff(j) <= 2; });
+        ++(explained ? d.colour_edge : d.colour_error);
+      }
+    }
+  return d;
+}
+
+void report(const std::string& what, const ColorDiff& d) {
+  MESSAGE(what << ": " << d.both << " px covered by both, label edges " << d.label_edge << " errors "
+                << d.label_error << ", depth edges " << d.depth_edge << " errors " << d.depth_error
+                << " max " << d.max_depth_error * 1e3 << " mm; colour on " << d.interior << " interior px: <= 1 LSB "
+                << 100.0 * d.fraction(d.within_1) << "%, <= 2 LSB " << 100.0 * d.fraction(d.within_2)
+                << "%, > 2 LSB explained by a neighbour " << d.colour_edge << ", unexplained " << d.colour_error
+                << ", max " << d.max_colour_diff << " LSB");
+}
+
+Lighting two_lights() {
+  Lighting l;
+  l.ambient = glm::vec3(0.25f, 0.25f, 0.3f);
+  l.lights.push_back({Light::Type::directional, glm::normalize(glm::vec3(0.3f, 0.5f, 1.0f)), {0.8f, 0.75f, 0.7f}});
+  l.lights.push_back({Light::Type::point, {-0.4f, -0.3f, 0.1f}, {0.3f, 0.35f, 0.45f}});
+  return l;
+}
+
+}  // namespace
+
+TEST_CASE("GPU colour renderer matches the CPU reference on the real textured YCB-V frame") {
+  const BopDataset ds(test::ycbv());
+  const Frame f = ds.load_frame(0, 1);
+  std::vector<Mesh> meshes;
+  std::vector<SceneObject> objects;
+  for (uint32_t i = 0; i < f.gt.size(); ++i) {
+    meshes.push_back(load_mesh(ds.model_path(f.gt[i].obj_id)));
+    objects.push_back({i, f.gt[i].T_cam_obj});
+  }
+  REQUIRE(std::any_of(meshes.begin(), meshes.end(), [](const Mesh& m) { return m.base_color_texture.has_value(); }));
+  ColorRenderer renderer(test::gpu(), meshes, f.K.width, f.K.height);
+  const Lighting lighting = two_lights();
+  ColorRenderOptions options;
+  options.background = {40, 50, 60};
+  const ColorImage cpu = cpu_render_color(meshes, f.K, objects, lighting, options);
+  const ColorImage gpu = renderer.render(f.K, objects, lighting, options);
+  const ColorDiff d = compare(gpu, cpu);
+  report("ycbv frame 1", d);
+  CHECK(d.both > 50000);
+  CHECK(within_tolerance(d));
+  size_t background_wrong = 0;
+  for (size_t i = 0; i < gpu.label.size(); ++i)
+    if (gpu.label[i] == 0)
+      background_wrong += gpu.rgb[i * 3] != 40 || gpu.rgb[i * 3 + 1] != 50 || gpu.rgb[i * 3 + 2] != 60 || gpu.depth[i] != 0;
+  CHECK(background_wrong == 0);
+
+  SUBCASE("the comparison catches a wrong light colour") {
+    Lighting wrong = lighting;
+    wrong.lights[0].color.g *= 0.9f;
+    const ColorDiff dw = compare(renderer.render(f.K, objects, wrong, options), cpu);
+    report("ycbv frame 1, wrong light", dw);
+    CHECK(dw.label_error == 0);  // the geometry still agrees: the colour test must catch it
+    CHECK(dw.depth_error == 0);
+    CHECK_FALSE(within_tolerance(dw));
+  }
+  SUBCASE("a smaller image than the maximum, objects in reverse order") {
+    Intrinsics half = f.K;
+    half.width = 320;
+    half.height = 240;
+    half.cam = {f.K.cam.fx / 2, f.K.cam.fy / 2, (f.K.cam.cx + 0.5) / 2 - 0.5, (f.K.cam.cy + 0.5) / 2 - 0.5};
+    const std::vector<SceneObject> reversed(objects.rbegin(), objects.rend());
+    const ColorDiff dh = compare(renderer.render(half, reversed, lighting, options),
+                                 cpu_render_color(meshes, half, reversed, lighting, options));
+    report("ycbv frame 1, 320x240", dh);
+    CHECK(dh.both > 12000);
+    CHECK(within_tolerance(dh));
+  }
+}
+
+TEST_CASE("GPU colour renderer matches the CPU reference on LM-O vertex-coloured models") {
+  std::vector<Mesh> meshes;
+  for (const char* id : {"obj_000001", "obj_000005", "obj_000006"})
+    meshes.push_back(load_mesh(test::assets() / "lmo-models/models" / (std::string(id) + ".ply")));
+  REQUIRE(!meshes[0].colors.empty());
+  // The face-normal path (the GPU unshares the vertices) on a mesh of 2000 facets: the full mesh's
+  // facets are smaller than a pixel, so which one a sample lands on (and its normal) would differ
+  // between the renderers without a neighbouring pixel showing the same facet.
+  meshes[2] = simplify_mesh(meshes[2], LodOptions{2000});
+  REQUIRE(meshes[2].normals.empty());
+  meshes[2].base_color_factor = {0.6f, 0.8f, 0.4f, 1.0f};
+  const Intrinsics K{{572.4114, 573.57043, 325.2611, 242.04899}, 640, 480};
+  std::mt19937 rng(7);
+  std::normal_distribution<float> g;
+  std::vector<SceneObject> objects;
+  const glm::vec3 centres[] = {{-0.08f, 0.02f, 0.7f}, {0.05f, -0.04f, 0.75f}, {0.06f, 0.07f, 0.65f},
+                               {-0.02f, -0.06f, 0.6f}};
+  for (uint32_t i = 0; i < 4; ++i) {
+    glm::mat4 T = glm::mat4_cast(glm::normalize(glm::quat(g(rng), g(rng), g(rng), g(rng))));
+    T[3] = glm::vec4(centres[i], 1.0f);
+    objects.push_back({i % 3, T});
+  }
+  ColorRenderer renderer(test::gpu(), meshes, K.width, K.height);
+  const Lighting lighting = two_lights();
+  const ColorImage cpu = cpu_render_color(meshes, K, objects, lighting);
+  const ColorDiff d = compare(renderer.render(K, objects, lighting), cpu);
+  report("lmo", d);
+  CHECK(d.both > 15000);
+  CHECK(within_tolerance(d));
+}
+
+TEST_CASE("GPU colour renderer: bad arguments throw") {
+  const std::vector<Mesh> meshes{quad(0.5f, 1.0f)};
+  ColorRenderer renderer(test::gpu(), meshes, 100, 100);
+  Lighting lighting;
+  const std::vector<SceneObject> bad{{1, glm::mat4(1.0f)}};
+  CHECK_THROWS_AS(renderer.render(k_square, bad, lighting), std::invalid_argument);
+  Intrinsics big = k_square;
+  big.width = 101;
+  CHECK_THROWS_AS(renderer.render(big, {}, lighting), std::invalid_argument);
+  lighting.lights.resize(Lighting::kMaxLights + 1);
+  CHECK_THROWS_AS(renderer.render(k_square, {}, lighting), std::invalid_argument);
+  CHECK_THROWS_AS(ColorRenderer(test::gpu(), meshes, 0, 10), Error);
+  const std::vector<Mesh> none;
+  CHECK_THROWS_AS(ColorRenderer(test::gpu(), none, 10, 10), Error);
+}
+
+TEST_CASE("cli: sand render --color draws the ground-truth poses where the BOP masks are") {
+  const auto dir = test::temp_dir("render_color");
+  const auto png = dir / "color.png";
+  std::string out;
+  const int rc = test::run_sand("render --validation --dataset " + test::ycbv() + " --scene 0 --frame 1 --out " +
+                                    (dir / "atlas.png").string() + " --color " + png.string(),
+                                out);
+  INFO(out);
+  REQUIRE(rc == 0);
+  CHECK(out.find("[vulkan]") == std::string::npos);
+  CHECK(out.find("colour render of 3 objects") != std::string::npos);
+  const cv::Mat img = cv::imread(png.string(), cv::IMREAD_COLOR);
+  REQUIRE(img.cols == 640);
+  REQUIRE(img.rows == 480);
+  // The rendered silhouettes against the union of the objects' full masks (BOP rendered them from
+  // the same models at the same poses); the background is black and no object is black all over.
+  size_t both = 0, either = 0;
+  cv::Mat masks = cv::Mat::zeros(480, 640, CV_8U);
+  for (const char* m : {"000001_000000.png", "000001_000001.png", "000001_000002.png"})
+    masks |= cv::imread(test::ycbv() + "/test/000000/mask/" + m, cv::IMREAD_GRAYSCALE);
+  for (int y = 0; y < 480; ++y)
+    for (int x = 0; x < 640; ++x) {
+      const cv::Vec3b c = img.at<cv::Vec3b>(y, x);
+      const bool drawn = c[0] || c[1] || c[2], masked = masks.at<uint8_t>(y, x) > 0;
+      both += drawn && masked;
+      either += drawn || masked;
+    }
+  REQUIRE(either > 0);
+  CHECK(static_cast<double>(both) / static_cast<double>(either) > 0.97);
 }

@@ -1,6 +1,7 @@
 // `sand render`: the ground-truth poses of a BOP frame (and perturbed copies) rendered by the
 // tiled renderer into an atlas PNG, plus how well each ground-truth render agrees with the real
 // depth.
+#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <random>
@@ -10,6 +11,7 @@
 
 #include "common.hpp"
 #include "sand/bop.hpp"
+#include "sand/engine/color_renderer.hpp"
 #include "sand/engine/error.hpp"
 #include "sand/engine/footprint.hpp"
 #include "sand/engine/tile_renderer.hpp"
@@ -27,6 +29,8 @@ struct RenderArgs {
   uint32_t tile = 128, seed = 1;
   size_t lod_triangles = 1000;
   bool full_mesh = false;
+  std::string color_out;  // --color: colour render of the ground-truth poses
+  int color_runs = 1;
 };
 
 glm::mat4 perturbed(const glm::mat4& T, std::mt19937& rng, double sigma_t, double sigma_r) {
@@ -91,6 +95,36 @@ cv::Mat atlas_image(const TileRenderer& r, uint32_t count) {
   return colorize_depth(depth, z_min, z_max);
 }
 
+// The frame's ground-truth poses drawn by the colour renderer (full meshes, textures or vertex
+// colours, an ambient term and two lights), written as a PNG next to the real image for a look.
+void render_color(const RenderArgs& a, const Context& ctx, const Frame& f, const std::vector<Mesh>& full) {
+  std::vector<SceneObject> objects;
+  for (uint32_t i = 0; i < f.gt.size(); ++i) objects.push_back({i, f.gt[i].T_cam_obj});
+  Lighting lighting;
+  lighting.ambient = glm::vec3(0.35f);
+  lighting.lights.push_back({Light::Type::directional, glm::normalize(glm::vec3(0.3f, 0.6f, 1.0f)), glm::vec3(0.75f)});
+  lighting.lights.push_back({Light::Type::point, {-0.5f, -0.5f, 0.0f}, glm::vec3(0.25f)});
+  ColorRenderer renderer(ctx, full, f.K.width, f.K.height);
+  ColorImage img;
+  double best = 1e30, total = 0;
+  for (int r = 0; r < a.color_runs; ++r) {
+    const auto t0 = std::chrono::steady_clock::now();
+    img = renderer.render(f.K, objects, lighting);
+    const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+    best = std::min(best, ms);
+    total += ms;
+  }
+  cv::Mat rgb(img.height, img.width, CV_8UC3, img.rgb.data()), bgr;
+  cv::cvtColor(rgb, bgr, cv::COLOR_RGB2BGR);
+  write_image(a.color_out, bgr);
+  size_t triangles = 0;
+  for (const Mesh& m : full) triangles += m.triangle_count();
+  std::printf("wrote %s: %dx%d colour render of %zu objects (%zu triangles), render() wall %.1f ms (best of %d, "
+              "mean %.1f ms)\n",
+              a.color_out.c_str(), img.width, img.height, objects.size(), triangles, best, a.color_runs,
+              total / a.color_runs);
+}
+
 void run_render(const RenderArgs& a) {
   const BopDataset ds(a.dataset);
   const Frame f = ds.load_frame(a.scene, a.frame);
@@ -150,6 +184,7 @@ void run_render(const RenderArgs& a) {
     if (ag.visible >= 0) std::snprintf(vis, sizeof vis, "%.1f%%", 100 * ag.visible);
     std::printf("  %-8d %-22s %10zu %13.1f%% %14s\n", f.gt[i].obj_id, info.name.c_str(), ag.pixels, 100 * ag.all, vis);
   }
+  if (!a.color_out.empty()) render_color(a, ctx, f, full);
   if (ctx.validation_enabled() && ctx.validation_errors() > 0)
     throw Error(std::to_string(ctx.validation_errors()) + " Vulkan validation error(s)");
 }
@@ -173,6 +208,12 @@ void register_render(CLI::App& app) {
   cmd->add_option("--seed", a->seed, "Random seed of the perturbations")->capture_default_str();
   cmd->add_option("--lod-triangles", a->lod_triangles, "Triangle budget of the particle level of detail")->capture_default_str();
   cmd->add_flag("--full-mesh", a->full_mesh, "Render the full meshes in the atlas instead of the LOD");
+  cmd->add_option("--color", a->color_out,
+                  "Also write this PNG: the ground-truth poses drawn by the colour renderer (full meshes with "
+                  "their textures or vertex colours, ambient 0.35 + a directional and a point light, black "
+                  "background), at the frame's size; prints the render time");
+  cmd->add_option("--color-runs", a->color_runs, "Colour renders to time (reports the best and the mean)")
+      ->capture_default_str()->check(CLI::PositiveNumber);
   add_device_flags(*cmd, a->device);
   cmd->callback([a] { run_render(*a); });
 }

@@ -87,6 +87,12 @@ glm::vec3 sample_texture_linear(const Texture& tex, glm::vec2 uv);
 
 // GPU path. Uploads the meshes (positions, normals, colours, uvs, indices, textures) once; each
 // render() draws the given objects at the given intrinsics. Images up to max_width x max_height.
+// Linear radiance is rendered to RGBA32F and quantised on the host with quantize_srgb, textures
+// are R8G8B8A8_SRGB (decoded before filtering). Against cpu_render_color (tests/test_color_render
+// .cpp): labels and depth agree except where a neighbouring pixel explains the difference (edges),
+// depth within 1 mm, colour within 1 LSB on >= 99.5% of interior pixels and within 2 LSB of the
+// reference pixel or a neighbour everywhere. Throws sand::Error for a mesh without triangles or
+// with attributes not parallel to its positions, and for a size the device cannot hold.
 class ColorRenderer {
  public:
   ColorRenderer(const Context& ctx, std::span<const Mesh> meshes, int max_width, int max_height);
