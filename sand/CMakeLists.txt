@@ -20,8 +20,10 @@ add_executable(sand
   app/bench_filter.cpp
   app/cmd_estimate.cpp
   app/overlay.cpp
+  app/cmd_make_train_data.cpp
+  app/cmd_detect.cpp
   app/cmd_eval.cpp
   app/eval_plot.cpp)
-target_link_libraries(sand PRIVATE sand::core sand::engine CLI11::CLI11 nlohmann_json::nlohmann_json sand::warnings)
+target_link_libraries(sand PRIVATE sand::core sand::engine sand::detector CLI11::CLI11 nlohmann_json::nlohmann_json sand::warnings)
 # The bundled real data the defaults of `sand bench` and the demo point at.
 target_compile_definitions(sand PRIVATE SAND_ASSETS_DIR="${PROJECT_SOURCE_DIR}/assets")

@@ -12,6 +12,7 @@ add_executable(sand_tests
   test_tile_renderer.cpp
   test_real_depth.cpp
   test_cli.cpp
+  test_detector.cpp
   test_estimate.cpp
   test_eval.cpp
   test_filter_reference.cpp
@@ -19,7 +20,7 @@ add_executable(sand_tests
   test_filter_e2e.cpp
   test_color_render.cpp)
 target_link_libraries(sand_tests PRIVATE
-  sand::core sand::engine doctest::doctest nlohmann_json::nlohmann_json sand::warnings)
+  sand::core sand::engine sand::detector doctest::doctest nlohmann_json::nlohmann_json sand::warnings)
 target_compile_definitions(sand_tests PRIVATE
   SAND_ASSETS_DIR="${PROJECT_SOURCE_DIR}/assets"
   SAND_BINARY="$<TARGET_FILE:sand>")

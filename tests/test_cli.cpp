@@ -10,21 +10,10 @@
 
 namespace fs = std::filesystem;
 using sand::test::dataset_copy;
+using sand::test::expect_sand_error;
 using sand::test::run_sand;
 using sand::test::ycbv;
 
-namespace {
-
-
-void expect_error(const std::string& args, const std::string& needle, const std::string& env = "") {
-  std::string out;
-  const int rc = run_sand(args, out, env);
-  INFO("sand ", args, " -> ", rc, ": ", out);
-  CHECK(rc == 2);
-  CHECK(out.find("sand: error: ") != std::string::npos);
-  CHECK(out.find(needle) != std::string::npos);
-}
-}  // namespace
 
 TEST_CASE("cli: sand info lists lavapipe and marks the chosen device") {
   std::string out;
@@ -69,38 +58,38 @@ TEST_CASE("cli: sand bench --render-only runs (a smoke test; speed is reported, 
 
 TEST_CASE("cli: bad input gives a clear error and exit code 2") {
   const std::string png = (sand::test::temp_dir("bad") / "a.png").string();
-  SUBCASE("missing dataset folder") { expect_error("render --dataset /nonexistent/ds --out " + png, "/nonexistent/ds"); }
-  SUBCASE("unknown scene") { expect_error("render --dataset " + ycbv() + " --scene 7 --out " + png, "000007"); }
-  SUBCASE("unknown frame") { expect_error("render --dataset " + ycbv() + " --frame 99 --out " + png, "99"); }
+  SUBCASE("missing dataset folder") { expect_sand_error("render --dataset /nonexistent/ds --out " + png, "/nonexistent/ds"); }
+  SUBCASE("unknown scene") { expect_sand_error("render --dataset " + ycbv() + " --scene 7 --out " + png, "000007"); }
+  SUBCASE("unknown frame") { expect_sand_error("render --dataset " + ycbv() + " --frame 99 --out " + png, "99"); }
   SUBCASE("missing depth file") {
     const fs::path ds = dataset_copy("nodepth");
     fs::remove(ds / "test/000000/depth/000001.png");
-    expect_error("render --dataset " + ds.string() + " --out " + png, "000001.png");
+    expect_sand_error("render --dataset " + ds.string() + " --out " + png, "000001.png");
   }
   SUBCASE("corrupt model file") {
     const fs::path ds = dataset_copy("corrupt");
     std::ofstream(ds / "models/obj_000014.glb", std::ios::binary | std::ios::trunc) << "not a glb at all";
-    expect_error("render --dataset " + ds.string() + " --out " + png, "obj_000014.glb");
+    expect_sand_error("render --dataset " + ds.string() + " --out " + png, "obj_000014.glb");
   }
   SUBCASE("empty model file") {
     const fs::path ds = dataset_copy("empty");
     std::ofstream(ds / "models/obj_000008.glb", std::ios::binary | std::ios::trunc);
-    expect_error("render --dataset " + ds.string() + " --out " + png, "obj_000008.glb");
+    expect_sand_error("render --dataset " + ds.string() + " --out " + png, "obj_000008.glb");
   }
   SUBCASE("missing model file") {
     const fs::path ds = dataset_copy("nomodel");
     fs::remove(ds / "models/obj_000021.glb");
-    expect_error("render --dataset " + ds.string() + " --out " + png, "21");
+    expect_sand_error("render --dataset " + ds.string() + " --out " + png, "21");
   }
   SUBCASE("unwritable output") {
-    expect_error("render --dataset " + ycbv() + " --out /nonexistent/dir/a.png", "/nonexistent/dir");
+    expect_sand_error("render --dataset " + ycbv() + " --out /nonexistent/dir/a.png", "/nonexistent/dir");
   }
-  SUBCASE("a device that does not exist") { expect_error("info --device 42", "42"); }
-  SUBCASE("a device kind that is not there") { expect_error("info --device gpu", "llvmpipe"); }
+  SUBCASE("a device that does not exist") { expect_sand_error("info --device 42", "42"); }
+  SUBCASE("a device kind that is not there") { expect_sand_error("info --device gpu", "llvmpipe"); }
   SUBCASE("no Vulkan driver at all") {
-    expect_error("info", "Vulkan", "VK_ICD_FILENAMES=/nonexistent/icd.json VK_DRIVER_FILES=/nonexistent/icd.json");
+    expect_sand_error("info", "Vulkan", "VK_ICD_FILENAMES=/nonexistent/icd.json VK_DRIVER_FILES=/nonexistent/icd.json");
   }
-  SUBCASE("bench on a missing model") { expect_error("bench --render-only --model /nonexistent/m.ply", "/nonexistent/m.ply"); }
+  SUBCASE("bench on a missing model") { expect_sand_error("bench --render-only --model /nonexistent/m.ply", "/nonexistent/m.ply"); }
   SUBCASE("unknown option is a usage error") {
     std::string out;
     CHECK(run_sand("render --dataset " + ycbv() + " --out " + png + " --bogus", out) != 0);

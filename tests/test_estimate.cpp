@@ -21,30 +21,13 @@
 
 namespace fs = std::filesystem;
 using sand::test::dataset_copy;
+using sand::test::expect_sand_error;
+using sand::test::read_file;
 using sand::test::run_sand;
+using sand::test::write_file;
 using sand::test::ycbv;
 
 namespace {
-
-
-
-void write_file(const fs::path& p, const std::string& text) { std::ofstream(p) << text; }
-
-std::string read_file(const fs::path& p) {
-  std::stringstream ss;
-  ss << std::ifstream(p).rdbuf();
-  return ss.str();
-}
-
-void expect_error(const std::string& args, const std::string& needle) {
-  std::string out;
-  const int rc = run_sand(args, out);
-  INFO("sand ", args, " -> ", rc, ": ", out);
-  CHECK(rc == 2);
-  CHECK(out.find("sand: error: ") != std::string::npos);
-  CHECK(out.find(needle) != std::string::npos);
-  CHECK(out.find("internal error") == std::string::npos);
-}
 
 std::string error_of(const std::function<void()>& f) {
   try {
@@ -323,29 +306,29 @@ TEST_CASE("metrics: model points from .xyz and PLY, with errors naming the file 
 TEST_CASE("estimate cli: bad input gives one clear error and exit code 2") {
   const std::string base = "estimate --quiet --dataset " + ycbv() + " --scene 0 --frame 1 ";
   const fs::path dir = sand::test::temp_dir("estbad");
-  SUBCASE("zero particles") { expect_error(base + "--particles 0", "--particles must be at least 1"); }
-  SUBCASE("an object id without a model") { expect_error(base + "--objects 8,99", "object 99 has no model"); }
-  SUBCASE("a malformed --objects list") { expect_error(base + "--objects 8,x", "\"x\" is not an object id"); }
+  SUBCASE("zero particles") { expect_sand_error(base + "--particles 0", "--particles must be at least 1"); }
+  SUBCASE("an object id without a model") { expect_sand_error(base + "--objects 8,99", "object 99 has no model"); }
+  SUBCASE("a malformed --objects list") { expect_sand_error(base + "--objects 8,x", "\"x\" is not an object id"); }
   SUBCASE("malformed boxes JSON") {
     write_file(dir / "b.json", "{\"8\": [");
-    expect_error(base + "--boxes " + (dir / "b.json").string(), (dir / "b.json").string() + ": malformed JSON");
+    expect_sand_error(base + "--boxes " + (dir / "b.json").string(), (dir / "b.json").string() + ": malformed JSON");
   }
   SUBCASE("a boxes entry that is not a box") {
     write_file(dir / "b.json", R"({"8": [{"xmin": 10, "ymin": 10, "xmax": 5, "ymax": 50}]})");
-    expect_error(base + "--boxes " + (dir / "b.json").string(), "object 8 box 0 needs xmin < xmax");
+    expect_sand_error(base + "--boxes " + (dir / "b.json").string(), "object 8 box 0 needs xmin < xmax");
   }
   SUBCASE("boxes of an object without a model") {
     write_file(dir / "b.json", R"({"77": [{"xmin": 10, "ymin": 10, "xmax": 50, "ymax": 50}]})");
-    expect_error(base + "--boxes " + (dir / "b.json").string(), "object 77 has no model");
+    expect_sand_error(base + "--boxes " + (dir / "b.json").string(), "object 77 has no model");
   }
   SUBCASE("--boxes gt without ground truth") {
-    expect_error("estimate --depth " + frame_dir() + "/depth/000001.png --camera " + camera_file(dir).string() +
+    expect_sand_error("estimate --depth " + frame_dir() + "/depth/000001.png --camera " + camera_file(dir).string() +
                      " --models " + ycbv() + "/models",
                  "--boxes gt needs --dataset");
   }
   SUBCASE("a depth image of the wrong size for the camera") {
     write_file(dir / "b.json", R"({"8": [{"xmin": 10, "ymin": 10, "xmax": 50, "ymax": 50}]})");
-    expect_error("estimate --depth " + frame_dir() + "/depth/000001.png --camera " + camera_file(dir, 320, 240).string() +
+    expect_sand_error("estimate --depth " + frame_dir() + "/depth/000001.png --camera " + camera_file(dir, 320, 240).string() +
                      " --models " + ycbv() + "/models --boxes " + (dir / "b.json").string(),
                  "depth is 640x480, the camera");
   }
@@ -355,7 +338,7 @@ TEST_CASE("estimate cli: bad input gives one clear error and exit code 2") {
     cv::Mat d = cv::imread(png.string(), cv::IMREAD_ANYDEPTH), small;
     cv::resize(d, small, {320, 240}, 0, 0, cv::INTER_NEAREST);
     cv::imwrite(png.string(), small);
-    expect_error("estimate --quiet --dataset " + ds.string() + " --scene 0 --frame 1", "depth is 320x240");
+    expect_sand_error("estimate --quiet --dataset " + ds.string() + " --scene 0 --frame 1", "depth is 320x240");
   }
   SUBCASE("NaN depth (a float TIFF)") {
     cv::Mat d(480, 640, CV_32F, cv::Scalar(0.8f));
@@ -363,7 +346,7 @@ TEST_CASE("estimate cli: bad input gives one clear error and exit code 2") {
     const fs::path tif = dir / "depth.tiff";
     REQUIRE(cv::imwrite(tif.string(), d));
     write_file(dir / "b.json", R"({"8": [{"xmin": 10, "ymin": 10, "xmax": 50, "ymax": 50}]})");
-    expect_error("estimate --depth " + tif.string() + " --camera " + camera_file(dir).string() + " --models " + ycbv() +
+    expect_sand_error("estimate --depth " + tif.string() + " --camera " + camera_file(dir).string() + " --models " + ycbv() +
                      "/models --boxes " + (dir / "b.json").string(),
                  "depth at pixel (200, 100) is");
   }

@@ -170,9 +170,9 @@ TEST_CASE("eval: ADD-S of the LM-O symmetric objects is invariant under their sy
         const glm::mat4 T_est = perturbed(T_gt, angle, {1, 2, -1}, {0.002f, 0.0f, -0.003f});
         const double adds = sand::adds_error(points, T_est, T_gt);
         const double adds_sym = sand::adds_error(points, T_est * S, T_gt);
-        // The models are symmetric to about a millimetre (scanned meshes): invariance within 1.5 mm,
-        // where ADD jumps by a sizeable fraction of the diameter.
-        CHECK(std::abs(adds_sym - adds) < 0.0015);
+        // The scanned models are symmetric to about half a millimetre (measured: |change| <= 0.5
+        // mm here): invariance within 1 mm, where ADD jumps by 44-98 mm.
+        CHECK(std::abs(adds_sym - adds) < 0.001);
         CHECK(sand::add_error(points, T_est * S, T_gt) - sand::add_error(points, T_est, T_gt) > 0.2 * d);
       }
     }

@@ -29,6 +29,8 @@ void register_info(CLI::App& app);
 void register_render(CLI::App& app);
 void register_bench(CLI::App& app);
 void register_estimate(CLI::App& app);
+void register_make_train_data(CLI::App& app);
+void register_detect(CLI::App& app);
 void register_eval(CLI::App& app);
 
 }  // namespace sand::app

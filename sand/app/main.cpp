@@ -69,6 +69,8 @@ int main(int argc, char** argv) {
   sand::app::register_render(app);
   sand::app::register_bench(app);
   sand::app::register_estimate(app);
+  sand::app::register_make_train_data(app);
+  sand::app::register_detect(app);
   sand::app::register_eval(app);
   try {
     app.parse(argc, argv);

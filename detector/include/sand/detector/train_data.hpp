@@ -1,0 +1,73 @@
+#pragma once
+// Training images for the stage-1 network, rendered by the engine's colour renderer
+// (color_renderer.hpp): S x S crops with one object each (a positive of its class) or none placed
+// as a detection window expects (background), in the layout detector/train/train.py reads:
+//
+//   DIR/dataset.json  {"generator", "size", "seed", "classes": [{"index", "obj_id", "name",
+//                      "model"}], "aspect_log2_centres", "fill": [min, max], "centre_jitter",
+//                      "per_class", "background", "images"}
+//   DIR/labels.csv    file,class,obj_id,aspect_bin,xmin,ymin,xmax,ymax,visib_fract,fill
+//                     (class 0 = background, then obj_id = 0, aspect_bin = -1, box = -1; the box
+//                     is the main object's VISIBLE box in the box convention of filter.hpp,
+//                     pixel i inside when xmin <= i < xmax; fill = long side / S)
+//   DIR/images/NNNNNN.png  8-bit sRGB colour
+//
+// A positive: the object at a uniform random rotation, 0.5-1.5 m away, the camera's focal length
+// and principal point set so that its projected box has its long side f x S, f ~ U[fill_min,
+// fill_max], centred on the crop centre within +- centre_jitter x S; random ambient and 1-2
+// directional lights of random colour, the object's colours scaled by U[0.8, 1.2] per channel;
+// 0-3 other objects as clutter behind it and, with probability 0.35 each, in front of it partly
+// occluding it (the main object keeps at least min_visib of its pixels); a procedural background
+// (value noise, stripes, tiles, gradients, flat colour) where nothing is drawn; then contrast and
+// brightness jitter, Gaussian blur (sigma up to 1.2 px) and Gaussian sensor noise (sigma 1-8 of
+// 255). A background image: the same backgrounds, and in half of them 1-3 objects that a window
+// must NOT fire on (too small, long side < 0.25 S, or centred more than 0.35 S off the centre).
+//
+// Deterministic: image i depends only on (seed, i) (std::mt19937_64 with our own uniform draws,
+// cv::RNG for noise images) and the models. Images are numbered class by class: per_class images
+// of class 1, then class 2, ..., then the background images.
+#include <cstdint>
+#include <filesystem>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "sand/engine/mesh.hpp"
+
+namespace sand::detector {
+
+struct TrainObject {
+  int obj_id = 0;
+  std::string name;
+  std::filesystem::path model;
+};
+
+struct TrainDataOptions {
+  std::vector<TrainObject> objects;  // the classes, index 1..K in this order
+  int per_class = 100;               // positives per class
+  int background = 100;              // background images
+  int size = 224;                    // S (pixels)
+  uint64_t seed = 1;
+  double fill_min = 0.4, fill_max = 1.0;
+  double centre_jitter = 0.08;       // fraction of S
+  int clutter_max = 3;
+  double min_visib = 0.6;            // fraction of the main object's unoccluded pixels kept
+};
+
+// The object set: every obj_XXXXXX.{glb,gltf,ply} in each folder, the id offset of that folder
+// added to the file's id, names from its models_info.json ("name") or "<folder>/obj_XXXXXX".
+// Throws sand::Error for a missing folder, a folder without models, or a repeated id.
+std::vector<TrainObject> find_train_objects(const std::vector<std::filesystem::path>& folders,
+                                            const std::vector<int>& id_offsets);
+
+struct TrainDataProgress {
+  int done = 0, total = 0;
+};
+
+// Writes DIR (created if missing; it must not already hold a dataset.json). Throws sand::Error
+// for bad options (sizes not positive, fill range outside (0, 1], no objects), unreadable models
+// or an unwritable folder.
+void make_train_data(const TrainDataOptions& options, const std::filesystem::path& out,
+                     const std::function<void(const TrainDataProgress&)>& progress = {});
+
+}  // namespace sand::detector

@@ -1,0 +1,430 @@
+#include "sand/detector/train_data.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <map>
+#include <random>
+#include <regex>
+#include <set>
+
+#include <glm/gtc/matrix_transform.hpp>
+#include <glm/gtc/quaternion.hpp>
+#include <nlohmann/json.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "sand/bop.hpp"
+#include "sand/detector/geometry.hpp"
+#include "sand/engine/color_renderer.hpp"
+#include "sand/engine/error.hpp"
+
+namespace sand::detector {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+// Portable draws: std::mt19937_64's sequence is fixed by the standard, the distributions of
+// <random> are not, so uniform and Gaussian draws are our own.
+class Rng {
+ public:
+  explicit Rng(uint64_t seed) : e_(seed) {}
+  double uniform() { return static_cast<double>(e_() >> 11) * 0x1.0p-53; }
+  double uniform(double a, double b) { return a + (b - a) * uniform(); }
+  int uniform_int(int lo, int hi) { return lo + static_cast<int>(uniform() * (hi - lo + 1) * (1 - 1e-12)); }
+  bool chance(double p) { return uniform() < p; }
+  double gaussian() {
+    const double u1 = 1.0 - uniform(), u2 = uniform();
+    return std::sqrt(-2.0 * std::log(u1)) * std::cos(6.283185307179586 * u2);
+  }
+  uint64_t next() { return e_(); }
+
+ private:
+  std::mt19937_64 e_;
+};
+
+uint64_t mix64(uint64_t x) {
+  x += 0x9e3779b97f4a7c15ull;
+  x = (x ^ (x >> 30)) * 0xbf58476d1ce4e5b9ull;
+  x = (x ^ (x >> 27)) * 0x94d049bb133111ebull;
+  return x ^ (x >> 31);
+}
+
+glm::mat3 random_rotation(Rng& rng) {
+  glm::quat q(static_cast<float>(rng.gaussian()), static_cast<float>(rng.gaussian()),
+              static_cast<float>(rng.gaussian()), static_cast<float>(rng.gaussian()));
+  return glm::mat3_cast(glm::normalize(q));
+}
+
+struct Model {
+  Mesh mesh;
+  BoundingSphere sphere;
+};
+
+// Pose of a model rotated by R about its bounding-sphere centre, that centre at p (camera frame).
+glm::mat4 pose(const Model& m, const glm::mat3& R, glm::dvec3 p) {
+  glm::mat4 T(R);
+  T[3] = glm::vec4(glm::vec3(p) - R * m.sphere.centre, 1.0f);
+  return T;
+}
+
+// Projected box of every vertex on the normalised image plane (x / z, y / z).
+glm::dvec4 normalised_box(const Model& m, const glm::mat4& T) {
+  glm::dvec4 b(1e30, 1e30, -1e30, -1e30);
+  for (const glm::vec3& v : m.mesh.positions) {
+    const glm::vec4 p = T * glm::vec4(v, 1.0f);
+    const double x = p.x / p.z, y = p.y / p.z;
+    b = {std::min(b.x, x), std::min(b.y, y), std::max(b.z, x), std::max(b.w, y)};
+  }
+  return b;
+}
+
+// --- backgrounds ------------------------------------------------------------------------------
+
+cv::Vec3f random_colour(Rng& rng) {
+  return {static_cast<float>(rng.uniform(0, 255)), static_cast<float>(rng.uniform(0, 255)),
+          static_cast<float>(rng.uniform(0, 255))};
+}
+
+cv::Mat value_noise(int S, Rng& rng, cv::RNG& cvrng) {
+  cv::Mat acc(S, S, CV_32F, cv::Scalar(0));
+  double amp = 1.0, total = 0;
+  int g = rng.uniform_int(2, 6);
+  for (int octave = 0; octave < 4 && g <= S; ++octave, g *= 2, amp *= rng.uniform(0.35, 0.65)) {
+    cv::Mat grid(g, g, CV_32F);
+    cvrng.fill(grid, cv::RNG::UNIFORM, 0.0, 1.0);
+    cv::Mat up;
+    cv::resize(grid, up, cv::Size(S, S), 0, 0, cv::INTER_CUBIC);
+    acc += amp * up;
+    total += amp;
+  }
+  return acc / total;
+}
+
+// A S x S BGR float image (0..255) of one of five kinds of procedural texture.
+cv::Mat background(int S, Rng& rng, cv::RNG& cvrng) {
+  const cv::Vec3f a = random_colour(rng), b = random_colour(rng);
+  cv::Mat t(S, S, CV_32F);
+  switch (rng.uniform_int(0, 4)) {
+    case 0:  // value noise (stone, cloth, foliage)
+      t = value_noise(S, rng, cvrng);
+      break;
+    case 1: {  // stripes, warped by noise (wood grain)
+      const double k = rng.uniform(0.02, 0.4), th = rng.uniform(0, 3.14159), warp = rng.uniform(0, 6);
+      const cv::Mat n = value_noise(S, rng, cvrng);
+      for (int y = 0; y < S; ++y)
+        for (int x = 0; x < S; ++x)
+          t.at<float>(y, x) = static_cast<float>(0.5 + 0.5 * std::sin(k * (x * std::cos(th) + y * std::sin(th)) + warp * n.at<float>(y, x)));
+      break;
+    }
+    case 2: {  // tiles
+      const double size = rng.uniform(8, 80), th = rng.uniform(0, 3.14159);
+      for (int y = 0; y < S; ++y)
+        for (int x = 0; x < S; ++x) {
+          const double u = x * std::cos(th) + y * std::sin(th), v = -x * std::sin(th) + y * std::cos(th);
+          t.at<float>(y, x) = ((static_cast<int>(std::floor(u / size)) + static_cast<int>(std::floor(v / size))) & 1) ? 1.0f : 0.0f;
+        }
+      break;
+    }
+    case 3: {  // linear gradient
+      const double th = rng.uniform(0, 6.2832);
+      for (int y = 0; y < S; ++y)
+        for (int x = 0; x < S; ++x)
+          t.at<float>(y, x) = static_cast<float>(std::clamp(0.5 + ((x - S / 2.0) * std::cos(th) + (y - S / 2.0) * std::sin(th)) / S, 0.0, 1.0));
+      break;
+    }
+    default:  // flat
+      t.setTo(0.0f);
+  }
+  cv::Mat out(S, S, CV_32FC3);
+  for (int y = 0; y < S; ++y)
+    for (int x = 0; x < S; ++x) {
+      const float w = t.at<float>(y, x);
+      out.at<cv::Vec3f>(y, x) = a * (1 - w) + b * w;
+    }
+  cv::Mat grain(S, S, CV_32FC3);
+  cvrng.fill(grain, cv::RNG::NORMAL, 0.0, rng.uniform(0, 20));
+  return out + grain;
+}
+
+Lighting random_lighting(Rng& rng) {
+  Lighting l;
+  const auto tint = [&] {
+    return glm::vec3(static_cast<float>(rng.uniform(0.85, 1.15)), static_cast<float>(rng.uniform(0.85, 1.15)),
+                     static_cast<float>(rng.uniform(0.85, 1.15)));
+  };
+  l.ambient = static_cast<float>(rng.uniform(0.1, 0.45)) * tint();
+  const int n = rng.uniform_int(1, 2);
+  for (int i = 0; i < n; ++i) {
+    Light light;
+    // Direction of travel: away from the camera side, so surfaces facing the camera are lit.
+    light.vector = glm::normalize(glm::vec3(static_cast<float>(rng.uniform(-1, 1)), static_cast<float>(rng.uniform(-1, 1)),
+                                            static_cast<float>(rng.uniform(0.3, 1.5))));
+    light.color = static_cast<float>(rng.uniform(0.3, 1.0)) * tint();
+    l.lights.push_back(light);
+  }
+  return l;
+}
+
+// --- one image --------------------------------------------------------------------------------
+
+struct Placed {
+  uint32_t model = 0;
+  glm::mat4 T{1.0f};
+  bool front = false;
+};
+
+struct Label {
+  int cls = 0, obj_id = 0, bin = -1;
+  int xmin = -1, ymin = -1, xmax = -1, ymax = -1;
+  double visib = 0, fill = 0;
+};
+
+class Generator {
+ public:
+  Generator(const TrainDataOptions& o, std::vector<Model> models) : o_(o), models_(std::move(models)) {
+    for (const Model& m : models_) meshes_.push_back(m.mesh);
+  }
+
+  // Renders image `i` of class `cls` (0 = background) into `bgr`; returns its label.
+  Label make(int i, int cls, cv::Mat& bgr);
+
+ private:
+  const TrainDataOptions& o_;
+  std::vector<Model> models_;
+  std::vector<Mesh> meshes_;  // colour factors jittered per image
+
+  ColorImage render(const Intrinsics& K, const std::vector<Placed>& objs, const Lighting& light) {
+    std::vector<SceneObject> so;
+    for (const Placed& p : objs) so.push_back({p.model, p.T});
+    return cpu_render_color(meshes_, K, so, light);
+  }
+  void clutter(Rng& rng, const Intrinsics& K, double z0, double r0, glm::dvec2 centre_px, double long_px,
+               int exclude, std::vector<Placed>& objs);
+  void near_misses(Rng& rng, const Intrinsics& K, std::vector<Placed>& objs);
+  void finish(Rng& rng, cv::RNG& cvrng, const ColorImage& img, cv::Mat& bgr);
+};
+
+void Generator::clutter(Rng& rng, const Intrinsics& K, double z0, double r0, glm::dvec2 centre_px, double long_px,
+                        int exclude, std::vector<Placed>& objs) {
+  const int n = rng.uniform_int(0, o_.clutter_max);
+  const double S = o_.size;
+  for (int k = 0; k < n; ++k) {
+    int m = rng.uniform_int(0, static_cast<int>(models_.size()) - 1);
+    if (models_.size() > 1 && m == exclude) m = (m + 1) % static_cast<int>(models_.size());
+    const Model& mod = models_[static_cast<size_t>(m)];
+    const double rc = mod.sphere.radius;
+    const bool front = rng.chance(0.35) && z0 - r0 - rc > 0.2 + rc;
+    double z = 0;
+    glm::dvec2 px;
+    if (front) {
+      z = rng.uniform(std::max(0.2 + rc, z0 - r0 - rc - 0.3), z0 - r0 - rc);
+      const double th = rng.uniform(0, 6.2832), rc_px = K.cam.fx * rc / z;
+      px = centre_px + rng.uniform(0.7, 1.2) * (0.5 * long_px + rc_px) * glm::dvec2(std::cos(th), std::sin(th));
+    } else {
+      z = z0 + r0 + rc + rng.uniform(0.0, 1.2);
+      px = {rng.uniform(-0.1 * S, 1.1 * S), rng.uniform(-0.1 * S, 1.1 * S)};
+    }
+    const glm::dvec3 p((px.x - K.cam.cx) * z / K.cam.fx, (px.y - K.cam.cy) * z / K.cam.fy, z);
+    objs.push_back({static_cast<uint32_t>(m), pose(mod, random_rotation(rng), p), front});
+  }
+}
+
+// Objects a window must not fire on: small, or far off the crop centre.
+void Generator::near_misses(Rng& rng, const Intrinsics& K, std::vector<Placed>& objs) {
+  const int n = rng.uniform_int(1, 3);
+  const double S = o_.size;
+  for (int k = 0; k < n; ++k) {
+    const int m = rng.uniform_int(0, static_cast<int>(models_.size()) - 1);
+    const Model& mod = models_[static_cast<size_t>(m)];
+    const bool small = rng.chance(0.5);
+    const double long_px = small ? rng.uniform(0.08, 0.25) * S : rng.uniform(0.4, 1.0) * S;
+    // Approximate the projected long side by the sphere's diameter.
+    const double z = K.cam.fx * 2.0 * mod.sphere.radius / long_px;
+    glm::dvec2 px{rng.uniform(0, S), rng.uniform(0, S)};
+    if (!small) {
+      const double th = rng.uniform(0, 6.2832), d = rng.uniform(0.38, 0.75) * S;
+      px = glm::dvec2(S / 2, S / 2) + d * glm::dvec2(std::cos(th), std::sin(th)) / std::max(std::abs(std::cos(th)), std::abs(std::sin(th)));
+    }
+    const glm::dvec3 p((px.x - K.cam.cx) * z / K.cam.fx, (px.y - K.cam.cy) * z / K.cam.fy, z);
+    objs.push_back({static_cast<uint32_t>(m), pose(mod, random_rotation(rng), p), false});
+  }
+}
+
+void Generator::finish(Rng& rng, cv::RNG& cvrng, const ColorImage& img, cv::Mat& bgr) {
+  const int S = o_.size;
+  cv::Mat bg = background(S, rng, cvrng);
+  cv::Mat f(S, S, CV_32FC3);
+  for (int y = 0; y < S; ++y)
+    for (int x = 0; x < S; ++x) {
+      const size_t p = static_cast<size_t>(y) * S + x;
+      f.at<cv::Vec3f>(y, x) = img.label[p] ? cv::Vec3f(img.rgb[3 * p + 2], img.rgb[3 * p + 1], img.rgb[3 * p]) : bg.at<cv::Vec3f>(y, x);
+    }
+  f = f * rng.uniform(0.75, 1.25) + cv::Scalar::all(rng.uniform(-25, 25));
+  if (rng.chance(0.6)) cv::GaussianBlur(f, f, cv::Size(0, 0), rng.uniform(0.3, 1.2));
+  cv::Mat noise(S, S, CV_32FC3);
+  cvrng.fill(noise, cv::RNG::NORMAL, 0.0, rng.uniform(1.0, 8.0));
+  f += noise;
+  f.convertTo(bgr, CV_8UC3);  // saturating
+}
+
+Label Generator::make(int i, int cls, cv::Mat& bgr) {
+  Rng rng(mix64(o_.seed ^ mix64(static_cast<uint64_t>(i) + 1)));
+  cv::RNG cvrng(rng.next());
+  const double S = o_.size;
+  for (size_t m = 0; m < models_.size(); ++m) {
+    meshes_[m].base_color_factor = models_[m].mesh.base_color_factor;
+    for (int c = 0; c < 3; ++c) meshes_[m].base_color_factor[c] *= static_cast<float>(rng.uniform(0.8, 1.2));
+  }
+  const Lighting light = random_lighting(rng);
+  Intrinsics K;
+  K.width = K.height = o_.size;
+  Label lab;
+  lab.cls = cls;
+  std::vector<Placed> objs;
+  if (cls == 0) {
+    K.cam = {S * rng.uniform(1.0, 2.5), 0, S / 2 - 0.5, S / 2 - 0.5};
+    K.cam.fy = K.cam.fx;
+    if (rng.chance(0.5)) near_misses(rng, K, objs);
+    finish(rng, cvrng, render(K, objs, light), bgr);
+    return lab;
+  }
+  const int m = cls - 1;
+  const Model& main = models_[static_cast<size_t>(m)];
+  const double z0 = rng.uniform(0.5, 1.5);
+  const glm::mat4 T0 = pose(main, random_rotation(rng), {0, 0, z0});
+  const glm::dvec4 nb = normalised_box(main, T0);
+  const double fill = rng.uniform(o_.fill_min, o_.fill_max);
+  const double F = fill * S / std::max(nb.z - nb.x, nb.w - nb.y);
+  const glm::dvec2 centre(S / 2 + rng.uniform(-1, 1) * o_.centre_jitter * S, S / 2 + rng.uniform(-1, 1) * o_.centre_jitter * S);
+  // Continuous coordinates: the box centre (box convention) c maps to u = c - 0.5.
+  K.cam = {F, F, centre.x - 0.5 - F * 0.5 * (nb.x + nb.z), centre.y - 0.5 - F * 0.5 * (nb.y + nb.w)};
+  objs.push_back({static_cast<uint32_t>(m), T0, false});
+  clutter(rng, K, z0, main.sphere.radius, centre, fill * S, m, objs);
+  ColorImage img = render(K, objs, light);
+  const auto count = [](const ColorImage& im) { return static_cast<double>(std::count(im.label.begin(), im.label.end(), uint16_t{1})); };
+  const bool any_front = std::any_of(objs.begin(), objs.end(), [](const Placed& p) { return p.front; });
+  const double full = any_front ? count(render(K, {objs[0]}, light)) : count(img);
+  // Too much occluded: drop front clutter, last first, until enough is visible.
+  while (full > 0 && count(img) < o_.min_visib * full) {
+    const auto it = std::find_if(objs.rbegin(), objs.rend(), [](const Placed& p) { return p.front; });
+    if (it == objs.rend()) break;
+    objs.erase(std::next(it).base());
+    img = render(K, objs, light);
+  }
+  lab.obj_id = 0;
+  int x0 = o_.size, y0 = o_.size, x1 = -1, y1 = -1;
+  for (int y = 0; y < o_.size; ++y)
+    for (int x = 0; x < o_.size; ++x)
+      if (img.label[static_cast<size_t>(y) * o_.size + x] == 1) {
+        x0 = std::min(x0, x), y0 = std::min(y0, y), x1 = std::max(x1, x), y1 = std::max(y1, y);
+      }
+  if (x1 >= 0) {
+    lab.xmin = x0, lab.ymin = y0, lab.xmax = x1 + 1, lab.ymax = y1 + 1;
+    lab.bin = aspect_bin(lab.xmax - lab.xmin, lab.ymax - lab.ymin, {kAspectLog2Centres.begin(), kAspectLog2Centres.end()});
+    lab.visib = full > 0 ? count(img) / full : 0;
+    lab.fill = std::max(lab.xmax - lab.xmin, lab.ymax - lab.ymin) / S;
+  }
+  finish(rng, cvrng, img, bgr);
+  return lab;
+}
+
+std::string id6(int id) {
+  char b[16];
+  std::snprintf(b, sizeof b, "%06d", id);
+  return b;
+}
+
+}  // namespace
+
+std::vector<TrainObject> find_train_objects(const std::vector<fs::path>& folders, const std::vector<int>& id_offsets) {
+  if (!id_offsets.empty() && id_offsets.size() != folders.size())
+    throw Error("give one id offset per models folder (" + std::to_string(folders.size()) + " folders, " +
+                std::to_string(id_offsets.size()) + " offsets)");
+  std::vector<TrainObject> out;
+  std::set<int> ids;
+  const std::regex name(R"(obj_(\d{6})\.(glb|gltf|ply))");
+  for (size_t f = 0; f < folders.size(); ++f) {
+    if (!fs::is_directory(folders[f])) throw Error(folders[f].string() + ": not a folder");
+    std::map<int, ModelInfo> info;
+    if (fs::exists(folders[f] / "models_info.json")) info = read_models_info(folders[f] / "models_info.json");
+    std::map<int, fs::path> found;
+    for (const auto& e : fs::directory_iterator(folders[f])) {
+      std::smatch m;
+      const std::string file = e.path().filename().string();
+      if (std::regex_match(file, m, name)) found.emplace(std::stoi(m[1]), e.path());
+    }
+    if (found.empty()) throw Error(folders[f].string() + ": no obj_XXXXXX.{glb,gltf,ply} models");
+    const int offset = id_offsets.empty() ? 0 : id_offsets[f];
+    for (const auto& [id, path] : found) {
+      TrainObject t{id + offset, "", path};
+      t.name = info.count(id) && !info[id].name.empty() ? info[id].name : folders[f].parent_path().filename().string() + "/obj_" + id6(id);
+      if (!ids.insert(t.obj_id).second)
+        throw Error(path.string() + ": object id " + std::to_string(t.obj_id) +
+                    " is already taken by another folder; give --id-offsets so that ids differ");
+      out.push_back(t);
+    }
+  }
+  return out;
+}
+
+void make_train_data(const TrainDataOptions& o, const fs::path& out,
+                     const std::function<void(const TrainDataProgress&)>& progress) {
+  if (o.objects.empty()) throw Error("make-train-data: no objects");
+  if (o.per_class < 0 || o.background < 0 || o.per_class + o.background == 0)
+    throw Error("make-train-data: --per-class and --background must be >= 0 and not both 0");
+  if (o.size < 32 || o.size > 1024) throw Error("make-train-data: --size must be in [32, 1024]");
+  if (!(o.fill_min > 0 && o.fill_min <= o.fill_max && o.fill_max <= 1.0))
+    throw Error("make-train-data: need 0 < fill_min <= fill_max <= 1");
+  if (o.clutter_max < 0) throw Error("make-train-data: --clutter must be >= 0");
+  if (fs::exists(out / "dataset.json")) throw Error(out.string() + ": already holds a dataset.json; give a new folder");
+  std::error_code ec;
+  fs::create_directories(out / "images", ec);
+  if (ec) throw Error(out.string() + ": cannot create folder (" + ec.message() + ")");
+  std::vector<Model> models;
+  for (const TrainObject& t : o.objects) {
+    Model m{load_mesh(t.model), {}};
+    m.sphere = bounding_sphere(m.mesh);
+    models.push_back(std::move(m));
+  }
+  Generator gen(o, std::move(models));
+  const int K = static_cast<int>(o.objects.size());
+  const int total = K * o.per_class + o.background;
+  std::ofstream csv(out / "labels.csv");
+  if (!csv) throw Error((out / "labels.csv").string() + ": cannot write");
+  csv << "file,class,obj_id,aspect_bin,xmin,ymin,xmax,ymax,visib_fract,fill\n";
+  for (int i = 0; i < total; ++i) {
+    const int cls = i < K * o.per_class ? i / o.per_class + 1 : 0;
+    cv::Mat bgr;
+    Label lab = gen.make(i, cls, bgr);
+    if (cls > 0) lab.obj_id = o.objects[static_cast<size_t>(cls - 1)].obj_id;
+    const std::string file = "images/" + id6(i) + ".png";
+    if (!cv::imwrite((out / file).string(), bgr)) throw Error((out / file).string() + ": cannot write");
+    char line[256];
+    std::snprintf(line, sizeof line, "%s,%d,%d,%d,%d,%d,%d,%d,%.4f,%.4f\n", file.c_str(), lab.cls, lab.obj_id, lab.bin,
+                  lab.xmin, lab.ymin, lab.xmax, lab.ymax, lab.visib, lab.fill);
+    csv << line;
+    if (progress) progress({i + 1, total});
+  }
+  nlohmann::json j;
+  j["generator"] = "sand make-train-data";
+  j["size"] = o.size;
+  j["seed"] = o.seed;
+  j["per_class"] = o.per_class;
+  j["background"] = o.background;
+  j["images"] = total;
+  j["fill"] = {o.fill_min, o.fill_max};
+  j["centre_jitter"] = o.centre_jitter;
+  j["clutter_max"] = o.clutter_max;
+  j["min_visib"] = o.min_visib;
+  j["aspect_log2_centres"] = std::vector<double>(kAspectLog2Centres.begin(), kAspectLog2Centres.end());
+  j["renderer"] = "cpu_render_color";
+  for (int k = 0; k < K; ++k)
+    j["classes"].push_back({{"index", k + 1}, {"obj_id", o.objects[static_cast<size_t>(k)].obj_id},
+                            {"name", o.objects[static_cast<size_t>(k)].name}, {"model", o.objects[static_cast<size_t>(k)].model.string()}});
+  std::ofstream(out / "dataset.json") << j.dump(1) << "\n";
+}
+
+}  // namespace sand::detector

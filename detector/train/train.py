@@ -1,0 +1,260 @@
+#!/usr/bin/python3
+"""Trains the stage-1 network (model.py) on a folder written by `sand make-train-data` and exports
+it for `sand detect`: NAME.onnx (softmax inside the graph, opset 11, dynamic height and width)
+and NAME.json (the configuration: classes with obj ids, width, input size, aspect bins, box fill,
+seed, data, training and validation figures, time).
+
+Run it with Debian's python (/usr/bin/python3: python3-torch, python3-torchvision):
+
+    /usr/bin/python3 detector/train/train.py --data DIR --out /tmp/sand_fcn.onnx [--width 0.125]
+        [--epochs 10] [--batch 32] [--lr 0.05] [--val-fraction 0.1] [--seed 1] [--threads 2]
+
+Input (the format of `sand make-train-data`, detector/include/sand/detector/train_data.hpp):
+DIR/dataset.json (classes, size, aspect_log2_centres, fill, ...) and DIR/labels.csv with rows
+file,class,obj_id,aspect_bin,xmin,ymin,xmax,ymax,visib_fract,fill (class 0 = background, whose
+aspect_bin -1 is ignored by the aspect loss). Images must be size x size.
+
+Training: SGD with momentum 0.9 and weight decay 5e-4, a one-cycle learning-rate schedule (linear
+warm-up over the first 5% of steps, cosine decay), loss = CE(class) + CE(aspect, objects only),
+random horizontal shifts of up to 8 px and colour gain as augmentation, a fixed seed for the
+split, initialisation and batch order. The held-out split (stratified by class) is never trained
+on; its class accuracy, aspect accuracy (objects only) and the chance levels are in the JSON.
+"""
+import argparse
+import csv
+import json
+import math
+import os
+import random
+import sys
+import time
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from model import SandFCN, export_onnx  # noqa: E402
+
+
+def fail(msg):
+    print(f"train.py: error: {msg}", file=sys.stderr)
+    sys.exit(2)
+
+
+def read_image(path):
+    from torchvision.io import read_image as tv_read, ImageReadMode
+    return tv_read(path, ImageReadMode.RGB)  # uint8 3 x H x W, RGB
+
+
+def load_dataset(folder):
+    meta_path = os.path.join(folder, "dataset.json")
+    labels_path = os.path.join(folder, "labels.csv")
+    for p in (meta_path, labels_path):
+        if not os.path.exists(p):
+            fail(f"{p}: no such file (is {folder} a folder written by `sand make-train-data`?)")
+    with open(meta_path) as f:
+        meta = json.load(f)
+    size = int(meta["size"])
+    K = len(meta["classes"])
+    A = len(meta["aspect_log2_centres"])
+    rows = []
+    with open(labels_path) as f:
+        for n, r in enumerate(csv.DictReader(f), start=2):
+            cls, abin = int(r["class"]), int(r["aspect_bin"])
+            if not 0 <= cls <= K:
+                fail(f"{labels_path}:{n}: class {cls} outside 0..{K}")
+            if cls > 0 and not 0 <= abin < A:
+                fail(f"{labels_path}:{n}: aspect_bin {abin} outside 0..{A - 1} for an object")
+            rows.append((r["file"], cls, abin if cls > 0 else -1))
+    if not rows:
+        fail(f"{labels_path}: no images")
+    images = torch.empty(len(rows), 3, size, size, dtype=torch.uint8)
+    for i, (file, _, _) in enumerate(rows):
+        img = read_image(os.path.join(folder, file))
+        if img.shape[1:] != (size, size):
+            fail(f"{os.path.join(folder, file)}: {img.shape[2]}x{img.shape[1]}, expected {size}x{size}")
+        images[i] = img
+    cls = torch.tensor([r[1] for r in rows])
+    asp = torch.tensor([r[2] for r in rows])
+    return meta, images, cls, asp
+
+
+def split(cls, val_fraction, seed):
+    """Stratified by class: the last round(val_fraction x n_c) of a seeded permutation per class."""
+    g = random.Random(seed)
+    train, val = [], []
+    for c in sorted(set(cls.tolist())):
+        idx = [i for i, x in enumerate(cls.tolist()) if x == c]
+        g.shuffle(idx)
+        nv = int(round(val_fraction * len(idx)))
+        if val_fraction > 0 and len(idx) >= 2:
+            nv = max(1, nv)
+        val += idx[:nv]
+        train += idx[nv:]
+    return torch.tensor(sorted(train)), torch.tensor(sorted(val))
+
+
+def augment(x, gen):
+    """A random shift of up to 8 px (torch.roll, wrapping around) and a colour gain per image."""
+    n = x.shape[0]
+    out = torch.empty_like(x)
+    shifts = torch.randint(-8, 9, (n, 2), generator=gen)
+    for i in range(n):
+        dy, dx = int(shifts[i, 0]), int(shifts[i, 1])
+        out[i] = torch.roll(x[i], shifts=(dy, dx), dims=(1, 2))
+    gain = 1.0 + 0.15 * (torch.rand(n, 3, 1, 1, generator=gen) * 2 - 1)
+    return (out * gain).clamp(0, 255)
+
+
+def evaluate(model, images, cls, asp, batch):
+    model.eval()
+    correct_c = correct_a = n_a = 0
+    conf = None
+    with torch.no_grad():
+        for s in range(0, len(images), batch):
+            x = images[s:s + batch].float()
+            lc, la = model.logits(x)
+            pc = lc.flatten(1).argmax(1)
+            pa = la.flatten(1).argmax(1)
+            y, a = cls[s:s + batch], asp[s:s + batch]
+            correct_c += int((pc == y).sum())
+            m = y > 0
+            correct_a += int((pa[m] == a[m]).sum())
+            n_a += int(m.sum())
+            k = lc.shape[1]
+            if conf is None:
+                conf = torch.zeros(k, k, dtype=torch.long)
+            for t, p in zip(y.tolist(), pc.tolist()):
+                conf[t, p] += 1
+    return correct_c / max(1, len(images)), correct_a / max(1, n_a), conf
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--data", required=True, help="folder written by `sand make-train-data`")
+    ap.add_argument("--out", required=True, help="output NAME.onnx (NAME.json is written beside it)")
+    ap.add_argument("--width", type=float, default=0.125, help="width multiplier (1.0 = full VGG-16)")
+    ap.add_argument("--epochs", type=int, default=10)
+    ap.add_argument("--batch", type=int, default=32)
+    ap.add_argument("--lr", type=float, default=0.05, help="peak learning rate")
+    ap.add_argument("--val-fraction", type=float, default=0.1)
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--threads", type=int, default=2, help="torch CPU threads")
+    ap.add_argument("--max-minutes", type=float, default=0, help="stop training after this long (0 = no limit)")
+    ap.add_argument("--no-augment", action="store_true")
+    args = ap.parse_args()
+    if not args.out.endswith(".onnx"):
+        fail("--out must end in .onnx")
+    if not 0 <= args.val_fraction < 1:
+        fail("--val-fraction must be in [0, 1)")
+
+    t_start = time.time()
+    torch.set_num_threads(args.threads)
+    torch.manual_seed(args.seed)
+    random.seed(args.seed)
+    np.random.seed(args.seed)
+    meta, images, cls, asp = load_dataset(args.data)
+    size, K = int(meta["size"]), len(meta["classes"])
+    A = len(meta["aspect_log2_centres"])
+    tr, va = split(cls, args.val_fraction, args.seed)
+    print(f"data: {len(images)} images {size}x{size}, {K} classes + background; train {len(tr)}, val {len(va)}"
+          f" ({time.time() - t_start:.1f} s to load)", flush=True)
+
+    model = SandFCN(K, width=args.width, input_size=size, num_aspect=A)
+    params = sum(p.numel() for p in model.parameters())
+    opt = torch.optim.SGD(model.parameters(), lr=args.lr, momentum=0.9, weight_decay=5e-4, nesterov=True)
+    steps_per_epoch = max(1, math.ceil(len(tr) / args.batch))
+    total_steps = steps_per_epoch * args.epochs
+    warm = max(1, int(0.05 * total_steps))
+
+    def lr_at(step):
+        if step < warm:
+            return args.lr * (step + 1) / warm
+        return 0.5 * args.lr * (1 + math.cos(math.pi * (step - warm) / max(1, total_steps - warm)))
+
+    gen = torch.Generator().manual_seed(args.seed)
+    step, history, trained_images = 0, [], 0
+    t_train = time.time()
+    stopped_early = False
+    for epoch in range(args.epochs):
+        model.train()
+        order = tr[torch.randperm(len(tr), generator=gen)]
+        loss_sum = n_sum = 0.0
+        t_ep = time.time()
+        for s in range(0, len(order), args.batch):
+            idx = order[s:s + args.batch]
+            x = images[idx].float()
+            if not args.no_augment:
+                x = augment(x, gen)
+            y, a = cls[idx], asp[idx]
+            for g in opt.param_groups:
+                g["lr"] = lr_at(step)
+            lc, la = model.logits(x)
+            loss = F.cross_entropy(lc.flatten(1), y)
+            m = y > 0
+            if m.any():  # the aspect loss is ignored on background images
+                loss = loss + F.cross_entropy(la.flatten(1)[m], a[m])
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            step += 1
+            loss_sum += float(loss) * len(idx)
+            n_sum += len(idx)
+            trained_images += len(idx)
+            if args.max_minutes > 0 and time.time() - t_train > 60 * args.max_minutes:
+                stopped_early = True
+                break
+        ep_time = time.time() - t_ep
+        vc, vaa, _ = evaluate(model, images[va], cls[va], asp[va], 64) if len(va) else (float("nan"),) * 2 + (None,)
+        history.append({"epoch": epoch + 1, "loss": loss_sum / max(1, n_sum), "val_class_acc": vc,
+                        "val_aspect_acc": vaa, "seconds": ep_time, "images_per_s": n_sum / max(ep_time, 1e-9)})
+        print(f"epoch {epoch + 1}/{args.epochs}  loss {loss_sum / max(1, n_sum):.4f}  val class acc {vc:.3f}  "
+              f"val aspect acc {vaa:.3f}  {ep_time:.0f} s  {n_sum / max(ep_time, 1e-9):.1f} img/s", flush=True)
+        if stopped_early:
+            print(f"stopped after {args.max_minutes} minutes (--max-minutes)", flush=True)
+            break
+    train_seconds = time.time() - t_train
+
+    vc, vaa, conf = evaluate(model, images[va], cls[va], asp[va], 64) if len(va) else (float("nan"), float("nan"), None)
+    counts = torch.bincount(cls[va], minlength=K + 1).tolist() if len(va) else []
+    chance_class = max(counts) / max(1, sum(counts)) if counts else float("nan")
+    va_obj = asp[va][cls[va] > 0] if len(va) else torch.tensor([], dtype=torch.long)
+    chance_aspect = (torch.bincount(va_obj, minlength=A).max().item() / len(va_obj)) if len(va_obj) else float("nan")
+
+    export_onnx(model, args.out)
+    config = {
+        "format": "sand-fcn-1",
+        "onnx": os.path.basename(args.out),
+        "input": "rgb: 1 x 3 x H x W float32 RGB 0..255 (normalisation inside the graph)",
+        "outputs": {"class_prob": "1 x (K+1) x rows x cols, channel 0 = background",
+                    "aspect_prob": "1 x A x rows x cols"},
+        "input_size": size, "width": args.width, "stride": 32,
+        "classes": [{"index": c["index"], "obj_id": c["obj_id"], "name": c["name"]} for c in meta["classes"]],
+        "aspect_log2_centres": meta["aspect_log2_centres"],
+        "aspect_decoding": "argmax bin",
+        "box_fill": 0.5 * (meta["fill"][0] + meta["fill"][1]),
+        "seed": args.seed,
+        "data": {"folder": os.path.abspath(args.data), "images": len(images), "train": len(tr), "val": len(va),
+                 "generator": meta},
+        "training": {"epochs_run": len(history), "epochs": args.epochs, "batch": args.batch, "lr": args.lr,
+                     "augment": not args.no_augment, "threads": args.threads, "parameters": params,
+                     "seconds": train_seconds, "images_trained": trained_images,
+                     "images_per_s": trained_images / max(train_seconds, 1e-9), "history": history,
+                     "torch": torch.__version__},
+        "validation": {"class_acc": vc, "aspect_acc": vaa, "chance_class_acc": chance_class,
+                       "chance_aspect_acc": chance_aspect,
+                       "confusion": conf.tolist() if conf is not None else None},
+        "total_seconds": time.time() - t_start,
+    }
+    cfg_path = args.out[:-len(".onnx")] + ".json"
+    with open(cfg_path, "w") as f:
+        json.dump(config, f, indent=1)
+    print(f"validation: class acc {vc:.3f} (chance {chance_class:.3f}), aspect acc {vaa:.3f} "
+          f"(chance {chance_aspect:.3f}); trained {trained_images} images in {train_seconds:.0f} s "
+          f"({trained_images / max(train_seconds, 1e-9):.1f} img/s)")
+    print(f"wrote {args.out} and {cfg_path}")
+
+
+if __name__ == "__main__":
+    main()

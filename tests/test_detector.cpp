@@ -1,0 +1,370 @@
+// Stage 1 (detector/): cv::dnn against torch on the same input, the C++ box decoding against a
+// numpy reference on the same network outputs, the pyramid geometry through a probe network whose
+// output is the mean red value of each cell's window, bad input, the training-data generator's
+// determinism and labels, and a smoke run of the training tool (make-train-data + train.py +
+// export + load). The python side runs with Debian's /usr/bin/python3 (tools/deps.sh installs
+// python3-torch).
+#include <doctest/doctest.h>
+
+#include <array>
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <sstream>
+
+#include <nlohmann/json.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "sand/boxes.hpp"
+#include "sand/detector/detector.hpp"
+#include "sand/detector/train_data.hpp"
+#include "sand/engine/error.hpp"
+#include "test_support.hpp"
+
+namespace fs = std::filesystem;
+using namespace sand;
+using namespace sand::detector;
+
+namespace {
+
+const fs::path kTrainDir = fs::path(SAND_ASSETS_DIR) / ".." / "detector" / "train";
+
+int run(const std::string& cmd, std::string& out) {
+  out.clear();
+  FILE* pipe = popen((cmd + " 2>&1").c_str(), "r");
+  if (!pipe) return -1;
+  std::array<char, 4096> buf{};
+  size_t n = 0;
+  while ((n = fread(buf.data(), 1, buf.size(), pipe)) > 0) out.append(buf.data(), n);
+  const int status = pclose(pipe);
+  return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+}
+
+void python(const std::string& args) {
+  std::string out;
+  const std::string cmd = "/usr/bin/python3 " + (kTrainDir / args).string();
+  const int rc = run(cmd, out);
+  INFO(cmd, "\n", out);
+  REQUIRE(rc == 0);
+}
+
+std::string slurp(const fs::path& f) {
+  std::stringstream ss;
+  ss << std::ifstream(f, std::ios::binary).rdbuf();
+  return ss.str();
+}
+
+cv::Mat random_image(int w, int h, uint64_t seed) {
+  cv::Mat m(h, w, CV_8UC3);
+  cv::RNG rng(seed);
+  rng.fill(m, cv::RNG::UNIFORM, 0, 256);
+  cv::GaussianBlur(m, m, cv::Size(0, 0), 2.0);  // some structure, not only white noise
+  return m;
+}
+
+nlohmann::json pyramid_json(const Pyramid& p) {
+  nlohmann::json j;
+  j["image_width"] = p.image_width;
+  j["image_height"] = p.image_height;
+  for (const Level& lv : p.levels)
+    j["levels"].push_back({{"sx", lv.geometry.sx}, {"sy", lv.geometry.sy}, {"rows", lv.geometry.rows},
+                           {"cols", lv.geometry.cols}, {"class_prob", lv.class_prob}, {"aspect_prob", lv.aspect_prob}});
+  return j;
+}
+
+}  // namespace
+
+TEST_CASE("detector: cv::dnn reproduces torch, and the C++ decoding the numpy reference") {
+  const fs::path dir = sand::test::temp_dir("det_ref");
+  const cv::Mat bgr = random_image(320, 256, 7);
+  cv::imwrite((dir / "in.png").string(), bgr);
+  python("reference.py random-model --classes 3 --width 0.0625 --seed 3 --out " + (dir / "m.onnx").string() +
+         " --image " + (dir / "in.png").string() + " --torch-out " + (dir / "torch.json").string());
+  Detector det(dir / "m.onnx");
+  REQUIRE(det.config().classes.size() == 3);
+
+  SUBCASE("outputs within 1e-4 at scale 1 (no resizing, no padding)") {
+    const Pyramid p = det.run(bgr, {1.0});
+    REQUIRE(p.levels.size() == 1);
+    const Level& lv = p.levels[0];
+    CHECK(lv.geometry.rows == 256 / 32 - 6);
+    CHECK(lv.geometry.cols == 320 / 32 - 6);
+    const nlohmann::json t = nlohmann::json::parse(slurp(dir / "torch.json"));
+    const auto tc = t["class_prob"].get<std::vector<double>>(), ta = t["aspect_prob"].get<std::vector<double>>();
+    REQUIRE(tc.size() == lv.class_prob.size());
+    REQUIRE(ta.size() == lv.aspect_prob.size());
+    double worst = 0;
+    for (size_t i = 0; i < tc.size(); ++i) worst = std::max(worst, std::abs(tc[i] - lv.class_prob[i]));
+    for (size_t i = 0; i < ta.size(); ++i) worst = std::max(worst, std::abs(ta[i] - lv.aspect_prob[i]));
+    MESSAGE("max |cv::dnn - torch| = ", worst);
+    CHECK(worst < 1e-4);
+    // Not a vacuous comparison: the outputs vary over the cells.
+    const auto [lo, hi] = std::minmax_element(lv.class_prob.begin(), lv.class_prob.end());
+    CHECK(*hi - *lo > 1e-3);
+  }
+
+  SUBCASE("boxes equal the numpy decoding over a 3-level pyramid, including clipping and top-k") {
+    const Pyramid p = det.run(bgr, {1.3, 0.9, 0.5});
+    REQUIRE(p.levels.size() == 3);
+    CHECK(p.levels[2].resized_width == 160);  // padded to 224 for the network
+    CHECK(p.levels[2].geometry.cols == 1);
+    std::ofstream(dir / "pyr.json") << pyramid_json(p).dump();
+    for (int top_k : {0, 17}) {
+      CAPTURE(top_k);
+      python("reference.py decode --pyramid " + (dir / "pyr.json").string() + " --config " + (dir / "m.json").string() +
+             " --out " + (dir / "ref.json").string() + " --top-k " + std::to_string(top_k));
+      const BoxMap ref = read_boxes_json(dir / "ref.json");
+      DecodeOptions o;
+      o.top_k = static_cast<size_t>(top_k);
+      const BoxMap got = decode_boxes(p, det.config(), o);
+      REQUIRE(got.size() == ref.size());
+      for (const auto& [id, list] : ref) {
+        CAPTURE(id);
+        REQUIRE(got.count(id));
+        REQUIRE(got.at(id).size() == list.size());
+        if (top_k) CHECK(list.size() == 17u);
+        for (size_t i = 0; i < list.size(); ++i) {
+          const Box& a = got.at(id)[i];
+          const Box& b = list[i];
+          CHECK(std::abs(a.xmin - b.xmin) < 1e-9);
+          CHECK(std::abs(a.ymin - b.ymin) < 1e-9);
+          CHECK(std::abs(a.xmax - b.xmax) < 1e-9);
+          CHECK(std::abs(a.ymax - b.ymax) < 1e-9);
+          CHECK(a.c == b.c);
+        }
+      }
+    }
+  }
+}
+
+TEST_CASE("detector: pyramid geometry, a cell's window is the image region it sees") {
+  const fs::path dir = sand::test::temp_dir("det_probe");
+  python("reference.py probe-model --out " + (dir / "probe.onnx").string());
+  Detector det(dir / "probe.onnx");
+  // A red square of 90 px at (300, 170) on black; at scale 224 / 120 a window is 120 image
+  // pixels, so the cell seeing the most red is the one whose window best covers the square.
+  cv::Mat img(480, 640, CV_8UC3, cv::Scalar(0, 0, 0));
+  const cv::Rect sq(300, 170, 90, 90);
+  img(sq).setTo(cv::Scalar(0, 0, 255));  // BGR: red
+  const double s = 224.0 / 120.0;
+  const Pyramid p = det.run(img, {s, 1.0});
+  const Level& lv = p.levels[0];
+  CHECK(lv.resized_width == static_cast<int>(std::lround(640 * s)));
+  CHECK(lv.geometry.rows == cells_along(lv.resized_height, 224));
+  int br = 0, bc = 0;
+  for (int r = 0; r < lv.geometry.rows; ++r)
+    for (int c = 0; c < lv.geometry.cols; ++c)
+      if (lv.class_at(1, r, c) > lv.class_at(1, br, bc)) br = r, bc = c;
+  const Box win = cell_window(lv.geometry, br, bc, 224);
+  CAPTURE(win.xmin);
+  CAPTURE(win.ymin);
+  CHECK(win.xmax - win.xmin == doctest::Approx(120.0).epsilon(0.01));
+  // The square lies inside the best window (a stride of 32 / s = 17 px allows that much slack).
+  CHECK(win.xmin <= sq.x + 1);
+  CHECK(win.ymin <= sq.y + 1);
+  CHECK(win.xmax >= sq.x + sq.width - 1);
+  CHECK(win.ymax >= sq.y + sq.height - 1);
+  // The probe's value there is the red fraction of that window: (90 x 90) / (120 x 120).
+  CHECK(lv.class_at(1, br, bc) == doctest::Approx(90.0 * 90.0 / (120.0 * 120.0)).epsilon(0.08));
+  // And far from the square a cell sees nothing.
+  CHECK(lv.class_at(1, 0, 0) < 1e-6f);
+  // The decoded box of that cell is centred on its window, long side box_fill x window, aspect
+  // bin 3 (ratio 1) as the probe says.
+  DecodeOptions o;
+  o.top_k = 1;
+  const Box b = decode_boxes(p, det.config(), o).at(100).front();
+  CHECK(0.5 * (b.xmin + b.xmax) == doctest::Approx(0.5 * (win.xmin + win.xmax)));
+  CHECK(0.5 * (b.ymin + b.ymax) == doctest::Approx(0.5 * (win.ymin + win.ymax)));
+  CHECK(b.xmax - b.xmin == doctest::Approx(0.7 * 120.0).epsilon(0.01));
+  CHECK(b.ymax - b.ymin == doctest::Approx(b.xmax - b.xmin));
+}
+
+TEST_CASE("detector: default pyramid covers 40 px to the image height") {
+  const auto s = default_scales(224, 40, 480);
+  REQUIRE(s.size() == 7u);
+  CHECK(s.front() == doctest::Approx(2.8));
+  CHECK(224 / s.back() >= 480 / 0.75 - 1e-6);
+  // Every object size from 40 to 480 px fills [0.4, 1] of at least two levels' windows.
+  for (double box = 40; box <= 480; box *= 1.05) {
+    int levels = 0;
+    for (double sc : s) {
+      const double fill = box / (224 / sc);
+      levels += fill >= 0.4 && fill <= 1.0;
+    }
+    CAPTURE(box);
+    CHECK(levels >= 2);
+  }
+  CHECK_THROWS_AS(default_scales(224, 0, 480), std::invalid_argument);
+}
+
+TEST_CASE("detector: aspect bins and cell windows") {
+  const std::vector<double> c(kAspectLog2Centres.begin(), kAspectLog2Centres.end());
+  CHECK(aspect_bin(100, 100, c) == 3);
+  CHECK(aspect_bin(200, 100, c) == 5);
+  CHECK(aspect_bin(100, 300, c) == 0);
+  CHECK(aspect_bin(1000, 10, c) == 6);
+  CHECK(aspect_bin(118, 100, c) == 3);  // log2 1.18 = 0.239 < 0.25
+  CHECK(aspect_bin(120, 100, c) == 4);  // log2 1.2 = 0.263
+  CHECK_THROWS_AS(aspect_bin(0, 10, c), std::invalid_argument);
+  CHECK(cells_along(224, 224) == 1);
+  CHECK(cells_along(255, 224) == 1);
+  CHECK(cells_along(256, 224) == 2);
+  CHECK(cells_along(200, 224) <= 0);
+  const LevelGeometry g{2.0, 2.0, 5, 5};
+  const Box w = cell_window(g, 1, 2, 224);
+  CHECK(w.xmin == 32.0);
+  CHECK(w.xmax == (64.0 + 224.0) / 2.0);
+  CHECK(w.ymin == 16.0);
+}
+
+TEST_CASE("detector: bad input gives clear errors") {
+  const fs::path dir = sand::test::temp_dir("det_bad");
+  python("reference.py probe-model --out " + (dir / "probe.onnx").string());
+  SUBCASE("missing ONNX or configuration") {
+    CHECK_THROWS_WITH_AS(Detector(dir / "nope.onnx"), doctest::Contains("no such detector model"), sand::Error);
+    fs::copy_file(dir / "probe.onnx", dir / "lonely.onnx");
+    CHECK_THROWS_WITH_AS(Detector(dir / "lonely.onnx"), doctest::Contains("no such detector configuration"), sand::Error);
+  }
+  SUBCASE("corrupt ONNX") {
+    std::ofstream(dir / "bad.onnx") << "this is not a protobuf";
+    fs::copy_file(dir / "probe.json", dir / "bad.json");
+    CHECK_THROWS_WITH_AS(Detector(dir / "bad.onnx"), doctest::Contains("cannot load as ONNX"), sand::Error);
+  }
+  SUBCASE("class count not matching the configuration") {
+    nlohmann::json cfg = nlohmann::json::parse(slurp(dir / "probe.json"));
+    cfg["classes"].push_back({{"index", 2}, {"obj_id", 7}, {"name", "extra"}});
+    std::ofstream(dir / "two.json") << cfg.dump();
+    CHECK_THROWS_WITH_AS(Detector(dir / "probe.onnx", dir / "two.json"), doctest::Contains("do not match"), sand::Error);
+    cfg["classes"] = nlohmann::json::array({{{"index", 2}, {"obj_id", 7}}});
+    std::ofstream(dir / "idx.json") << cfg.dump();
+    CHECK_THROWS_WITH_AS(Detector(dir / "probe.onnx", dir / "idx.json"), doctest::Contains("expected 1"), sand::Error);
+  }
+  SUBCASE("images of unexpected type or channels, bad scales") {
+    Detector det(dir / "probe.onnx");
+    CHECK_THROWS_WITH_AS(det.run(cv::Mat(), {1.0}), doctest::Contains("empty image"), sand::Error);
+    CHECK_THROWS_WITH_AS(det.run(cv::Mat(100, 100, CV_8UC1, cv::Scalar(0)), {1.0}), doctest::Contains("1 channel"), sand::Error);
+    CHECK_THROWS_WITH_AS(det.run(cv::Mat(100, 100, CV_16UC3, cv::Scalar(0)), {1.0}), doctest::Contains("8-bit colour"), sand::Error);
+    CHECK_THROWS_WITH_AS(det.run(cv::Mat(100, 100, CV_8UC3, cv::Scalar(0)), {0.0}), doctest::Contains("must be > 0"), sand::Error);
+    CHECK_THROWS_WITH_AS(det.run(cv::Mat(100, 100, CV_8UC3, cv::Scalar(0)), {200.0}), doctest::Contains("too large"), sand::Error);
+    CHECK_NOTHROW(det.run(cv::Mat(100, 100, CV_8UC4, cv::Scalar(0)), {1.0}));
+    DecodeOptions o;
+    o.obj_ids = {5};
+    CHECK_THROWS_WITH_AS(decode_boxes(det.run(cv::Mat(300, 300, CV_8UC3), {1.0}), det.config(), o),
+                         doctest::Contains("not a class"), sand::Error);
+  }
+  SUBCASE("the command line") {
+    std::string out;
+    cv::imwrite((dir / "gray.png").string(), cv::Mat(64, 64, CV_8UC1, cv::Scalar(9)));
+    const std::string model = " --model " + (dir / "probe.onnx").string();
+    CHECK(sand::test::run_sand("detect --rgb " + (dir / "gray.png").string() + model + " --out " + (dir / "b.json").string(), out) == 2);
+    CHECK(out.find("sand: error: ") != std::string::npos);
+    CHECK(out.find("1 channel") != std::string::npos);
+    CHECK(sand::test::run_sand("detect --rgb " + (dir / "gray.png").string() + " --model " + (dir / "x.onnx").string() +
+                               " --out " + (dir / "b.json").string(), out) == 2);
+    CHECK(out.find("no such detector model") != std::string::npos);
+  }
+}
+
+TEST_CASE("detector: sand detect writes boxes that sand estimate reads, and a heatmap picture") {
+  const fs::path dir = sand::test::temp_dir("det_cli");
+  python("reference.py probe-model --out " + (dir / "probe.onnx").string());
+  std::string out;
+  const std::string args = "detect --dataset " + sand::test::ycbv() + " --scene 0 --frame 1 --model " +
+                           (dir / "probe.onnx").string() + " --objects 100 --top-k 50 --out " + (dir / "b.json").string() +
+                           " --heatmaps " + (dir / "h.png").string();
+  const int rc = sand::test::run_sand(args, out);
+  INFO(out);
+  REQUIRE(rc == 0);
+  const BoxMap boxes = read_boxes_json(dir / "b.json");
+  REQUIRE(boxes.count(100));
+  CHECK(boxes.at(100).size() == 50u);
+  for (size_t i = 1; i < boxes.at(100).size(); ++i) CHECK(boxes.at(100)[i - 1].c >= boxes.at(100)[i].c);
+  for (const Box& b : boxes.at(100)) {
+    CHECK(b.xmin >= 0);
+    CHECK(b.xmax <= 640);
+    CHECK(b.ymax <= 480);
+  }
+  const cv::Mat h = cv::imread((dir / "h.png").string());
+  CHECK(h.cols > 7 * 100);  // seven levels side by side
+}
+
+TEST_CASE("make-train-data: deterministic by seed, labels agree with the images") {
+  const fs::path dir = sand::test::temp_dir("det_data");
+  TrainDataOptions o;
+  o.objects = find_train_objects({sand::test::assets() / "ycbv-real" / "models", sand::test::assets() / "lmo-models" / "models"}, {0, 100});
+  REQUIRE(o.objects.size() == 14u);
+  CHECK_THROWS_WITH_AS(find_train_objects({sand::test::assets() / "ycbv-real" / "models", sand::test::assets() / "lmo-models" / "models"}, {}),
+                       doctest::Contains("already taken"), sand::Error);
+  o.objects.resize(3);
+  o.per_class = 2;
+  o.background = 2;
+  o.size = 96;
+  make_train_data(o, dir / "a");
+  make_train_data(o, dir / "b");
+  o.seed = 2;
+  make_train_data(o, dir / "c");
+  CHECK_THROWS_WITH_AS(make_train_data(o, dir / "c"), doctest::Contains("already holds"), sand::Error);
+  const std::string la = slurp(dir / "a" / "labels.csv");
+  CHECK(la == slurp(dir / "b" / "labels.csv"));
+  CHECK(la != slurp(dir / "c" / "labels.csv"));
+  CHECK(slurp(dir / "a" / "images" / "000001.png") == slurp(dir / "b" / "images" / "000001.png"));
+  // Rows: 3 classes x 2 then 2 backgrounds; boxes inside the crop with the bin of their shape.
+  std::istringstream rows(la);
+  std::string line;
+  std::getline(rows, line);
+  const std::vector<double> c(kAspectLog2Centres.begin(), kAspectLog2Centres.end());
+  int n = 0;
+  while (std::getline(rows, line)) {
+    CAPTURE(line);
+    std::vector<std::string> f;
+    std::stringstream ls(line);
+    for (std::string x; std::getline(ls, x, ',');) f.push_back(x);
+    REQUIRE(f.size() == 10u);
+    const int cls = std::stoi(f[1]);
+    CHECK(cls == (n < 6 ? n / 2 + 1 : 0));
+    const cv::Mat img = cv::imread((dir / "a" / f[0]).string(), cv::IMREAD_UNCHANGED);
+    CHECK(img.cols == 96);
+    CHECK(img.channels() == 3);
+    if (cls > 0) {
+      CHECK(std::stoi(f[2]) == o.objects[static_cast<size_t>(cls - 1)].obj_id);
+      const int x0 = std::stoi(f[4]), y0 = std::stoi(f[5]), x1 = std::stoi(f[6]), y1 = std::stoi(f[7]);
+      CHECK(0 <= x0);
+      CHECK(x0 < x1);
+      CHECK(x1 <= 96);
+      CHECK(y1 <= 96);
+      CHECK(std::stoi(f[3]) == aspect_bin(x1 - x0, y1 - y0, c));
+      CHECK(std::stod(f[8]) >= o.min_visib - 1e-3);
+      CHECK(std::stod(f[9]) <= 1.0);
+      CHECK(std::stod(f[9]) >= 0.3);  // 0.4 x S by the projected box; the visible box may shrink a little
+    } else {
+      CHECK(f[3] == "-1");
+    }
+    ++n;
+  }
+  CHECK(n == 8);
+}
+
+TEST_CASE("training tool smoke test: make-train-data, train.py one epoch, ONNX export, loaded by sand") {
+  const fs::path dir = sand::test::temp_dir("det_train");
+  std::string out;
+  int rc = sand::test::run_sand("make-train-data --out " + (dir / "data").string() +
+                                " --models " + (sand::test::assets() / "ycbv-real" / "models").string() +
+                                " --per-class 3 --background 4 --seed 5 --quiet", out);
+  INFO(out);
+  REQUIRE(rc == 0);
+  python("train.py --data " + (dir / "data").string() + " --out " + (dir / "smoke.onnx").string() +
+         " --epochs 1 --batch 8 --width 0.0625 --seed 1 --threads 2");
+  const nlohmann::json cfg = nlohmann::json::parse(slurp(dir / "smoke.json"));
+  CHECK(cfg["classes"].size() == 6u);
+  CHECK(cfg["validation"]["class_acc"].is_number());
+  CHECK(cfg["data"]["images"] == 22);
+  CHECK(cfg["training"]["epochs_run"] == 1);
+  Detector det(dir / "smoke.onnx");
+  const Pyramid p = det.run(cv::imread((sand::test::assets() / "ycbv-real" / "test" / "000000" / "rgb" / "000001.png").string()), {0.5});
+  CHECK(p.levels.at(0).geometry.rows == 1);  // 240 rows: floor(240 / 32) - 6
+  CHECK(p.levels.at(0).geometry.cols == 4);  // 320 columns: floor(320 / 32) - 6
+  double sum = 0;
+  for (int k = 0; k <= 6; ++k) sum += p.levels[0].class_at(k, 0, 0);
+  CHECK(sum == doctest::Approx(1.0).epsilon(1e-4));
+}
