@@ -204,7 +204,9 @@ void write_plot(const EvalArgs& a, const std::vector<Run>& runs) {
     metrics.insert(o.metric);
   }
   const std::string metric = metrics.size() == 1 ? *metrics.begin() : "ADD(-S)";
-  const std::string title = "Accuracy-threshold curve, " + fs::path(a.dataset).lexically_normal().filename().string() +
+  fs::path name = fs::absolute(a.dataset).lexically_normal();
+  if (name.filename().empty()) name = name.parent_path();  // "dir/" names its folder
+  const std::string title = "Accuracy-threshold curve, " + name.filename().string() +
                             " (" + std::to_string(runs.front().eval.counts.frames) + " frames)";
   write_image(a.plot, plot_accuracy_curves(runs.front().eval.thresholds_m, curves, title,
                                            "accuracy: fraction of objects with " + metric + " < threshold"));
