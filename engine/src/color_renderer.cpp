@@ -6,6 +6,7 @@
 #include "sand/engine/color_renderer.hpp"
 
 #include <algorithm>
+#include <chrono>
 #include <cstddef>
 #include <string>
 
@@ -109,6 +110,8 @@ struct ColorRenderer::Impl {
   vk::raii::PipelineLayout layout{nullptr};
   vk::raii::Pipeline pipeline{nullptr};
   vk::raii::CommandBuffer cb{nullptr};
+  Timestamps timestamps;
+  ColorTimings timings;
 
   void upload_texture(const Texture& tex, const std::string& name);
   void upload_mesh(const Mesh& mesh, size_t i);
@@ -316,14 +319,19 @@ ColorRenderer::ColorRenderer(const Context& ctx, std::span<const Mesh> meshes, i
   m.make_pipeline();
   m.make_descriptors();
   m.cb = ctx.allocate_command_buffer();
+  m.timestamps = Timestamps(ctx, 3);
 }
 
 ColorRenderer::~ColorRenderer() = default;
+
+const ColorTimings& ColorRenderer::last_timings() const { return impl_->timings; }
 
 void ColorRenderer::Impl::record(const Intrinsics& K, std::span<const SceneObject> objects,
                                  const ColorRenderOptions& options) {
   const vk::Extent2D extent{static_cast<uint32_t>(K.width), static_cast<uint32_t>(K.height)};
   const vk::Rect2D area{{0, 0}, extent};
+  timestamps.reset(cb);
+  timestamps.write(cb, 0, vk::PipelineStageFlagBits::eTopOfPipe);
   const vk::ClearValue clears[] = {vk::ClearColorValue{0.0f, 0.0f, 0.0f, 0.0f},
                                    vk::ClearColorValue{0.0f, 0.0f, 0.0f, 0.0f},
                                    vk::ClearColorValue{0u, 0u, 0u, 0u}, vk::ClearDepthStencilValue{1.0f, 0}};
@@ -348,6 +356,7 @@ void ColorRenderer::Impl::record(const Intrinsics& K, std::span<const SceneObjec
     cb.drawIndexed(g.index_count, 1, 0, 0, 0);
   }
   cb.endRenderPass();
+  timestamps.write(cb, 1, vk::PipelineStageFlagBits::eBottomOfPipe);
   const vk::ImageSubresourceLayers layers{vk::ImageAspectFlagBits::eColor, 0, 0, 1};
   const auto copy = [&](const Image& image, const Buffer& buffer) {
     // Tightly packed rows of the rendered width (bufferRowLength 0).
@@ -359,6 +368,7 @@ void ColorRenderer::Impl::record(const Intrinsics& K, std::span<const SceneObjec
   copy(label, label_host);
   const vk::MemoryBarrier to_host{vk::AccessFlagBits::eTransferWrite, vk::AccessFlagBits::eHostRead};
   cb.pipelineBarrier(vk::PipelineStageFlagBits::eTransfer, vk::PipelineStageFlagBits::eHost, {}, to_host, {}, {});
+  timestamps.write(cb, 2, vk::PipelineStageFlagBits::eBottomOfPipe);
 }
 
 ColorImage ColorRenderer::Impl::read_back(const Intrinsics& K, const ColorRenderOptions& options) const {
@@ -387,6 +397,7 @@ ColorImage ColorRenderer::Impl::read_back(const Intrinsics& K, const ColorRender
 
 ColorImage ColorRenderer::render(const Intrinsics& K, std::span<const SceneObject> objects, const Lighting& lighting,
                                  const ColorRenderOptions& options) {
+  const auto t0 = std::chrono::steady_clock::now();
   Impl& m = *impl_;
   check_color_frame(K, lighting, options);
   check_color_objects(m.meshes.size(), objects);
@@ -409,7 +420,15 @@ ColorImage ColorRenderer::render(const Intrinsics& K, std::span<const SceneObjec
   m.record(K, objects, options);
   m.cb.end();
   m.ctx->submit_and_wait(m.cb);
-  return m.read_back(K, options);
+  const auto t1 = std::chrono::steady_clock::now();
+  ColorImage img = m.read_back(K, options);
+  const auto ts = m.timestamps.read_ns();
+  const auto ms = [](auto a, auto b) { return std::chrono::duration<double, std::milli>(b - a).count(); };
+  m.timings.render_ms = (ts[1] - ts[0]) * 1e-6;
+  m.timings.copy_ms = (ts[2] - ts[1]) * 1e-6;
+  m.timings.host_ms = ms(t1, std::chrono::steady_clock::now());
+  m.timings.wall_ms = ms(t0, std::chrono::steady_clock::now());
+  return img;
 }
 
 }  // namespace sand

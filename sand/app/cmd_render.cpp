@@ -119,10 +119,11 @@ void render_color(const RenderArgs& a, const Context& ctx, const Frame& f, const
   write_image(a.color_out, bgr);
   size_t triangles = 0;
   for (const Mesh& m : full) triangles += m.triangle_count();
+  const ColorTimings& t = renderer.last_timings();
   std::printf("wrote %s: %dx%d colour render of %zu objects (%zu triangles), render() wall %.1f ms (best of %d, "
-              "mean %.1f ms)\n",
+              "mean %.1f ms; last: render pass %.1f ms, copies %.1f ms, host read-back %.1f ms)\n",
               a.color_out.c_str(), img.width, img.height, objects.size(), triangles, best, a.color_runs,
-              total / a.color_runs);
+              total / a.color_runs, t.render_ms, t.copy_ms, t.host_ms);
 }
 
 void run_render(const RenderArgs& a) {

@@ -93,6 +93,13 @@ glm::vec3 sample_texture_linear(const Texture& tex, glm::vec2 uv);
 // depth within 1 mm, colour within 1 LSB on >= 99.5% of interior pixels and within 2 LSB of the
 // reference pixel or a neighbour everywhere. Throws sand::Error for a mesh without triangles or
 // with attributes not parallel to its positions, and for a size the device cannot hold.
+struct ColorTimings {
+  double render_ms = 0;    // the render pass (GPU timestamps; 0 where the device has none)
+  double copy_ms = 0;      // attachments -> host-visible buffers (GPU timestamps)
+  double host_ms = 0;      // host: reading back and quantising
+  double wall_ms = 0;      // the whole render() call
+};
+
 class ColorRenderer {
  public:
   ColorRenderer(const Context& ctx, std::span<const Mesh> meshes, int max_width, int max_height);
@@ -103,6 +110,8 @@ class ColorRenderer {
   // Throws std::invalid_argument as cpu_render_color, and for an image larger than the maximum.
   ColorImage render(const Intrinsics& K, std::span<const SceneObject> objects,
                     const Lighting& lighting, const ColorRenderOptions& options = {});
+
+  const ColorTimings& last_timings() const;
 
  private:
   struct Impl;
