@@ -5,7 +5,12 @@ add_library(sand_core STATIC
   src/boxes.cpp
   src/results.cpp
   src/eval.cpp
-  src/filter_reference.cpp)
+  src/filter_reference.cpp
+  src/synth/object_set.cpp
+  src/synth/placement.cpp
+  src/synth/sensor_model.cpp
+  src/synth/tabletop.cpp
+  src/synth/scene_writer.cpp)
 add_library(sand::core ALIAS sand_core)
 target_include_directories(sand_core PUBLIC include)
 target_link_libraries(sand_core
@@ -22,6 +27,7 @@ add_executable(sand
   app/overlay.cpp
   app/cmd_make_train_data.cpp
   app/cmd_detect.cpp
+  app/cmd_make_scenes.cpp
   app/cmd_eval.cpp
   app/eval_plot.cpp)
 target_link_libraries(sand PRIVATE sand::core sand::engine sand::detector CLI11::CLI11 nlohmann_json::nlohmann_json sand::warnings)

@@ -31,6 +31,7 @@ void register_bench(CLI::App& app);
 void register_estimate(CLI::App& app);
 void register_make_train_data(CLI::App& app);
 void register_detect(CLI::App& app);
+void register_make_scenes(CLI::App& app);
 void register_eval(CLI::App& app);
 
 }  // namespace sand::app

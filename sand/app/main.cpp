@@ -71,6 +71,7 @@ int main(int argc, char** argv) {
   sand::app::register_estimate(app);
   sand::app::register_make_train_data(app);
   sand::app::register_detect(app);
+  sand::app::register_make_scenes(app);
   sand::app::register_eval(app);
   try {
     app.parse(argc, argv);
