@@ -57,7 +57,7 @@ std::string file_bytes(const fs::path& p) {
   return {std::istreambuf_iterator<char>(f), {}};
 }
 
-std::vector<ObjectSpec> small_set() { return select_objects(default_object_set(test::assets()), {1, 4, 10, 13}); }
+std::vector<ObjectSpec> small_set() { return select_objects(default_object_set(test::assets()), {101, 108, 8, 14}); }
 
 GeneratorOptions small_options() {
   GeneratorOptions o;
@@ -262,7 +262,8 @@ TEST_CASE("synth scenes: same seed gives a byte-identical dataset, BopDataset re
 
   const BopDataset ds(a);
   CHECK(ds.models().size() == 4);
-  CHECK(ds.model_info(13).name == "025_mug");
+  CHECK(ds.model_info(14).name == "025_mug");
+  CHECK(ds.model_info(108).name == "driller");
   REQUIRE(ds.scenes() == std::vector<int>{0});
   REQUIRE(ds.frames(0) == std::vector<int>{0});
   const Frame f = ds.load_frame(0, 0);
@@ -322,18 +323,17 @@ TEST_CASE("synth scenes: the object set") {
   std::set<int> ids;
   for (const ObjectSpec& o : set) ids.insert(o.obj_id);
   CHECK(ids.size() == 14);
-  CHECK(*ids.begin() == 1);
-  CHECK(*ids.rbegin() == 14);
-  CHECK(set[12].name == "025_mug");
-  CHECK(set[5].info.contains("symmetries_discrete"));  // eggbox
-  CHECK(set[13].info["symmetric"] == true);            // foam brick
-  CHECK_THROWS_WITH_AS(select_objects(set, {3, 99}), doctest::Contains("unknown object id 99"), Error);
+  CHECK(ids == std::set<int>{5, 8, 9, 10, 14, 21, 101, 105, 106, 108, 109, 110, 111, 112});
+  CHECK(set[4].name == "025_mug");
+  CHECK(set[11].info.contains("symmetries_discrete"));  // eggbox
+  CHECK(set[5].info["symmetric"] == true);              // foam brick
+  CHECK_THROWS_WITH_AS(select_objects(set, {5, 99}), doctest::Contains("unknown object id 99"), Error);
 }
 
 TEST_CASE("synth cli: sand make-scenes writes a dataset that sand estimate runs on with --boxes gt") {
   const fs::path out = test::temp_dir("synth_cli") / "ds";
   std::string log;
-  REQUIRE(test::run_sand("make-scenes --seed 3 --scenes 2 --width 320 --height 240 --objects 1,4,9,13 --max-objects 3 "
+  REQUIRE(test::run_sand("make-scenes --seed 3 --scenes 2 --width 320 --height 240 --objects 101,108,5,14 --max-objects 3 "
                          "--renderer gpu --validation --out " + out.string(), log) == 0);
   INFO(log);
   CHECK(log.find("visib_fract") != std::string::npos);
@@ -358,11 +358,11 @@ TEST_CASE("synth cli: bad input gives a clear error and exit code 2") {
     CHECK(out.find("sand: error: ") != std::string::npos);
     CHECK(out.find(needle) != std::string::npos);
   };
-  SUBCASE("unknown object id") { expect_error("make-scenes --scenes 1 --objects 3,99 --out " + (tmp / "a").string(), "unknown object id 99"); }
-  SUBCASE("malformed object list") { expect_error("make-scenes --scenes 1 --objects 3,x --out " + (tmp / "b").string(), "\"x\""); }
+  SUBCASE("unknown object id") { expect_error("make-scenes --scenes 1 --objects 5,99 --out " + (tmp / "a").string(), "unknown object id 99"); }
+  SUBCASE("malformed object list") { expect_error("make-scenes --scenes 1 --objects 5,x --out " + (tmp / "b").string(), "\"x\""); }
   SUBCASE("output under a file") {
     std::ofstream(tmp / "file") << "x";
-    expect_error("make-scenes --scenes 1 --renderer cpu --objects 1,2,3 --out " + (tmp / "file" / "ds").string(), "cannot create");
+    expect_error("make-scenes --scenes 1 --renderer cpu --objects 5,8,9 --out " + (tmp / "file" / "ds").string(), "cannot create");
   }
   SUBCASE("too few objects") { expect_error("make-scenes --scenes 1 --min-objects 0 --out " + (tmp / "c").string(), "--min-objects"); }
   SUBCASE("missing models folder") { expect_error("make-scenes --models /nonexistent/models --out " + (tmp / "d").string(), "/nonexistent/models"); }

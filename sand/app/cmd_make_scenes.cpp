@@ -145,7 +145,7 @@ void register_make_scenes(CLI::App& app) {
   cmd->add_option("--seed", a->gen.seed, "Random seed")->capture_default_str();
   cmd->add_option("--scenes", a->gen.scenes, "Number of scenes (ids 0..N-1)")->capture_default_str()->check(CLI::NonNegativeNumber);
   cmd->add_option("--views", a->gen.views, "Images per scene, each from its own camera (ids 0..V-1)")->capture_default_str()->check(CLI::PositiveNumber);
-  cmd->add_option("--objects", a->objects, "Object ids to draw from, e.g. 1,4,13. Default: the whole set (the 14 real models: 1-8 LM-O ape..holepuncher, 9-14 YCB-V mustard..foam brick)");
+  cmd->add_option("--objects", a->objects, "Object ids to draw from, e.g. 8,14,108. Default: the whole set, the 14 real models: YCB-V 5, 8, 9, 10, 14, 21 (ids kept) and LM-O 1, 5, 6, 8-12 (ids + 100, as make-train-data)");
   cmd->add_option("--models", a->models, "Use this BOP models folder (obj_XXXXXX.{ply,glb} + models_info.json, ids kept) as the object set");
   cmd->add_option("--min-objects", a->gen.min_objects, "Fewest objects per scene")->capture_default_str();
   cmd->add_option("--max-objects", a->gen.max_objects, "Most objects per scene (distinct objects; capped by the set)")->capture_default_str();

@@ -45,12 +45,18 @@ std::vector<ObjectSpec> default_object_set(const fs::path& assets) {
   struct Source {
     const char* dataset;  // folder under assets/
     const char* tag;      // "lmo" / "ycbv"
-    int id;
+    int id;  // in the source; the output id adds 100 for LM-O
     const char* name;
     const char* mesh_ext;
     const char* eval_ext;
   };
   static const Source sources[] = {
+      {"ycbv-real", "ycbv", 5, "006_mustard_bottle", ".glb", ".xyz"},
+      {"ycbv-real", "ycbv", 8, "009_gelatin_box", ".glb", ".xyz"},
+      {"ycbv-real", "ycbv", 9, "010_potted_meat_can", ".glb", ".xyz"},
+      {"ycbv-real", "ycbv", 10, "011_banana", ".glb", ".xyz"},
+      {"ycbv-real", "ycbv", 14, "025_mug", ".glb", ".xyz"},
+      {"ycbv-real", "ycbv", 21, "061_foam_brick", ".glb", ".xyz"},
       {"lmo-models", "lmo", 1, "ape", ".ply", ".ply"},
       {"lmo-models", "lmo", 5, "can", ".ply", ".ply"},
       {"lmo-models", "lmo", 6, "cat", ".ply", ".ply"},
@@ -59,22 +65,15 @@ std::vector<ObjectSpec> default_object_set(const fs::path& assets) {
       {"lmo-models", "lmo", 10, "eggbox", ".ply", ".ply"},
       {"lmo-models", "lmo", 11, "glue", ".ply", ".ply"},
       {"lmo-models", "lmo", 12, "holepuncher", ".ply", ".ply"},
-      {"ycbv-real", "ycbv", 5, "006_mustard_bottle", ".glb", ".xyz"},
-      {"ycbv-real", "ycbv", 8, "009_gelatin_box", ".glb", ".xyz"},
-      {"ycbv-real", "ycbv", 9, "010_potted_meat_can", ".glb", ".xyz"},
-      {"ycbv-real", "ycbv", 10, "011_banana", ".glb", ".xyz"},
-      {"ycbv-real", "ycbv", 14, "025_mug", ".glb", ".xyz"},
-      {"ycbv-real", "ycbv", 21, "061_foam_brick", ".glb", ".xyz"},
   };
   std::map<std::string, json> infos;
   std::vector<ObjectSpec> set;
-  int next_id = 1;
   for (const Source& s : sources) {
     const fs::path root = assets / s.dataset;
     const fs::path info_file = require(root / "models" / "models_info.json");
     if (!infos.count(s.dataset)) infos[s.dataset] = read_json_file(info_file);
     ObjectSpec o;
-    o.obj_id = next_id++;
+    o.obj_id = s.id + (std::string(s.tag) == "lmo" ? 100 : 0);
     o.name = s.name;
     o.source = std::string(s.tag) + " obj " + std::to_string(s.id);
     o.mesh_file = require(root / "models" / ("obj_" + id6(s.id) + s.mesh_ext));

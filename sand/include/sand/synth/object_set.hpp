@@ -2,19 +2,20 @@
 // The objects a synthetic scene is made of, and how they are written into the output dataset's
 // models/ folder.
 //
-// The default object set is the project's 14 real models (assets/, see assets/ATTRIBUTION.md),
-// renumbered 1..14 because the source datasets' ids collide (LM-O and YCB-V both have 5, 8, 9,
-// 10):
+// The default object set is the project's 14 real models (assets/, see assets/ATTRIBUTION.md).
+// The source datasets' ids collide (LM-O and YCB-V both have 5, 8, 9, 10), so LM-O ids get 100
+// added, as `sand make-train-data` does, so that a detector trained on the default set speaks
+// the same ids as the benchmark; YCB-V ids are kept (the real frames in assets/ use them):
 //
-//   out id  source           name                  out id  source            name
-//   1       LM-O obj 1       ape                   9       YCB-V obj 5       006_mustard_bottle
-//   2       LM-O obj 5       can                   10      YCB-V obj 8       009_gelatin_box
-//   3       LM-O obj 6       cat                   11      YCB-V obj 9       010_potted_meat_can
-//   4       LM-O obj 8       driller               12      YCB-V obj 10      011_banana
-//   5       LM-O obj 9       duck                  13      YCB-V obj 14      025_mug
-//   6       LM-O obj 10      eggbox (symmetric)    14      YCB-V obj 21      061_foam_brick (sym.)
-//   7       LM-O obj 11      glue (symmetric)
-//   8       LM-O obj 12      holepuncher
+//   id   source          name                   id   source          name
+//   5    YCB-V obj 5     006_mustard_bottle     101  LM-O obj 1      ape
+//   8    YCB-V obj 8     009_gelatin_box        105  LM-O obj 5      can
+//   9    YCB-V obj 9     010_potted_meat_can    106  LM-O obj 6      cat
+//   10   YCB-V obj 10    011_banana             108  LM-O obj 8      driller
+//   14   YCB-V obj 14    025_mug                109  LM-O obj 9      duck
+//   21   YCB-V obj 21    061_foam_brick (sym.)  110  LM-O obj 10     eggbox (symmetric)
+//                                               111  LM-O obj 11     glue (symmetric)
+//                                               112  LM-O obj 12     holepuncher
 //
 // models_info.json of the output keeps the source's entry (diameter, min_*, size_* in mm,
 // symmetries_discrete / symmetric) and adds "name" and "source" (e.g. "lmo obj 1").
