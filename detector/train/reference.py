@@ -65,12 +65,16 @@ def cmd_probe_model(a):
         def __init__(self, size):
             super().__init__()
             self.pool = nn.AvgPool2d(size, stride=32)
-            self.register_buffer("onehot", torch.tensor([0, 0, 0, 1, 0, 0, 0], dtype=torch.float32).view(1, 7, 1, 1))
+            # Aspect output 1 on bin 3, 0 elsewhere, at every cell (a 1x1 conv with zero weights;
+            # cv::dnn 4.6 cannot import the Shape op that ones_like would export).
+            self.aspect = nn.Conv2d(1, 7, 1)
+            self.aspect.weight.data.zero_()
+            self.aspect.bias.data.copy_(torch.tensor([0, 0, 0, 1, 0, 0, 0], dtype=torch.float32))
 
         def forward(self, x):
             m = self.pool(x[:, 0:1]) / 255.0
             cls = torch.cat([1 - m, m], dim=1)
-            return cls, self.onehot * torch.ones_like(m)
+            return cls, self.aspect(m)
 
     torch.onnx.export(Probe(a.size).eval(), torch.zeros(1, 3, a.size, a.size), a.out, opset_version=11,
                       input_names=["rgb"], output_names=["class_prob", "aspect_prob"],

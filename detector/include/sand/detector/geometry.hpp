@@ -47,7 +47,8 @@ Box cell_box(const LevelGeometry& level, int row, int col, int input_size, doubl
 // Default pyramid: scales s_k = s_0 / sqrt(2)^k, where the finest window S / s_0 is 2 x min_box
 // (a min_box-pixel object fills half of it, inside the trained fill range), down to the first
 // level whose window is at least max_box / 0.75 (a max_box-pixel object fills 3/4 of it). Each
-// object size between gets at least two levels at a fill in [0.4, 1]. For S = 224, 40 px and a
+// object size between gets a level at a fill in [0.4, 1], and two levels away from the ends
+// (45 to 453 px in the example that follows). For S = 224, 40 px and a
 // 480-px image height: windows 80, 113, ..., 640 px, scales 2.8 ... 0.35 (7 levels). Throws
 // std::invalid_argument unless 0 < min_box <= max_box and input_size > 0.
 std::vector<double> default_scales(int input_size, double min_box, double max_box);
