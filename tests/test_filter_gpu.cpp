@@ -102,7 +102,8 @@ struct Harness {
 };
 
 // The scored generation: windows, counts on the GPU's tiles, weights, reductions.
-void check_scored(const Harness& h) {
+// `iteration`: that of the submission that scored (its reduction uses sharpness_at(iteration)).
+void check_scored(const Harness& h, uint32_t iteration = 0) {
   const auto f = h.frame();
   const auto ps = h.filter->particles();
   const auto wins = h.filter->windows();
@@ -153,7 +154,7 @@ void check_scored(const Harness& h) {
   CHECK(max_w <= 1e-6);
   CHECK(double(coverage_mismatch) <= 1e-3 * double(samples));
 
-  const auto ref_red = reference::reduce(f, scores);
+  const auto ref_red = reference::reduce(f, scores, iteration);
   for (uint32_t o = 0; o < h.c.objects; ++o) {
     if (!h.filter->objects()[o].range.z) continue;
     INFO("object ", o);
@@ -173,10 +174,12 @@ void check_scored(const Harness& h) {
 }
 
 // The resample from generation `parents` (scored as `parent_scores`) at `iteration`.
+// `parent_iteration`: that of the submission that scored the parents.
 void check_resampled(const Harness& h, const std::vector<gpu::Particle>& parents,
-                     const std::vector<gpu::TileScore>& parent_scores, uint32_t iteration) {
+                     const std::vector<gpu::TileScore>& parent_scores, uint32_t iteration,
+                     uint32_t parent_iteration = 0) {
   const auto f = h.frame();
-  const auto ref = reference::resample(f, parents, reference::reduce(f, parent_scores), iteration);
+  const auto ref = reference::resample(f, parents, reference::reduce(f, parent_scores, parent_iteration), iteration);
   const auto children = h.filter->particles();
   const auto ancestors = h.filter->ancestors();
   REQUIRE(children.size() == parents.size());
@@ -224,7 +227,17 @@ void run(const Case& c) {
   parent_scores = h.filter->scores();
   h.filter->step(4);  // resample and score in one submission
   check_resampled(h, parents, parent_scores, 4);
-  check_scored(h);
+  check_scored(h, 4);
+  // Tempering: iteration 30 is inside the sharpness ramp (1 -> 8 over 40 by default), 45 past it.
+  REQUIRE(h.params.sharpness_at(30) > h.params.sharpness_start);
+  REQUIRE(h.params.sharpness_at(30) < h.params.sharpness);
+  for (const auto& [k, parent_k] : {std::pair{30u, 4u}, std::pair{45u, 30u}}) {
+    parents = h.filter->particles();
+    parent_scores = h.filter->scores();
+    h.filter->step(k);
+    check_resampled(h, parents, parent_scores, k, parent_k);
+    check_scored(h, k);
+  }
   CHECK(test::gpu().validation_errors() == 0);
 }
 

@@ -155,6 +155,7 @@ TEST_CASE("filter reference: reduction per object") {
   SUBCASE("sharpness s resamples in proportion to W^s") {
     Synthetic sharp({4});
     sharp.params.sharpness = 3;
+    sharp.params.sharpness_ramp = 0;  // no tempering: s = 3 from iteration 0
     const std::vector<float> w3{0.5f, 2.0f, 0.0f, 1.25f};
     const auto red3 = reference::reduce(sharp.frame(), sharp.with_weights(w3));
     uint64_t running = 0;
@@ -164,6 +165,33 @@ TEST_CASE("filter reference: reduction per object") {
     }
     CHECK(red3.objects[0].stats.y == 2.0f);  // max and mean stay those of W itself
     CHECK(red3.objects[0].stats.z == doctest::Approx(3.75 / 4));
+  }
+  SUBCASE("tempering: the sharpness ramps from sharpness_start to sharpness, reduce() uses that of its iteration") {
+    FilterParams p;
+    p.sharpness_start = 2;
+    p.sharpness = 8;
+    p.sharpness_ramp = 12;
+    CHECK(p.sharpness_at(0) == 2);
+    CHECK(p.sharpness_at(6) == 5);
+    CHECK(p.sharpness_at(11) == 7);
+    CHECK(p.sharpness_at(12) == 8);
+    CHECK(p.sharpness_at(1000) == 8);
+    p.sharpness_ramp = 0;
+    CHECK(p.sharpness_at(0) == 8);
+    Synthetic t({3});
+    t.params.sharpness_start = 1;
+    t.params.sharpness = 4;
+    t.params.sharpness_ramp = 6;  // iteration 4: s = 1 + 3 * 4 / 6 = 3
+    const std::vector<float> wt{0.5f, 1.5f, 1.0f};
+    const auto at4 = reference::reduce(t.frame(), t.with_weights(wt), 4);
+    const auto at0 = reference::reduce(t.frame(), t.with_weights(wt), 0);
+    uint64_t cubes = 0, plain = 0;
+    for (size_t i = 0; i < wt.size(); ++i) {
+      cubes += static_cast<uint64_t>(wt[i] * wt[i] * wt[i] * 16777216.0);
+      plain += static_cast<uint64_t>(wt[i] * 16777216.0);
+      CHECK(at4.cumsum[i] == cubes);
+      CHECK(at0.cumsum[i] == plain);
+    }
   }
   SUBCASE("fixed point truncates and the total spans both words") {
     Synthetic big({625});

@@ -42,6 +42,7 @@ struct EstimateArgs {
   FilterParams params;
   std::string out_csv, out_json, overlay, out_boxes;
   bool quiet = false;
+  bool score_gt = false;
 };
 
 // One frame with what is known about its objects, from a BOP dataset or from explicit files.
@@ -270,6 +271,47 @@ ProgressFn progress_line(bool quiet) {
   };
 }
 
+// --score-gt: the weight of the ground-truth pose next to the estimate's, both scored with the
+// object's highest-confidence box by the same GPU pass. W(gt) > W(estimate) means the search
+// missed the true pose; W(gt) <= W(estimate) means the weight itself prefers the estimate.
+void print_gt_scores(ParticleFilter& filter, const Observation& obs, const Input& in, const Plan& p,
+                     const std::vector<ObjectEstimate>& est) {
+  filter.load(obs, p.queries);
+  std::vector<gpu::Particle> parts = filter.particles();
+  const auto& boxes = filter.boxes();
+  const auto& objects = filter.objects();
+  std::vector<int> gt_of(p.queries.size(), -1);
+  for (size_t o = 0; o < p.queries.size(); ++o) {
+    int best_box = -1;
+    for (size_t b = 0; b < boxes.size(); ++b)
+      if (static_cast<size_t>(boxes[b].info.y) == o && (best_box < 0 || boxes[b].info.x > boxes[best_box].info.x))
+        best_box = static_cast<int>(b);
+    for (size_t g = 0; g < in.frame.gt.size(); ++g)
+      if (in.frame.gt[g].obj_id == p.queries[o].obj_id) gt_of[o] = static_cast<int>(g);
+    if (best_box < 0 || gt_of[o] < 0 || objects[o].range.y < 2) continue;
+    const uint32_t first = objects[o].range.x, count = objects[o].range.y;
+    for (uint32_t i = 0; i < count; ++i)
+      parts[first + i] = make_particle(i == 1 ? est[o].T_cam_obj : in.frame.gt[gt_of[o]].T_cam_obj,
+                                       static_cast<uint32_t>(best_box), static_cast<uint32_t>(o));
+  }
+  filter.set_particles(parts);
+  filter.score();
+  const std::vector<gpu::TileScore> sc = filter.scores();
+  std::printf("%-7s %9s %9s   %-26s %-26s\n", "obj_id", "W(gt)", "W(est)", "gt: N_b N_r N_in_box N_in", "estimate: same");
+  for (size_t o = 0; o < p.queries.size(); ++o) {
+    if (gt_of[o] < 0 || objects[o].range.y < 2 || !objects[o].range.z) {
+      std::printf("%-7d %9s %9s   (no ground truth or no particles)\n", p.queries[o].obj_id, "-", "-");
+      continue;
+    }
+    const gpu::TileScore& g = sc[objects[o].range.x];
+    const gpu::TileScore& e = sc[objects[o].range.x + 1];
+    char gs[64], es[64];
+    std::snprintf(gs, sizeof gs, "%u %u %u %u", g.n_b, g.n_r, g.n_in_box, g.n_in);
+    std::snprintf(es, sizeof es, "%u %u %u %u", e.n_b, e.n_r, e.n_in_box, e.n_in);
+    std::printf("%-7d %9.3f %9.3f   %-26s %-26s\n", p.queries[o].obj_id, g.weight.x, e.weight.x, gs, es);
+  }
+}
+
 struct Timing {
   double setup_s = 0, estimate_s = 0;
 };
@@ -283,9 +325,11 @@ std::vector<ObjectEstimate> run_filter(const EstimateArgs& a, const Input& in, c
   const auto t0 = Clock::now();
   ParticleFilter filter(ctx, p.meshes, a.params);
   const auto t1 = Clock::now();
-  out = filter.estimate(Observation{&in.frame.depth, in.frame.K}, p.queries, progress_line(a.quiet));
+  const Observation obs{&in.frame.depth, in.frame.K};
+  out = filter.estimate(obs, p.queries, progress_line(a.quiet));
   const auto t2 = Clock::now();
   if (!a.quiet) std::fprintf(stderr, "\n");
+  if (a.score_gt) print_gt_scores(filter, obs, in, p, out);
   t.setup_s = std::chrono::duration<double>(t1 - t0).count();
   t.estimate_s = std::chrono::duration<double>(t2 - t1).count();
   if (ctx.validation_enabled() && ctx.validation_errors() > 0)
@@ -359,7 +403,7 @@ void run_estimate(const EstimateArgs& a) {
   const Plan plan = make_plan(a, in, boxes);
   Timing t;
   std::string device;
-  const std::vector<ObjectEstimate> est = run_filter(a, in, plan, t, device);
+  std::vector<ObjectEstimate> est = run_filter(a, in, plan, t, device);
   FrameResult f{in.frame.scene, in.frame.im_id, t.estimate_s, {}};
   for (int id : plan.ids) {
     ObjectResult r;
@@ -384,6 +428,8 @@ void add_filter_options(CLI::App& cmd, FilterParams& p) {
   cmd.add_option("--gamma", p.gamma, "Weight of the box confidence c")->capture_default_str()->group(g);
   cmd.add_option("--epsilon", p.epsilon, "Inlier distance between rendered and observed 3-D points (metres)")->capture_default_str()->group(g);
   cmd.add_option("--sharpness", p.sharpness, "Resample in proportion to W^sharpness (integer 1-16; 1 = the paper's W)")->capture_default_str()->check(CLI::Range(1, 16))->group(g);
+  cmd.add_option("--sharpness-start", p.sharpness_start, "Tempering: sharpness at iteration 0, rising linearly to --sharpness over --sharpness-ramp iterations")->capture_default_str()->check(CLI::Range(1, 16))->group(g);
+  cmd.add_option("--sharpness-ramp", p.sharpness_ramp, "Tempering: iterations from --sharpness-start to --sharpness (0 = no ramp)")->capture_default_str()->group(g);
   cmd.add_option("--tau", p.tau, "Convergence: stop when an object's mean weight exceeds tau")->capture_default_str()->group(g);
   cmd.add_option("--presence", p.presence_threshold, "Best weight under this: the object is reported absent")->capture_default_str()->group(g);
   cmd.add_option("--tile", p.tile_size, "Tile side T (samples) of each particle's window")->capture_default_str()->group(g);
@@ -428,6 +474,7 @@ void register_estimate(CLI::App& app) {
   cmd->add_option("--out-boxes", a->out_boxes, "Write the input boxes used (after jitter and distractors) as a boxes JSON");
   cmd->add_option("--overlay", a->overlay, "PNG of the estimated models' outlines and refined boxes on the RGB image");
   cmd->add_flag("--quiet", a->quiet, "No progress line on stderr");
+  cmd->add_flag("--score-gt", a->score_gt, "Also score the ground-truth pose (needs --dataset) with the same weight as the estimate and print both: tells a search failure (W(gt) > W(est)) from a weight that prefers a wrong pose");
   add_device_flags(*cmd, a->device);
   cmd->callback([a] {
     a->noise.seed = a->params.seed;

@@ -20,6 +20,12 @@ double NoiseSchedule::sigma_r(uint32_t k) const {
   return std::max(sigma_r_min_deg, sigma_r0_deg * std::pow(decay, static_cast<double>(k))) * M_PI / 180.0;
 }
 
+uint32_t FilterParams::sharpness_at(uint32_t k) const {
+  if (sharpness_ramp == 0 || k >= sharpness_ramp) return sharpness;
+  const int64_t s0 = sharpness_start, s1 = sharpness;
+  return static_cast<uint32_t>(s0 + (s1 - s0) * static_cast<int64_t>(k) / static_cast<int64_t>(sharpness_ramp));
+}
+
 glm::mat4 particle_pose(const gpu::Particle& p) {
   const glm::quat q(p.rotation.w, p.rotation.x, p.rotation.y, p.rotation.z);
   glm::mat4 T = glm::mat4_cast(glm::normalize(q));

@@ -239,7 +239,8 @@ std::vector<gpu::TileScore> scores(const FilterFrame& f, std::span<const gpu::Pa
   return out;
 }
 
-Reduction reduce(const FilterFrame& f, std::span<const gpu::TileScore> scores) {
+Reduction reduce(const FilterFrame& f, std::span<const gpu::TileScore> scores, uint32_t iteration) {
+  const uint32_t sharpness = f.params.sharpness_at(iteration);
   Reduction red;
   red.objects.resize(f.objects.size());
   red.cumsum.assign(scores.size(), 0);
@@ -256,7 +257,7 @@ Reduction reduce(const FilterFrame& f, std::span<const gpu::TileScore> scores) {
         best = w;
         arg = i;
       }
-      running += static_cast<uint64_t>(gpu::sharpened_weight(w, f.params.sharpness) * SAND_WEIGHT_ONE);
+      running += static_cast<uint64_t>(gpu::sharpened_weight(w, sharpness) * SAND_WEIGHT_ONE);
       red.cumsum[i] = running;
     }
     const float mean = count > 0 ? sum / static_cast<float>(count) : 0.0f;

@@ -158,7 +158,7 @@ gpu::FilterPush ParticleFilter::Impl::push(uint32_t iteration) const {
                      renderer->grid_columns());
   const vk::Extent2D ext = renderer->atlas_extent();
   p.render = glm::vec4(static_cast<float>(ext.width), static_cast<float>(ext.height), params.z_near, params.z_far);
-  p.extra = glm::uvec4(params.sharpness, 0u, 0u, 0u);
+  p.extra = glm::uvec4(params.sharpness_at(iteration), 0u, 0u, 0u);
   return p;
 }
 
@@ -237,6 +237,8 @@ ParticleFilter::ParticleFilter(const Context& ctx, std::span<const Mesh> meshes,
   if (params.tile_size == 0 || params.tile_size > 1024) throw Error("tile size must be between 1 and 1024");
   if (!(params.epsilon > 0)) throw Error("epsilon must be positive (metres)");
   if (params.sharpness < 1 || params.sharpness > 16) throw Error("sharpness must be an integer from 1 to 16");
+  if (params.sharpness_ramp && (params.sharpness_start < 1 || params.sharpness_start > 16))
+    throw Error("sharpness start must be an integer from 1 to 16");
   if (meshes.empty()) throw Error("the filter needs at least one model");
   if (!ctx.physical_device().getFeatures().shaderInt64)
     throw Error(ctx.chosen().name + " lacks shaderInt64, which the filter's exact resampling needs");

@@ -55,6 +55,14 @@ struct FilterParams {
   // particles to concentrate in 200 iterations (measured on the real YCB-Video frames: see
   // the issue notes). Integer, 1..16, so the GPU and the CPU reference agree bit for bit.
   uint32_t sharpness = 8;
+  // Tempering: the sharpness used for the generation scored in a submission of iteration k is
+  // sharpness_at(k), rising linearly from sharpness_start to sharpness over sharpness_ramp
+  // iterations (0 = no ramp: always `sharpness`). A low start keeps several depth and rotation
+  // modes alive while the perturbation refines them, so that an early, roughly fitting mode
+  // (e.g. a pose fitted to an occluder inside the box) does not take every particle.
+  uint32_t sharpness_start = 1;
+  uint32_t sharpness_ramp = 40;
+  uint32_t sharpness_at(uint32_t k) const;
   double tau = 1.5;                 // convergence: mean weight of an object's particles above tau
   double presence_threshold = 0.6;  // best weight below this: the object is reported absent
   uint32_t tile_size = 64;          // T: tile side in samples

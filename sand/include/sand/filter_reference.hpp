@@ -91,7 +91,7 @@ struct Reduction {
   std::vector<gpu::ObjectReduction> objects;
   std::vector<uint64_t> cumsum;  // per particle
 };
-Reduction reduce(const FilterFrame& f, std::span<const gpu::TileScore> scores);
+Reduction reduce(const FilterFrame& f, std::span<const gpu::TileScore> scores, uint32_t iteration = 0);
 
 struct Resampled {
   std::vector<gpu::Particle> children;
