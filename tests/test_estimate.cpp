@@ -489,3 +489,26 @@ TEST_CASE("estimate cli: a small run writes CSV, JSON, boxes and overlay, and th
   REQUIRE(rc2 == 0);
   CHECK(pose_columns(read_file(dir / "b.csv")) == rows);
 }
+
+TEST_CASE("estimate cli: --score-gt scores the ground-truth pose with the filter's own weight") {
+  // With 8 particles and 2 iterations the estimate is poor; the ground-truth pose of every object
+  // must still explain most of its box and its rendering (W = N_in_box/N_b + N_in/N_r + 0.1 c).
+  std::string out;
+  REQUIRE(run_sand("estimate --quiet --dataset " + ycbv() + " --frame 1 --particles 8 --iterations 2 --score-gt", out) == 0);
+  std::istringstream lines(out);
+  std::string line;
+  int rows = 0;
+  while (std::getline(lines, line)) {
+    std::istringstream row(line);
+    int id = 0;
+    double w_gt = 0, w_est = 0;
+    if (!(row >> id >> w_gt >> w_est)) continue;
+    if (line.find("yes") != std::string::npos || line.find("no ") != std::string::npos) continue;  // results table
+    INFO(line);
+    ++rows;
+    CHECK(w_gt > 1.3);
+    CHECK(w_gt <= 2.1 + 1e-6);
+    CHECK(w_est >= 0.0);
+  }
+  CHECK(rows == 3);
+}
