@@ -6,6 +6,7 @@
 #include <filesystem>
 #include <fstream>
 #include <functional>
+#include <set>
 #include <sstream>
 
 #include <glm/gtc/matrix_transform.hpp>
@@ -494,4 +495,36 @@ TEST_CASE("estimate cli: --score-gt scores the ground-truth pose with the filter
     CHECK(w_est >= 0.0);
   }
   CHECK(rows == 3);
+}
+
+TEST_CASE("estimate cli: --all-frames runs every frame of a dataset into one CSV and one JSON") {
+  const fs::path dir = sand::test::temp_dir("all_frames");
+  std::string out;
+  REQUIRE(run_sand("make-scenes --quiet --seed 5 --scenes 2 --views 2 --width 160 --height 120 --min-objects 3 --max-objects 3 --out " +
+                       (dir / "ds").string(), out) == 0);
+  fs::create_directories(dir / "ov");
+  REQUIRE(run_sand("estimate --quiet --all-frames --dataset " + (dir / "ds").string() +
+                       " --particles 8 --iterations 2 --tile 16 --out-csv " + (dir / "r.csv").string() + " --out-json " +
+                       (dir / "r.json").string() + " --overlay " + (dir / "ov").string(), out) == 0);
+  INFO(out);
+  CHECK(out.find("all frames: 4 frames, 12 objects") != std::string::npos);
+  const auto frames = sand::read_results_json(dir / "r.json");
+  REQUIRE(frames.size() == 4);
+  std::set<std::pair<int, int>> ids;
+  for (const auto& f : frames) {
+    ids.insert({f.scene_id, f.im_id});
+    CHECK(f.objects.size() == 3);
+  }
+  CHECK(ids == std::set<std::pair<int, int>>{{0, 0}, {0, 1}, {1, 0}, {1, 1}});
+  CHECK(fs::exists(dir / "ov" / "000001_000001.png"));
+  std::ifstream csv(dir / "r.csv");
+  std::string line;
+  size_t rows = 0;
+  while (std::getline(csv, line)) ++rows;
+  CHECK(rows >= 2);  // header + present objects of all frames
+  // Misuse is a clear error.
+  CHECK(run_sand("estimate --quiet --all-frames --depth x.png --camera c.json --models m", out) == 2);
+  CHECK(out.find("--all-frames needs --dataset") != std::string::npos);
+  CHECK(run_sand("estimate --quiet --all-frames --dataset " + (dir / "ds").string() + " --overlay " + (dir / "nope").string(), out) == 2);
+  CHECK(out.find("existing folder") != std::string::npos);
 }

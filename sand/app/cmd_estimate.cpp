@@ -43,6 +43,7 @@ struct EstimateArgs {
   std::string out_csv, out_json, overlay, out_boxes;
   bool quiet = false;
   bool score_gt = false;
+  bool all_frames = false;
 };
 
 // One frame with what is known about its objects, from a BOP dataset or from explicit files.
@@ -396,7 +397,7 @@ void write_outputs(const EstimateArgs& a, const Input& in, const Plan& p, const 
   write_image(a.overlay, draw_overlay(base, in.frame.K, items));
 }
 
-void run_estimate(const EstimateArgs& a) {
+FrameResult estimate_frame(const EstimateArgs& a) {
   check_params(a.params);
   const Input in = load_input(a);
   const BoxMap boxes = input_boxes(a, in);
@@ -416,6 +417,46 @@ void run_estimate(const EstimateArgs& a) {
   std::printf("stage 2: %.3f s for %zu object(s) x %u particles (setup %.3f s: LOD and pipelines)%s%s\n", t.estimate_s,
               plan.queries.size(), a.params.particles, t.setup_s, device.empty() ? "" : ", device ", device.c_str());
   write_outputs(a, in, plan, f, boxes);
+  return f;
+}
+
+// --all-frames: every frame of every scene of the dataset, one after the other (each with its own
+// filter, the same seed), one CSV and one JSON for all of them, overlays into a folder.
+void run_all_frames(const EstimateArgs& a) {
+  if (a.dataset.empty()) throw Error("--all-frames needs --dataset");
+  if (!a.out_boxes.empty()) throw Error("--out-boxes writes one frame's boxes; it cannot be used with --all-frames");
+  if (!a.overlay.empty() && !fs::is_directory(a.overlay))
+    throw Error("--overlay " + a.overlay + ": with --all-frames it names an existing folder (one PNG per frame)");
+  const BopDataset ds(a.dataset);
+  std::vector<std::pair<int, int>> todo;
+  for (int scene : ds.scenes())
+    for (int im : ds.frames(scene)) todo.emplace_back(scene, im);
+  if (todo.empty()) throw Error(a.dataset + ": no frames (no scene_camera.json entries under test/)");
+  std::vector<FrameResult> frames;
+  double total_s = 0;
+  size_t objects = 0;
+  for (size_t k = 0; k < todo.size(); ++k) {
+    EstimateArgs b = a;
+    b.scene = todo[k].first;
+    b.frame = todo[k].second;
+    b.out_csv.clear();
+    b.out_json.clear();
+    if (!a.overlay.empty()) b.overlay = (fs::path(a.overlay) / (id6(b.scene) + "_" + id6(b.frame) + ".png")).string();
+    std::printf("== frame %zu/%zu: scene %d, image %d\n", k + 1, todo.size(), b.scene, b.frame);
+    std::fflush(stdout);
+    frames.push_back(estimate_frame(b));
+    total_s += frames.back().time_s;
+    objects += frames.back().objects.size();
+  }
+  if (!a.out_csv.empty()) write_bop_csv(a.out_csv, frames);
+  if (!a.out_json.empty()) write_results_json(a.out_json, frames, &a.params);
+  std::printf("all frames: %zu frames, %zu objects, stage 2 %.1f s in all, %.2f s per frame\n", frames.size(), objects,
+              total_s, total_s / static_cast<double>(frames.size()));
+}
+
+void run_estimate(const EstimateArgs& a) {
+  if (a.all_frames) run_all_frames(a);
+  else estimate_frame(a);
 }
 
 void add_filter_options(CLI::App& cmd, FilterParams& p) {
@@ -474,6 +515,7 @@ void register_estimate(CLI::App& app) {
   cmd->add_option("--out-boxes", a->out_boxes, "Write the input boxes used (after jitter and distractors) as a boxes JSON");
   cmd->add_option("--overlay", a->overlay, "PNG of the estimated models' outlines and refined boxes on the RGB image");
   cmd->add_flag("--quiet", a->quiet, "No progress line on stderr");
+  cmd->add_flag("--all-frames", a->all_frames, "With --dataset: every frame of every scene in turn (--scene/--frame ignored); --out-csv/--out-json hold all frames, --overlay names a folder (one PNG per frame)")->group(in);
   cmd->add_flag("--score-gt", a->score_gt, "Also score the ground-truth pose (needs --dataset) with the same weight as the estimate and print both: tells a search failure (W(gt) > W(est)) from a weight that prefers a wrong pose");
   add_device_flags(*cmd, a->device);
   cmd->callback([a] {
