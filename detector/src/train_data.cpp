@@ -331,12 +331,6 @@ Label Generator::make(int i, int cls, cv::Mat& bgr) {
   return lab;
 }
 
-std::string id6(int id) {
-  char b[16];
-  std::snprintf(b, sizeof b, "%06d", id);
-  return b;
-}
-
 }  // namespace
 
 std::vector<TrainObject> find_train_objects(const std::vector<fs::path>& folders, const std::vector<int>& id_offsets) {
@@ -360,7 +354,7 @@ std::vector<TrainObject> find_train_objects(const std::vector<fs::path>& folders
     const int offset = id_offsets.empty() ? 0 : id_offsets[f];
     for (const auto& [id, path] : found) {
       TrainObject t{id + offset, "", path};
-      t.name = info.count(id) && !info[id].name.empty() ? info[id].name : folders[f].parent_path().filename().string() + "/obj_" + id6(id);
+      t.name = info.count(id) && !info[id].name.empty() ? info[id].name : folders[f].parent_path().filename().string() + "/obj_" + bop_id6(id);
       if (!ids.insert(t.obj_id).second)
         throw Error(path.string() + ": object id " + std::to_string(t.obj_id) +
                     " is already taken by another folder; give --id-offsets so that ids differ");
@@ -400,7 +394,7 @@ void make_train_data(const TrainDataOptions& o, const fs::path& out,
     cv::Mat bgr;
     Label lab = gen.make(i, cls, bgr);
     if (cls > 0) lab.obj_id = o.objects[static_cast<size_t>(cls - 1)].obj_id;
-    const std::string file = "images/" + id6(i) + ".png";
+    const std::string file = "images/" + bop_id6(i) + ".png";
     if (!cv::imwrite((out / file).string(), bgr)) throw Error((out / file).string() + ": cannot write");
     char line[256];
     std::snprintf(line, sizeof line, "%s,%d,%d,%d,%d,%d,%d,%d,%.4f,%.4f\n", file.c_str(), lab.cls, lab.obj_id, lab.bin,

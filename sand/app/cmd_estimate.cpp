@@ -59,17 +59,11 @@ struct Input {
   std::string name(int id) const { return info.count(id) ? info.at(id).name : ""; }
 };
 
-std::string id6(int id) {
-  char buf[32];
-  std::snprintf(buf, sizeof buf, "%06d", id);
-  return buf;
-}
-
 fs::path Input::model_path(int id) const {
   if (dataset) return dataset->model_path(id);
   for (const char* ext : {".glb", ".gltf", ".ply"})
-    if (fs::path p = models_dir / ("obj_" + id6(id) + ext); fs::exists(p)) return p;
-  throw Error(models_dir.string() + ": no model obj_" + id6(id) + ".{glb,gltf,ply}");
+    if (fs::path p = models_dir / ("obj_" + bop_id6(id) + ext); fs::exists(p)) return p;
+  throw Error(models_dir.string() + ": no model obj_" + bop_id6(id) + ".{glb,gltf,ply}");
 }
 
 // --- explicit files ---------------------------------------------------------------------------
@@ -174,23 +168,6 @@ Input load_input(const EstimateArgs& a) {
 
 // --- boxes and queries ------------------------------------------------------------------------
 
-std::vector<int> parse_ids(const std::string& list) {
-  std::vector<int> ids;
-  std::stringstream ss(list);
-  for (std::string item; std::getline(ss, item, ',');) {
-    size_t used = 0;
-    int id = 0;
-    try {
-      id = std::stoi(item, &used);
-    } catch (const std::exception&) {
-      used = 0;
-    }
-    if (used == 0 || used != item.size()) throw Error("--objects: \"" + item + "\" is not an object id");
-    ids.push_back(id);
-  }
-  return ids;
-}
-
 BoxMap input_boxes(const EstimateArgs& a, const Input& in) {
   BoxMap boxes;
   if (a.boxes == "gt") {
@@ -221,7 +198,7 @@ struct Plan {
 
 Plan make_plan(const EstimateArgs& a, const Input& in, const BoxMap& boxes) {
   Plan p;
-  if (!a.objects.empty()) p.ids = parse_ids(a.objects);
+  if (!a.objects.empty()) p.ids = parse_id_list(a.objects, "--objects");
   else for (const auto& [id, list] : boxes) p.ids.push_back(id);
   if (p.ids.empty()) throw Error("no objects to look for (no boxes in " + (a.boxes == "gt" ? in.source : a.boxes) + ")");
   for (int id : p.ids) {
@@ -441,7 +418,7 @@ void run_all_frames(const EstimateArgs& a) {
     b.frame = todo[k].second;
     b.out_csv.clear();
     b.out_json.clear();
-    if (!a.overlay.empty()) b.overlay = (fs::path(a.overlay) / (id6(b.scene) + "_" + id6(b.frame) + ".png")).string();
+    if (!a.overlay.empty()) b.overlay = (fs::path(a.overlay) / (bop_id6(b.scene) + "_" + bop_id6(b.frame) + ".png")).string();
     std::printf("== frame %zu/%zu: scene %d, image %d\n", k + 1, todo.size(), b.scene, b.frame);
     std::fflush(stdout);
     frames.push_back(estimate_frame(b));

@@ -27,23 +27,6 @@ struct MakeScenesArgs {
   bool no_noise = false, quiet = false;
 };
 
-std::vector<int> parse_id_list(const std::string& list) {
-  std::vector<int> ids;
-  std::stringstream ss(list);
-  for (std::string item; std::getline(ss, item, ',');) {
-    size_t used = 0;
-    int id = 0;
-    try {
-      id = std::stoi(item, &used);
-    } catch (const std::exception&) {
-      used = 0;
-    }
-    if (used == 0 || used != item.size()) throw Error("--objects: \"" + item + "\" is not an object id");
-    ids.push_back(id);
-  }
-  if (ids.empty()) throw Error("--objects: no ids given");
-  return ids;
-}
 
 void progress(int done, int total, double elapsed_s, bool tty) {
   const double per = done > 0 ? elapsed_s / done : 0;
@@ -93,7 +76,11 @@ void run_make_scenes(MakeScenesArgs& a) {
   }
   std::vector<synth::ObjectSpec> set =
       a.models.empty() ? synth::default_object_set(SAND_ASSETS_DIR) : synth::object_set_from_models(a.models);
-  if (!a.objects.empty()) set = synth::select_objects(set, parse_id_list(a.objects));
+  if (!a.objects.empty()) {
+    const std::vector<int> ids = parse_id_list(a.objects, "--objects");
+    if (ids.empty()) throw Error("--objects: no ids given");
+    set = synth::select_objects(set, ids);
+  }
   a.gen.max_objects = std::min<int>(a.gen.max_objects, static_cast<int>(set.size()));
   a.gen.min_objects = std::min(a.gen.min_objects, a.gen.max_objects);
   const auto t0 = Clock::now();

@@ -1,6 +1,7 @@
 #pragma once
 // Pieces shared by the `sand` subcommands.
 #include <string>
+#include <vector>
 
 #include <CLI/CLI.hpp>
 #include <opencv2/core.hpp>
@@ -21,6 +22,10 @@ ContextOptions context_options(const DeviceFlags& flags);
 
 // A colour map of depth tiles for people: turbo over [z_min, z_max] metres, black where empty.
 cv::Mat colorize_depth(const cv::Mat& depth_m, double z_min, double z_max);
+
+// A comma-separated list of object ids ("8,14,21"); an item that is not an integer throws
+// sand::Error naming `option` and the item. An empty list gives no ids.
+std::vector<int> parse_id_list(const std::string& list, const std::string& option);
 
 // Writes an image, throwing sand::Error naming the path if OpenCV cannot.
 void write_image(const std::string& path, const cv::Mat& image);

@@ -3,6 +3,7 @@
 
 #include <cstdio>
 #include <filesystem>
+#include <sstream>
 
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
@@ -36,6 +37,23 @@ cv::Mat colorize_depth(const cv::Mat& depth_m, double z_min, double z_max) {
   cv::applyColorMap(scaled, colour, cv::COLORMAP_TURBO);
   colour.setTo(cv::Scalar(0, 0, 0), depth_m <= 0.0f);
   return colour;
+}
+
+std::vector<int> parse_id_list(const std::string& list, const std::string& option) {
+  std::vector<int> ids;
+  std::stringstream ss(list);
+  for (std::string item; std::getline(ss, item, ',');) {
+    size_t used = 0;
+    int id = 0;
+    try {
+      id = std::stoi(item, &used);
+    } catch (const std::exception&) {
+      used = 0;
+    }
+    if (used == 0 || used != item.size()) throw Error(option + ": \"" + item + "\" is not an object id");
+    ids.push_back(id);
+  }
+  return ids;
 }
 
 void write_image(const std::string& path, const cv::Mat& image) {

@@ -16,13 +16,13 @@ namespace sand {
 namespace fs = std::filesystem;
 using nlohmann::json;
 
-namespace {
-
-std::string id6(int id) {
+std::string bop_id6(int id) {
   char buf[32];
   std::snprintf(buf, sizeof buf, "%06d", id);
   return buf;
 }
+
+namespace {
 
 json read_json(const fs::path& file) { return read_json_file(file); }
 
@@ -118,10 +118,10 @@ cv::Mat read_image(const fs::path& file, int flags) {
 
 fs::path find_rgb(const fs::path& scene_dir, int im_id) {
   for (const char* ext : {".png", ".jpg"}) {
-    fs::path p = scene_dir / "rgb" / (id6(im_id) + ext);
+    fs::path p = scene_dir / "rgb" / (bop_id6(im_id) + ext);
     if (fs::exists(p)) return p;
   }
-  throw Error((scene_dir / "rgb" / (id6(im_id) + ".png")).string() + ": no such file (nor .jpg)");
+  throw Error((scene_dir / "rgb" / (bop_id6(im_id) + ".png")).string() + ": no such file (nor .jpg)");
 }
 
 // uint16 depth PNG -> metres; 0 stays 0 (invalid).
@@ -147,7 +147,7 @@ std::vector<cv::Mat> read_masks(const fs::path& scene_dir, int im_id, size_t cou
   std::vector<cv::Mat> masks(count);
   for (size_t i = 0; i < count; ++i) {
     const fs::path p =
-        scene_dir / "mask_visib" / (id6(im_id) + "_" + id6(static_cast<int>(i)) + ".png");
+        scene_dir / "mask_visib" / (bop_id6(im_id) + "_" + bop_id6(static_cast<int>(i)) + ".png");
     if (!fs::exists(p)) continue;
     masks[i] = read_image(p, cv::IMREAD_GRAYSCALE);
     if (masks[i].cols != width || masks[i].rows != height) {
@@ -258,22 +258,22 @@ const ModelInfo& BopDataset::model_info(int obj_id) const {
 fs::path BopDataset::model_path(int obj_id) const {
   const fs::path dir = root_ / "models";
   for (const char* ext : {".glb", ".gltf", ".ply"}) {
-    fs::path p = dir / ("obj_" + id6(obj_id) + ext);
+    fs::path p = dir / ("obj_" + bop_id6(obj_id) + ext);
     if (fs::exists(p)) return p;
   }
   throw Error(dir.string() + ": no model for object " + std::to_string(obj_id) + " (obj_" +
-              id6(obj_id) + ".glb, .gltf or .ply)");
+              bop_id6(obj_id) + ".glb, .gltf or .ply)");
 }
 
 std::optional<fs::path> BopDataset::model_eval_path(int obj_id) const {
   for (const char* ext : {".xyz", ".ply"}) {
-    fs::path p = root_ / "models_eval" / ("obj_" + id6(obj_id) + ext);
+    fs::path p = root_ / "models_eval" / ("obj_" + bop_id6(obj_id) + ext);
     if (fs::exists(p)) return p;
   }
   return std::nullopt;
 }
 
-fs::path BopDataset::scene_dir(int scene) const { return root_ / "test" / id6(scene); }
+fs::path BopDataset::scene_dir(int scene) const { return root_ / "test" / bop_id6(scene); }
 
 std::vector<int> BopDataset::scenes() const {
   std::vector<int> out;
@@ -326,7 +326,7 @@ Frame BopDataset::load_frame(int scene, int im_id) const {
     throw Error(cam_file.string() + ": " + where + " \"depth_scale\" must be positive");
 
   f.rgb = read_image(find_rgb(dir, im_id), cv::IMREAD_COLOR);
-  const fs::path depth_file = dir / "depth" / (id6(im_id) + ".png");
+  const fs::path depth_file = dir / "depth" / (bop_id6(im_id) + ".png");
   f.depth = read_depth_png(depth_file, f.depth_scale);
   if (f.depth.width != f.rgb.cols || f.depth.height != f.rgb.rows) {
     throw Error(depth_file.string() + ": depth is " + std::to_string(f.depth.width) + "x" +

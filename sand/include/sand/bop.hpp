@@ -51,6 +51,9 @@ struct Frame {
   std::vector<cv::Mat> mask_visib;   // CV_8U per gt entry if mask_visib/ has it, else empty Mat
 };
 
+// An id as BOP spells it in file and folder names: six digits, zero-padded (8 -> "000008").
+std::string bop_id6(int id);
+
 class BopDataset {
  public:
   // Opens `root` (must contain models/ with models_info.json). Throws sand::Error otherwise.

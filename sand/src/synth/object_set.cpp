@@ -6,6 +6,7 @@
 #include <regex>
 #include <system_error>
 
+#include "sand/bop.hpp"
 #include "sand/engine/error.hpp"
 #include "sand/json_file.hpp"
 
@@ -14,12 +15,6 @@ namespace fs = std::filesystem;
 using nlohmann::json;
 
 namespace {
-
-std::string id6(int id) {
-  char buf[32];
-  std::snprintf(buf, sizeof buf, "%06d", id);
-  return buf;
-}
 
 fs::path require(const fs::path& p) {
   if (!fs::exists(p)) throw Error(p.string() + ": no such file (object set)");
@@ -76,8 +71,8 @@ std::vector<ObjectSpec> default_object_set(const fs::path& assets) {
     o.obj_id = s.id + (std::string(s.tag) == "lmo" ? 100 : 0);
     o.name = s.name;
     o.source = std::string(s.tag) + " obj " + std::to_string(s.id);
-    o.mesh_file = require(root / "models" / ("obj_" + id6(s.id) + s.mesh_ext));
-    o.eval_file = require(root / "models_eval" / ("obj_" + id6(s.id) + s.eval_ext));
+    o.mesh_file = require(root / "models" / ("obj_" + bop_id6(s.id) + s.mesh_ext));
+    o.eval_file = require(root / "models_eval" / ("obj_" + bop_id6(s.id) + s.eval_ext));
     o.info = info_entry(infos[s.dataset], s.id, info_file);
     o.info["name"] = o.name;
     o.info["source"] = o.source;
@@ -108,7 +103,7 @@ std::vector<ObjectSpec> object_set_from_models(const fs::path& models_dir) {
                                                                     : file.stem().string();
     o.source = file.string();
     for (const char* ext : {".xyz", ".ply"}) {
-      const fs::path e = models_dir.parent_path() / "models_eval" / ("obj_" + id6(id) + ext);
+      const fs::path e = models_dir.parent_path() / "models_eval" / ("obj_" + bop_id6(id) + ext);
       if (fs::exists(e)) {
         o.eval_file = e;
         break;
@@ -146,7 +141,7 @@ void write_models(const std::vector<ObjectSpec>& set, const fs::path& out) {
   json info = json::object();
   bool any_eval = false;
   for (const ObjectSpec& o : set) {
-    copy_into(o.mesh_file, out / "models" / ("obj_" + id6(o.obj_id) + o.mesh_file.extension().string()));
+    copy_into(o.mesh_file, out / "models" / ("obj_" + bop_id6(o.obj_id) + o.mesh_file.extension().string()));
     info[std::to_string(o.obj_id)] = o.info;
     any_eval = any_eval || !o.eval_file.empty();
   }
@@ -159,7 +154,7 @@ void write_models(const std::vector<ObjectSpec>& set, const fs::path& out) {
   if (ec) throw Error("cannot create " + (out / "models_eval").string() + ": " + ec.message());
   for (const ObjectSpec& o : set)
     if (!o.eval_file.empty())
-      copy_into(o.eval_file, out / "models_eval" / ("obj_" + id6(o.obj_id) + o.eval_file.extension().string()));
+      copy_into(o.eval_file, out / "models_eval" / ("obj_" + bop_id6(o.obj_id) + o.eval_file.extension().string()));
 }
 
 }  // namespace sand::synth

@@ -12,6 +12,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "sand/engine/cpu_raster.hpp"
+#include "sand/bop.hpp"
 #include "sand/engine/error.hpp"
 
 namespace sand::synth {
@@ -23,12 +24,6 @@ namespace {
 // Stream tags of derive_seed: one independent stream per purpose.
 enum Stream : uint64_t { kObjects = 1, kRoom, kLights, kViewBase = 1000 };
 enum ViewStream : uint64_t { kCamera = 1, kSensor, kRgb };
-
-std::string id6(int id) {
-  char buf[32];
-  std::snprintf(buf, sizeof buf, "%06d", id);
-  return buf;
-}
 
 void make_dir(const fs::path& p) {
   std::error_code ec;
@@ -263,7 +258,7 @@ SceneResult SceneGenerator::write_scene(int scene, const fs::path& out, SceneRen
   const WorldLighting lights = sample_lighting(light_rng);
   renderer.set_meshes(scene_meshes_);
 
-  const fs::path dir = out / "test" / id6(scene);
+  const fs::path dir = out / "test" / bop_id6(scene);
   for (const char* sub : {"rgb", "depth", "mask", "mask_visib"}) make_dir(dir / sub);
   const Intrinsics K = kinect_intrinsics(o.width, o.height);
   SceneResult result;
@@ -287,7 +282,7 @@ SceneResult SceneGenerator::write_scene(int scene, const fs::path& out, SceneRen
     const DepthImage ideal{img.width, img.height, img.depth};
     const DepthImage depth = apply_sensor_model(ideal, K.cam, o.sensor, sensor_rng);
 
-    const std::string im = id6(view);
+    const std::string im = bop_id6(view);
     write_png(dir / "rgb" / (im + ".png"), finish_rgb(img, o, rgb_rng));
     write_png(dir / "depth" / (im + ".png"), depth_png(depth, o.depth_scale));
     json gt_list = json::array(), info_list = json::array();
@@ -309,7 +304,7 @@ SceneResult SceneGenerator::write_scene(int scene, const fs::path& out, SceneRen
       g.visib_fract = g.px_count_all > 0 ? static_cast<double>(g.px_count_visib) / g.px_count_all : 0.0;
       g.bbox_obj = s.bbox_obj;
       g.bbox_visib = bounding_box(visib);
-      const std::string name = im + "_" + id6(static_cast<int>(k)) + ".png";
+      const std::string name = im + "_" + bop_id6(static_cast<int>(k)) + ".png";
       write_png(dir / "mask" / name, s.in_image);
       write_png(dir / "mask_visib" / name, visib);
       gt_list.push_back({{"cam_R_m2c", rotation_json(g.T_cam_obj)}, {"cam_t_m2c", translation_mm_json(g.T_cam_obj)},
