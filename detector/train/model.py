@@ -46,7 +46,7 @@ def conv_bn(cin, cout):
 
 
 class SandFCN(nn.Module):
-    def __init__(self, num_classes, width=0.125, input_size=224, num_aspect=7):
+    def __init__(self, num_classes, width=0.125, input_size=224, num_aspect=7, dropout=0.5):
         super().__init__()
         if input_size % STRIDE != 0 or input_size < STRIDE:
             raise ValueError(f"input_size must be a positive multiple of {STRIDE}, got {input_size}")
@@ -66,8 +66,8 @@ class SandFCN(nn.Module):
         self.features = nn.Sequential(*layers)
         fc = channels(4096, width)
         self.classifier = nn.Sequential(
-            nn.Conv2d(cin, fc, k), nn.ReLU(inplace=True), nn.Dropout2d(0.5),
-            nn.Conv2d(fc, fc, 1), nn.ReLU(inplace=True), nn.Dropout2d(0.5),
+            nn.Conv2d(cin, fc, k), nn.ReLU(inplace=True), nn.Dropout2d(dropout),
+            nn.Conv2d(fc, fc, 1), nn.ReLU(inplace=True), nn.Dropout2d(dropout),
             nn.Conv2d(fc, num_classes + 1, 1))
         c2 = channels(128, width)
         ca = channels(256, width)

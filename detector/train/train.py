@@ -130,20 +130,43 @@ def evaluate(model, images, cls, asp, batch):
     return correct_c / max(1, len(images)), correct_a / max(1, n_a), conf
 
 
+# glibc returns every freed block above 128 KiB to the kernel and maps it again on the next
+# allocation; torch's per-step activations are such blocks, and on this 2-core machine that page
+# faulting took two thirds of the training time (60 vs 172 images/s measured at 128 px, width
+# 0.125). Raising the thresholds keeps the memory in the process. They must be set before the
+# process starts, so the script re-executes itself once with them.
+MALLOC_ENV = {"MALLOC_MMAP_THRESHOLD_": "100000000", "MALLOC_TRIM_THRESHOLD_": "1000000000", "MALLOC_ARENA_MAX": "2"}
+
+
+def reexec_with_malloc_settings():
+    if os.environ.get("SAND_TRAIN_REEXEC") == "1" or all(k in os.environ for k in MALLOC_ENV):
+        return
+    env = dict(os.environ, SAND_TRAIN_REEXEC="1")
+    for k, v in MALLOC_ENV.items():
+        env.setdefault(k, v)
+    os.execve(sys.executable, [sys.executable] + sys.argv, env)
+
+
 def main():
+    reexec_with_malloc_settings()
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--data", required=True, help="folder written by `sand make-train-data`")
     ap.add_argument("--out", required=True, help="output NAME.onnx (NAME.json is written beside it)")
     ap.add_argument("--width", type=float, default=0.125, help="width multiplier (1.0 = full VGG-16)")
     ap.add_argument("--epochs", type=int, default=10)
     ap.add_argument("--batch", type=int, default=32)
-    ap.add_argument("--lr", type=float, default=0.05, help="peak learning rate")
+    ap.add_argument("--lr", type=float, default=None, help="peak learning rate (default: 0.05 for sgd, 0.002 for adam)")
     ap.add_argument("--val-fraction", type=float, default=0.1)
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--threads", type=int, default=2, help="torch CPU threads")
     ap.add_argument("--max-minutes", type=float, default=0, help="stop training after this long (0 = no limit)")
     ap.add_argument("--no-augment", action="store_true")
+    ap.add_argument("--optimizer", choices=["sgd", "adam"], default="sgd",
+                    help="sgd: momentum 0.9, Nesterov, weight decay 5e-4; adam: AdamW, weight decay 0.01 (default: sgd)")
+    ap.add_argument("--dropout", type=float, default=0.5, help="dropout after fc6 and fc7 (VGG-16: 0.5)")
     args = ap.parse_args()
+    if args.lr is None:
+        args.lr = 0.05 if args.optimizer == "sgd" else 0.002
     if not args.out.endswith(".onnx"):
         fail("--out must end in .onnx")
     if not 0 <= args.val_fraction < 1:
@@ -161,9 +184,12 @@ def main():
     print(f"data: {len(images)} images {size}x{size}, {K} classes + background; train {len(tr)}, val {len(va)}"
           f" ({time.time() - t_start:.1f} s to load)", flush=True)
 
-    model = SandFCN(K, width=args.width, input_size=size, num_aspect=A)
+    model = SandFCN(K, width=args.width, input_size=size, num_aspect=A, dropout=args.dropout)
     params = sum(p.numel() for p in model.parameters())
-    opt = torch.optim.SGD(model.parameters(), lr=args.lr, momentum=0.9, weight_decay=5e-4, nesterov=True)
+    if args.optimizer == "sgd":
+        opt = torch.optim.SGD(model.parameters(), lr=args.lr, momentum=0.9, weight_decay=5e-4, nesterov=True)
+    else:
+        opt = torch.optim.AdamW(model.parameters(), lr=args.lr, weight_decay=0.01)
     steps_per_epoch = max(1, math.ceil(len(tr) / args.batch))
     total_steps = steps_per_epoch * args.epochs
     warm = max(1, int(0.05 * total_steps))
@@ -238,6 +264,7 @@ def main():
         "data": {"folder": os.path.abspath(args.data), "images": len(images), "train": len(tr), "val": len(va),
                  "generator": meta},
         "training": {"epochs_run": len(history), "epochs": args.epochs, "batch": args.batch, "lr": args.lr,
+                     "optimizer": args.optimizer, "dropout": args.dropout,
                      "augment": not args.no_augment, "threads": args.threads, "parameters": params,
                      "seconds": train_seconds, "images_trained": trained_images,
                      "images_per_s": trained_images / max(train_seconds, 1e-9), "history": history,
