@@ -5,6 +5,7 @@ add_library(sand_core STATIC
   src/boxes.cpp
   src/results.cpp
   src/eval.cpp
+  src/eval_boxes.cpp
   src/filter_reference.cpp
   src/synth/object_set.cpp
   src/synth/placement.cpp

@@ -17,6 +17,7 @@
 #include "sand/bop.hpp"
 #include "sand/engine/error.hpp"
 #include "sand/eval.hpp"
+#include "sand/eval_boxes.hpp"
 #include "sand/json_file.hpp"
 #include "sand/results.hpp"
 #include "test_support.hpp"
@@ -428,4 +429,46 @@ TEST_CASE("eval cli: bad input names the file and the row") {
     fs::remove(d / "test/000000/scene_gt_info.json");
     expect_sand_error("eval --min-visib 0.5 --dataset " + d.string() + args, "scene_gt_info.json: no such file, and a minimum visible fraction needs it");
   }
+}
+
+TEST_CASE("eval_boxes: stage-1 presence, best-box IoU and recall at K on hand-made boxes") {
+  using sand::Box;
+  using sand::BoxMap;
+  sand::BoxEvalOptions o;
+  o.presence_threshold = 0.3;
+  o.recall_k = 2;
+  sand::BoxEvaluator ev(o);
+  // Frame 1: object 1 present, best box half-overlapping (IoU 1/3), the second box exact: a TP
+  // with IoU 1/3 and a recall hit at K = 2. Object 2 present, best box below the threshold but
+  // exact: a FN that still counts for recall at K. Object 3 absent, claimed: a FP.
+  const BoxMap gt1{{1, {Box{0, 0, 10, 10, 1}}}, {2, {Box{20, 20, 30, 40, 1}}}};
+  const BoxMap pr1{{1, {Box{5, 0, 15, 10, 0.9}, Box{0, 0, 10, 10, 0.8}}},
+                   {2, {Box{20, 20, 30, 40, 0.2}}},
+                   {3, {Box{0, 0, 5, 5, 0.5}}}};
+  ev.add(gt1, pr1);
+  // Frame 2: object 1 present, the exact box only third best: no recall hit at K = 2; best box
+  // disjoint: a TP (the detector alone says "here") with IoU 0.
+  const BoxMap gt2{{1, {Box{0, 0, 10, 10, 1}}}};
+  const BoxMap pr2{{1, {Box{50, 50, 60, 60, 0.9}, Box{40, 40, 50, 50, 0.8}, Box{0, 0, 10, 10, 0.7}}}};
+  ev.add(gt2, pr2);
+  REQUIRE(ev.frames() == 2u);
+  const auto& o1 = ev.objects().at(1);
+  CHECK(o1.tp == 2u);
+  CHECK(o1.fp == 0u);
+  CHECK(o1.instances == 2u);
+  CHECK(o1.recall_hits == 1u);
+  CHECK(*o1.mean_iou() == doctest::Approx((1.0 / 3.0 + 0.0) / 2));
+  const auto& o2 = ev.objects().at(2);
+  CHECK(o2.fn == 1u);
+  CHECK(o2.tp == 0u);
+  CHECK(o2.recall_hits == 1u);
+  CHECK(!o2.mean_iou());
+  const auto& o3 = ev.objects().at(3);
+  CHECK(o3.fp == 1u);
+  CHECK(o3.instances == 0u);
+  CHECK(!o3.recall_at_k());
+  const auto all = ev.overall();
+  CHECK(*all.precision() == doctest::Approx(2.0 / 3.0));
+  CHECK(*all.recall() == doctest::Approx(2.0 / 3.0));
+  CHECK(*all.recall_at_k() == doctest::Approx(2.0 / 3.0));
 }

@@ -1,6 +1,7 @@
 #include "sand/detector/detector.hpp"
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <numeric>
 #include <set>
@@ -189,6 +190,29 @@ Pyramid Detector::run(const cv::Mat& image, const std::vector<double>& scales) {
     p.levels.push_back(std::move(lv));
   }
   return p;
+}
+
+Detection detect(Detector& detector, const cv::Mat& image, const DetectOptions& o) {
+  using Clock = std::chrono::steady_clock;
+  const auto ms = [](Clock::time_point t) { return std::chrono::duration<double, std::milli>(Clock::now() - t).count(); };
+  Detection d;
+  d.scales = o.scales;
+  if (d.scales.empty()) {
+    const double max_box = o.max_box > 0 ? o.max_box : image.rows;
+    if (!(o.min_box > 0) || max_box < o.min_box)
+      throw Error("detector: need 0 < min box (" + std::to_string(o.min_box) + ") <= max box (" + std::to_string(max_box) + ")");
+    d.scales = default_scales(detector.config().input_size, o.min_box, max_box);
+  }
+  const auto t0 = Clock::now();
+  d.pyramid = detector.run(image, d.scales);
+  d.network_ms = ms(t0);
+  const auto t1 = Clock::now();
+  d.boxes = decode_boxes(d.pyramid, detector.config(), o.decode);
+  d.decode_ms = ms(t1);
+  if (o.min_peak > 0)
+    for (auto it = d.boxes.begin(); it != d.boxes.end();)
+      it = (it->second.empty() || it->second.front().c < o.min_peak) ? d.boxes.erase(it) : std::next(it);
+  return d;
 }
 
 cv::Mat draw_heatmaps(const cv::Mat& image_bgr, const Pyramid& pyramid, const DetectorConfig& config,

@@ -1,7 +1,6 @@
 // `sand detect`: stage 1 alone. The FCN over an image pyramid of one RGB image (from a BOP frame
 // or a file), every heatmap cell a box per class, written as the boxes JSON `sand estimate
 // --boxes FILE` reads; optionally a PNG of the heatmap pyramid.
-#include <chrono>
 #include <cstdio>
 #include <filesystem>
 #include <set>
@@ -13,6 +12,8 @@
 #include "sand/bop.hpp"
 #include "sand/boxes.hpp"
 #include "sand/detector/detector.hpp"
+#include "sand/eval_boxes.hpp"
+#include "sand/json_file.hpp"
 #include "sand/engine/error.hpp"
 
 namespace sand::app {
@@ -20,7 +21,6 @@ namespace sand::app {
 namespace {
 
 namespace fs = std::filesystem;
-using Clock = std::chrono::steady_clock;
 
 struct DetectArgs {
   std::string model = std::string(SAND_ASSETS_DIR) + "/detector/sand_fcn.onnx", config;
@@ -33,9 +33,11 @@ struct DetectArgs {
   std::vector<int> objects;
   double min_peak = 0;
   bool quiet = false;
+  bool eval = false;             // --eval: every frame of --dataset against its ground truth
+  double presence = 0.2;         // --eval: the stage-1 presence threshold
+  size_t recall_k = 20;
+  std::string eval_json;
 };
-
-double ms_since(Clock::time_point t) { return std::chrono::duration<double, std::milli>(Clock::now() - t).count(); }
 
 cv::Mat load_image(const DetectArgs& a, std::set<int>& dataset_ids) {
   if (!a.dataset.empty() && !a.rgb.empty()) throw Error("--dataset and --rgb exclude each other");
@@ -62,31 +64,23 @@ void run_detect(const DetectArgs& a) {
   const cv::Mat image = load_image(a, dataset_ids);
   detector::Detector det(a.model, a.config);
   const auto& cfg = det.config();
-  std::vector<double> scales = a.scales;
-  if (scales.empty()) {
-    const double max_box = a.max_box > 0 ? a.max_box : image.rows;
-    if (!(a.min_box > 0) || max_box < a.min_box) throw Error("need 0 < --min-box <= --max-box");
-    scales = detector::default_scales(cfg.input_size, a.min_box, max_box);
-  }
-  const auto t0 = Clock::now();
-  const detector::Pyramid pyr = det.run(image, scales);
-  const double t_net = ms_since(t0);
-
-  detector::DecodeOptions opt;
-  opt.top_k = a.top_k;
-  opt.obj_ids = a.objects;
-  if (opt.obj_ids.empty() && !dataset_ids.empty()) {
+  detector::DetectOptions opt;
+  opt.scales = a.scales;
+  opt.min_box = a.min_box;
+  opt.max_box = a.max_box;
+  opt.min_peak = a.min_peak;
+  opt.decode.top_k = a.top_k;
+  opt.decode.obj_ids = a.objects;
+  if (opt.decode.obj_ids.empty() && !dataset_ids.empty()) {
     // Only the classes the dataset has models for: stage 2 needs a model per object.
     for (const auto& c : cfg.classes)
-      if (dataset_ids.count(c.obj_id)) opt.obj_ids.push_back(c.obj_id);
-    if (opt.obj_ids.empty()) throw Error(a.dataset + "/models has none of the detector's object ids");
+      if (dataset_ids.count(c.obj_id)) opt.decode.obj_ids.push_back(c.obj_id);
+    if (opt.decode.obj_ids.empty()) throw Error(a.dataset + "/models has none of the detector's object ids");
   }
-  const auto t1 = Clock::now();
-  BoxMap boxes = detector::decode_boxes(pyr, cfg, opt);
-  const double t_decode = ms_since(t1);
-  if (a.min_peak > 0)
-    for (auto it = boxes.begin(); it != boxes.end();)
-      it = (it->second.empty() || it->second.front().c < a.min_peak) ? boxes.erase(it) : std::next(it);
+  detector::Detection d = detector::detect(det, image, opt);
+  const detector::Pyramid& pyr = d.pyramid;
+  BoxMap& boxes = d.boxes;
+  const double t_net = d.network_ms, t_decode = d.decode_ms;
 
   if (!a.quiet) {
     size_t cells = 0;
@@ -119,6 +113,88 @@ void run_detect(const DetectArgs& a) {
   }
 }
 
+std::string opt_pct(const std::optional<double>& v) { return v ? cv::format("%.3f", *v) : std::string("n/a"); }
+
+// --eval: stage 1 alone over every frame of a BOP dataset (sand/eval_boxes.hpp), with the time
+// per frame.
+void run_detect_eval(const DetectArgs& a) {
+  if (a.dataset.empty()) throw Error("--eval needs --dataset (ground truth)");
+  if (!a.out.empty() || !a.heatmaps.empty()) throw Error("--eval scores every frame; it cannot be used with --out or --heatmaps");
+  if (a.recall_k == 0) throw Error("--recall-k must be at least 1");
+  const BopDataset ds(a.dataset);
+  detector::Detector det(a.model, a.config);
+  detector::DetectOptions opt;
+  opt.scales = a.scales;
+  opt.min_box = a.min_box;
+  opt.max_box = a.max_box;
+  opt.decode.top_k = std::max(a.top_k, a.recall_k);
+  opt.decode.obj_ids = a.objects;
+  if (opt.decode.obj_ids.empty()) {
+    const auto models = ds.models();
+    for (const auto& c : det.config().classes)
+      if (models.count(c.obj_id)) opt.decode.obj_ids.push_back(c.obj_id);
+    if (opt.decode.obj_ids.empty()) throw Error(a.dataset + "/models has none of the detector's object ids");
+  }
+  BoxEvalOptions eo;
+  eo.presence_threshold = a.presence;
+  eo.recall_k = a.recall_k;
+  BoxEvaluator ev(eo);
+  std::vector<std::pair<int, int>> todo;
+  for (int scene : ds.scenes())
+    for (int im : ds.frames(scene)) todo.emplace_back(scene, im);
+  if (todo.empty()) throw Error(a.dataset + ": no frames");
+  double net_ms = 0;
+  for (size_t k = 0; k < todo.size(); ++k) {
+    const Frame f = ds.load_frame(todo[k].first, todo[k].second);
+    if (f.rgb.empty()) throw Error(a.dataset + " scene " + std::to_string(f.scene) + " frame " + std::to_string(f.im_id) + ": no RGB image");
+    const auto info = read_gt_info_boxes(ds.scene_dir(f.scene) / "scene_gt_info.json", f.im_id);
+    const detector::Detection d = detector::detect(det, f.rgb, opt);
+    net_ms += d.network_ms + d.decode_ms;
+    ev.add(gt_boxes(f, info), d.boxes);
+    if (!a.quiet) {
+      std::fprintf(stderr, "\r  frame %zu/%zu  %.0f ms", k + 1, todo.size(), d.network_ms + d.decode_ms);
+      std::fflush(stderr);
+    }
+  }
+  if (!a.quiet) std::fprintf(stderr, "\n");
+  const auto models = ds.models();
+  std::printf("stage 1 alone on %s: %zu frames, %.0f ms per frame (pyramid of %zu levels); presence: best box c >= %.2f; "
+              "IoU of the best box; recall: a box with IoU > %.2f among the %zu best of the class\n",
+              a.dataset.c_str(), ev.frames(), net_ms / double(ev.frames()), opt.scales.empty() ? detector::default_scales(det.config().input_size, a.min_box, a.max_box > 0 ? a.max_box : 480).size() : opt.scales.size(),
+              eo.presence_threshold, eo.iou_threshold, eo.recall_k);
+  std::printf("%7s %-24s %5s %4s %4s %4s %9s %7s %7s %9s\n", "obj_id", "name", "inst", "TP", "FP", "FN", "precision",
+              "recall", "IoU", "recall@K");
+  const auto row = [&](const BoxEvalCounts& c, const std::string& name) {
+    std::printf("%7s %-24s %5zu %4zu %4zu %4zu %9s %7s %7s %9s\n", c.obj_id ? std::to_string(c.obj_id).c_str() : "all",
+                name.c_str(), c.instances, c.tp, c.fp, c.fn, opt_pct(c.precision()).c_str(), opt_pct(c.recall()).c_str(),
+                opt_pct(c.mean_iou()).c_str(), opt_pct(c.recall_at_k()).c_str());
+  };
+  nlohmann::json j = nlohmann::json::object();
+  const auto to_json = [](const BoxEvalCounts& c) {
+    const auto o = [](const std::optional<double>& v) { return v ? nlohmann::json(*v) : nlohmann::json(nullptr); };
+    return nlohmann::json{{"obj_id", c.obj_id}, {"instances", c.instances}, {"tp", c.tp}, {"fp", c.fp}, {"fn", c.fn},
+                          {"precision", o(c.precision())}, {"recall", o(c.recall())}, {"mean_iou", o(c.mean_iou())},
+                          {"recall_at_k", o(c.recall_at_k())}};
+  };
+  j["objects"] = nlohmann::json::array();
+  for (const auto& [id, c] : ev.objects()) {
+    row(c, models.count(id) ? models.at(id).name : "");
+    j["objects"].push_back(to_json(c));
+  }
+  row(ev.overall(), "");
+  j["overall"] = to_json(ev.overall());
+  j["frames"] = ev.frames();
+  j["ms_per_frame"] = net_ms / double(ev.frames());
+  j["presence_threshold"] = eo.presence_threshold;
+  j["recall_k"] = eo.recall_k;
+  j["iou_threshold"] = eo.iou_threshold;
+  j["model"] = a.model;
+  if (!a.eval_json.empty()) {
+    write_json_file(a.eval_json, j);
+    std::printf("wrote %s\n", a.eval_json.c_str());
+  }
+}
+
 }  // namespace
 
 void register_detect(CLI::App& app) {
@@ -142,7 +218,15 @@ void register_detect(CLI::App& app) {
   cmd->add_option("--objects", a->objects, "Object ids to output, e.g. 8,14,21 (default: every class)")->delimiter(',');
   cmd->add_option("--min-peak", a->min_peak, "Leave out classes whose best confidence is below this (0 = none left out)")->capture_default_str();
   cmd->add_flag("--quiet", a->quiet, "Print nothing but errors");
-  cmd->callback([a] { run_detect(*a); });
+  const char* ev = "Evaluation (stage 1 alone)";
+  cmd->add_flag("--eval", a->eval, "Run on every frame of --dataset and score the boxes against the ground truth: presence precision/recall, IoU of the best box, recall at K")->group(ev);
+  cmd->add_option("--presence", a->presence, "--eval: the detector alone claims an object when its best box has at least this confidence")->capture_default_str()->group(ev);
+  cmd->add_option("--recall-k", a->recall_k, "--eval: recall counts a box with IoU > 0.5 among the K best of the class")->capture_default_str()->group(ev);
+  cmd->add_option("--eval-json", a->eval_json, "--eval: also write the figures as JSON")->group(ev);
+  cmd->callback([a] {
+    if (a->eval) run_detect_eval(*a);
+    else run_detect(*a);
+  });
 }
 
 }  // namespace sand::app

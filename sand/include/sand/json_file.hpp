@@ -1,6 +1,6 @@
 #pragma once
-// Reading a JSON file with errors that name it: the one way sand opens BOP JSON, box lists,
-// results and camera files.
+// Reading (and writing) a JSON file with errors that name it: the one way sand opens BOP JSON, box
+// lists, results and camera files.
 #include <filesystem>
 #include <fstream>
 
@@ -19,6 +19,14 @@ inline nlohmann::json read_json_file(const std::filesystem::path& file) {
   } catch (const nlohmann::json::exception& e) {
     throw Error(file.string() + ": malformed JSON (" + e.what() + ")");
   }
+}
+
+// Writes `j` pretty-printed (indent 1). Throws sand::Error "<file>: cannot write file".
+inline void write_json_file(const std::filesystem::path& file, const nlohmann::json& j) {
+  std::ofstream out(file);
+  if (!out) throw Error(file.string() + ": cannot write file");
+  out << j.dump(1) << "\n";
+  if (!out) throw Error(file.string() + ": write failed");
 }
 
 }  // namespace sand

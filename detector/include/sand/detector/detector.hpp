@@ -91,6 +91,25 @@ class Detector {
   void forward(const cv::Mat& rgb_float_nchw, Level& level);
 };
 
+// Stage 1 end to end on one image, as `sand detect` and `sand estimate --boxes detector` run it.
+struct DetectOptions {
+  std::vector<double> scales;  // pyramid scales; empty = default_scales(S, min_box, max_box)
+  double min_box = 40;         // default pyramid: smallest object box to cover (pixels)
+  double max_box = 0;          // default pyramid: largest (pixels); 0 = the image height
+  DecodeOptions decode;        // top-K per class and the classes to output
+  double min_peak = 0;         // leave out classes whose best confidence is below this
+};
+
+struct Detection {
+  Pyramid pyramid;
+  BoxMap boxes;                // per obj_id, best first (decode_boxes), after min_peak
+  std::vector<double> scales;  // the scales run
+  double network_ms = 0, decode_ms = 0;  // wall time of the network over the pyramid, of decoding
+};
+
+// Throws sand::Error for 0 >= min_box or max_box < min_box, and what run() and decode_boxes() throw.
+Detection detect(Detector& detector, const cv::Mat& image_bgr, const DetectOptions& options = {});
+
 // A picture of the pyramid for people: per level, the image at that scale with the heatmap of
 // max over object classes (turbo colour map, probability 0..1) blended in, and a row per listed
 // class, all levels side by side scaled to `tile_height` pixels.
