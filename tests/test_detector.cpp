@@ -19,6 +19,7 @@
 #include "sand/boxes.hpp"
 #include "sand/detector/detector.hpp"
 #include "sand/detector/train_data.hpp"
+#include "sand/eval.hpp"
 #include "sand/engine/error.hpp"
 #include "test_support.hpp"
 
@@ -369,4 +370,67 @@ TEST_CASE("training tool smoke test: make-train-data, train.py one epoch, ONNX e
   double sum = 0;
   for (int k = 0; k <= 6; ++k) sum += p.levels[0].class_at(k, 0, 0);
   CHECK(sum == doctest::Approx(1.0).epsilon(1e-4));
+}
+
+// The shipped model (tools/train_detector.sh wrote it; CI does not train). Two checks that can
+// fail: on fresh crops of the training distribution (a seed the training never saw) the class of
+// each crop's single cell is right as often as the held-out validation said (0.933 when it was
+// trained; 0.85 leaves room for the sampling noise of 210 crops), and on the bundled real frames
+// every present object has a good box (IoU > 0.5 with bbox_visib) among its 300 best (what the
+// shipped model reached: see the README; the synthetic-to-real gap is large).
+TEST_CASE("detector: the shipped model classifies fresh training-like crops and boxes the real objects") {
+  const fs::path onnx = sand::test::assets() / "detector" / "sand_fcn.onnx";
+  Detector det(onnx);
+  const DetectorConfig& cfg = det.config();
+  std::vector<int> ids;
+  for (const auto& c : cfg.classes) ids.push_back(c.obj_id);
+  CHECK(ids == std::vector<int>{5, 8, 9, 10, 14, 21, 101, 105, 106, 108, 109, 110, 111, 112});
+  const int S = cfg.input_size;
+
+  const fs::path dir = sand::test::temp_dir("det_shipped");
+  TrainDataOptions o;
+  o.objects = find_train_objects({sand::test::assets() / "ycbv-real" / "models", sand::test::assets() / "lmo-models" / "models"}, {0, 100});
+  o.per_class = 14;
+  o.background = 14;
+  o.size = S;
+  o.seed = 90210;
+  make_train_data(o, dir / "crops");
+  std::ifstream labels(dir / "crops" / "labels.csv");
+  std::string line;
+  std::getline(labels, line);
+  int n = 0, right = 0;
+  while (std::getline(labels, line)) {
+    std::stringstream ls(line);
+    std::string file, cls;
+    std::getline(ls, file, ',');
+    std::getline(ls, cls, ',');
+    const Pyramid p = det.run(cv::imread((dir / "crops" / file).string()), {1.0});
+    REQUIRE(p.levels.at(0).geometry.rows == 1);
+    int best = 0;
+    for (int k = 1; k <= static_cast<int>(cfg.classes.size()); ++k)
+      if (p.levels[0].class_at(k, 0, 0) > p.levels[0].class_at(best, 0, 0)) best = k;
+    right += best == std::stoi(cls);
+    ++n;
+  }
+  REQUIRE(n == 15 * 14);
+  const double acc = double(right) / n;
+  MESSAGE("shipped model, fresh crops: class accuracy " << acc);
+  CHECK(acc >= 0.85);
+
+  const BopDataset ds(sand::test::ycbv());
+  for (int im : {1, 2}) {
+    const Frame f = ds.load_frame(0, im);
+    DetectOptions opt;
+    opt.decode.obj_ids = {8, 14, 21};
+    opt.decode.top_k = 300;
+    const Detection d = detect(det, f.rgb, opt);
+    const BoxMap gt = gt_boxes(f, read_gt_info_boxes(ds.scene_dir(0) / "scene_gt_info.json", im));
+    for (int id : {8, 14, 21}) {
+      CAPTURE(im);
+      CAPTURE(id);
+      double best = 0;
+      for (const Box& b : d.boxes.at(id)) best = std::max(best, sand::box_iou(b, gt.at(id).at(0)));
+      CHECK(best > 0.5);
+    }
+  }
 }

@@ -324,8 +324,16 @@ TEST_CASE("estimate cli: bad input gives one clear error and exit code 2") {
   }
   SUBCASE("--boxes gt without ground truth") {
     expect_sand_error("estimate --depth " + frame_dir() + "/depth/000001.png --camera " + camera_file(dir).string() +
-                     " --models " + ycbv() + "/models",
+                     " --models " + ycbv() + "/models --boxes gt",
                  "--boxes gt needs --dataset");
+  }
+  SUBCASE("--boxes detector (the default) without a colour image") {
+    expect_sand_error("estimate --depth " + frame_dir() + "/depth/000001.png --camera " + camera_file(dir).string() +
+                     " --models " + ycbv() + "/models",
+                 "--boxes detector needs the colour image");
+  }
+  SUBCASE("--boxes detector with a missing model file") {
+    expect_sand_error(base + "--detector " + (dir / "none.onnx").string(), "none.onnx: no such detector model");
   }
   SUBCASE("a depth image of the wrong size for the camera") {
     write_file(dir / "b.json", R"({"8": [{"xmin": 10, "ymin": 10, "xmax": 50, "ymax": 50}]})");
@@ -339,7 +347,7 @@ TEST_CASE("estimate cli: bad input gives one clear error and exit code 2") {
     cv::Mat d = cv::imread(png.string(), cv::IMREAD_ANYDEPTH), small;
     cv::resize(d, small, {320, 240}, 0, 0, cv::INTER_NEAREST);
     cv::imwrite(png.string(), small);
-    expect_sand_error("estimate --quiet --dataset " + ds.string() + " --scene 0 --frame 1", "depth is 320x240");
+    expect_sand_error("estimate --quiet --dataset " + ds.string() + " --scene 0 --frame 1 --boxes gt", "depth is 320x240");
   }
   SUBCASE("NaN depth (a float TIFF)") {
     cv::Mat d(480, 640, CV_32F, cv::Scalar(0.8f));
@@ -414,7 +422,7 @@ TEST_CASE("estimate cli: all-zero depth is not an error: every object is absent 
   d.setTo(0);
   cv::imwrite(png.string(), d);
   std::string out;
-  const int rc = run_sand("estimate --quiet --dataset " + ds.string() + " --particles 8 --iterations 2 --tile 16", out);
+  const int rc = run_sand("estimate --quiet --dataset " + ds.string() + " --boxes gt --particles 8 --iterations 2 --tile 16", out);
   INFO(out);
   CHECK(rc == 0);
   size_t rows = 0;
@@ -444,7 +452,7 @@ TEST_CASE("estimate cli: a small run writes CSV, JSON, boxes and overlay, and th
   const fs::path dir = sand::test::temp_dir("estrun");
   const std::string small = " --particles 16 --iterations 3 --tile 32 --seed 5 --presence 0";
   std::string out;
-  const int rc = run_sand("estimate --dataset " + ycbv() + " --scene 0 --frame 1" + small + " --out-csv " +
+  const int rc = run_sand("estimate --dataset " + ycbv() + " --scene 0 --frame 1 --boxes gt" + small + " --out-csv " +
                               (dir / "a.csv").string() + " --out-json " + (dir / "a.json").string() + " --out-boxes " +
                               (dir / "boxes.json").string() + " --overlay " + (dir / "o.png").string(), out);
   INFO(out);
@@ -478,7 +486,7 @@ TEST_CASE("estimate cli: --score-gt scores the ground-truth pose with the filter
   // With 8 particles and 2 iterations the estimate is poor; the ground-truth pose of every object
   // must still explain most of its box and its rendering (W = N_in_box/N_b + N_in/N_r + 0.1 c).
   std::string out;
-  REQUIRE(run_sand("estimate --quiet --dataset " + ycbv() + " --frame 1 --particles 8 --iterations 2 --score-gt", out) == 0);
+  REQUIRE(run_sand("estimate --quiet --dataset " + ycbv() + " --frame 1 --boxes gt --particles 8 --iterations 2 --score-gt", out) == 0);
   std::istringstream lines(out);
   std::string line;
   int rows = 0;
@@ -504,7 +512,7 @@ TEST_CASE("estimate cli: --all-frames runs every frame of a dataset into one CSV
                        (dir / "ds").string(), out) == 0);
   fs::create_directories(dir / "ov");
   REQUIRE(run_sand("estimate --quiet --all-frames --dataset " + (dir / "ds").string() +
-                       " --particles 8 --iterations 2 --tile 16 --out-csv " + (dir / "r.csv").string() + " --out-json " +
+                       " --boxes gt --particles 8 --iterations 2 --tile 16 --out-csv " + (dir / "r.csv").string() + " --out-json " +
                        (dir / "r.json").string() + " --overlay " + (dir / "ov").string(), out) == 0);
   INFO(out);
   CHECK(out.find("all frames: 4 frames, 12 objects") != std::string::npos);
@@ -527,4 +535,45 @@ TEST_CASE("estimate cli: --all-frames runs every frame of a dataset into one CSV
   CHECK(out.find("--all-frames needs --dataset") != std::string::npos);
   CHECK(run_sand("estimate --quiet --all-frames --dataset " + (dir / "ds").string() + " --overlay " + (dir / "nope").string(), out) == 2);
   CHECK(out.find("existing folder") != std::string::npos);
+}
+
+TEST_CASE("estimate cli: --boxes detector (the default) runs stage 1 on the frame, then stage 2 on what it found") {
+  const fs::path dir = sand::test::temp_dir("estdet");
+  const std::string small = " --particles 16 --iterations 3 --tile 32 --seed 5";
+  std::string out;
+  // Stage 1's boxes for the three objects, written by sand detect with the same model and options.
+  REQUIRE(run_sand("detect --quiet --dataset " + ycbv() + " --scene 0 --frame 1 --objects 8,14,21 --top-k 100 --out " +
+                       (dir / "det.json").string(), out) == 0);
+  // The default --boxes is the detector; with --objects the listed classes are looked for.
+  int rc = run_sand("estimate --dataset " + ycbv() + " --scene 0 --frame 1 --objects 8,14,21" + small + " --out-boxes " +
+                        (dir / "used.json").string() + " --out-json " + (dir / "r.json").string(), out);
+  INFO(out);
+  REQUIRE(rc == 0);
+  CHECK(out.find("stage 1: ") != std::string::npos);
+  // The boxes stage 2 used are stage 1's (same model, same top-K), not ground truth.
+  const sand::BoxMap det = sand::read_boxes_json(dir / "det.json"), used = sand::read_boxes_json(dir / "used.json");
+  REQUIRE(used.size() == 3u);
+  for (int id : {8, 14, 21}) {
+    REQUIRE(det.count(id));
+    REQUIRE(used.at(id).size() == det.at(id).size());
+    for (size_t i = 0; i < det.at(id).size(); ++i) {
+      CHECK(used.at(id)[i].xmin == doctest::Approx(det.at(id)[i].xmin));
+      CHECK(used.at(id)[i].c == doctest::Approx(det.at(id)[i].c).epsilon(1e-5));
+    }
+  }
+  const auto frames = sand::read_results_json(dir / "r.json");
+  REQUIRE(frames.size() == 1u);
+  CHECK(frames[0].objects.size() == 3u);
+  // Without --objects: the classes with a model whose best box reaches --min-peak. At 1.0 (above
+  // every softmax output here) none does: nothing to look for is a result, not an error.
+  rc = run_sand("estimate --dataset " + ycbv() + " --scene 0 --frame 1 --min-peak 1" + small, out);
+  CHECK(rc == 0);
+  CHECK(out.find("0 of 6 classes reach --min-peak 1.00") != std::string::npos);
+  // A class the detector does not know is a clear error, as is a model file that is not there.
+  const fs::path models = dir / "models";
+  fs::create_directories(models);
+  fs::copy_file(fs::path(ycbv()) / "models" / "obj_000008.glb", models / "obj_000077.glb");
+  expect_sand_error("estimate --rgb " + frame_dir() + "/rgb/000001.png --depth " + frame_dir() + "/depth/000001.png --camera " +
+                        camera_file(dir).string() + " --models " + models.string() + " --objects 77",
+                    "object 77 is not a class of the detector");
 }

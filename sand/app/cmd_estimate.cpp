@@ -21,6 +21,7 @@
 #include "sand/bop.hpp"
 #include "sand/json_file.hpp"
 #include "sand/boxes.hpp"
+#include "sand/detector/detector.hpp"
 #include "sand/engine/error.hpp"
 #include "sand/filter.hpp"
 #include "sand/results.hpp"
@@ -37,8 +38,13 @@ struct EstimateArgs {
   std::string dataset;
   int scene = 0, frame = 1;
   std::string rgb, depth, camera, models;
-  std::string boxes = "gt", objects;
+  std::string boxes = "detector", objects;
   BoxNoise noise;
+  // --boxes detector: stage 1's model and options (sand detect's, with these defaults).
+  std::string detector_model = std::string(SAND_ASSETS_DIR) + "/detector/sand_fcn.onnx";
+  double det_min_box = 40, det_min_peak = 0.2;
+  size_t det_top_k = 100;
+  std::shared_ptr<detector::Detector> detector;  // loaded once, shared by the frames of --all-frames
   FilterParams params;
   std::string out_csv, out_json, overlay, out_boxes;
   bool quiet = false;
@@ -168,9 +174,55 @@ Input load_input(const EstimateArgs& a) {
 
 // --- boxes and queries ------------------------------------------------------------------------
 
-BoxMap input_boxes(const EstimateArgs& a, const Input& in) {
+// Stage 1 on the frame's colour image. Without --objects: the classes that have a model here and
+// whose best confidence reaches --min-peak (stage 2 then decides presence); with --objects: those
+// classes, whatever their confidence.
+BoxMap detector_boxes(const EstimateArgs& a, const Input& in, double& stage1_s) {
+  if (in.frame.rgb.empty())
+    throw Error("--boxes detector needs the colour image (--rgb, or a dataset frame with rgb/); give --boxes gt or a boxes JSON file");
+  const std::shared_ptr<detector::Detector> loaded =
+      a.detector ? a.detector : std::make_shared<detector::Detector>(a.detector_model);
+  detector::Detector& det = *loaded;
+  detector::DetectOptions opt;
+  opt.min_box = a.det_min_box;
+  opt.decode.top_k = a.det_top_k;
+  std::vector<int> wanted = a.objects.empty() ? std::vector<int>{} : parse_id_list(a.objects, "--objects");
+  std::set<int> classes;
+  for (const auto& c : det.config().classes) classes.insert(c.obj_id);
+  if (wanted.empty()) {
+    for (int id : classes)
+      if (in.known_ids.count(id)) opt.decode.obj_ids.push_back(id);
+    if (opt.decode.obj_ids.empty())
+      throw Error(a.detector_model + ": none of the detector's classes has a model in " + (in.dataset ? a.dataset + "/models" : a.models));
+    opt.min_peak = a.det_min_peak;
+  } else {
+    for (int id : wanted) {
+      if (!in.known_ids.count(id))
+        throw Error("object " + std::to_string(id) + " has no model in " + (in.dataset ? a.dataset + "/models" : a.models));
+      if (!classes.count(id))
+        throw Error("--objects: object " + std::to_string(id) + " is not a class of the detector " + a.detector_model +
+                    "; give --boxes gt or a boxes JSON file for it");
+    }
+    opt.decode.obj_ids = wanted;
+  }
+  const detector::Detection d = detector::detect(det, in.frame.rgb, opt);
+  stage1_s = (d.network_ms + d.decode_ms) / 1000.0;
+  std::printf("stage 1: %zu pyramid levels, %.2f s; %zu of %zu classes", d.pyramid.levels.size(), stage1_s,
+              d.boxes.size(), opt.decode.obj_ids.size());
+  if (wanted.empty()) std::printf(" reach --min-peak %.2f", a.det_min_peak);
+  std::printf(":");
+  for (const auto& [id, list] : d.boxes) std::printf(" %d (c %.2f)", id, list.empty() ? 0.0 : list.front().c);
+  std::printf("\n");
+  std::fflush(stdout);
+  return d.boxes;
+}
+
+BoxMap input_boxes(const EstimateArgs& a, const Input& in, double& stage1_s) {
   BoxMap boxes;
-  if (a.boxes == "gt") {
+  stage1_s = 0;
+  if (a.boxes == "detector") {
+    boxes = detector_boxes(a, in, stage1_s);
+  } else if (a.boxes == "gt") {
     if (!in.dataset) throw Error("--boxes gt needs --dataset (ground truth); give a boxes JSON file instead");
     const auto info = read_gt_info_boxes(in.dataset->scene_dir(a.scene) / "scene_gt_info.json", a.frame);
     boxes = gt_boxes(in.frame, info);
@@ -200,7 +252,8 @@ Plan make_plan(const EstimateArgs& a, const Input& in, const BoxMap& boxes) {
   Plan p;
   if (!a.objects.empty()) p.ids = parse_id_list(a.objects, "--objects");
   else for (const auto& [id, list] : boxes) p.ids.push_back(id);
-  if (p.ids.empty()) throw Error("no objects to look for (no boxes in " + (a.boxes == "gt" ? in.source : a.boxes) + ")");
+  if (p.ids.empty() && a.boxes != "detector")
+    throw Error("no objects to look for (no boxes in " + (a.boxes == "gt" ? in.source : a.boxes) + ")");
   for (int id : p.ids) {
     if (!in.known_ids.count(id))
       throw Error("object " + std::to_string(id) + " has no model in " + (in.dataset ? a.dataset + "/models" : a.models));
@@ -377,12 +430,13 @@ void write_outputs(const EstimateArgs& a, const Input& in, const Plan& p, const 
 FrameResult estimate_frame(const EstimateArgs& a) {
   check_params(a.params);
   const Input in = load_input(a);
-  const BoxMap boxes = input_boxes(a, in);
+  double stage1_s = 0;
+  const BoxMap boxes = input_boxes(a, in, stage1_s);
   const Plan plan = make_plan(a, in, boxes);
   Timing t;
   std::string device;
   std::vector<ObjectEstimate> est = run_filter(a, in, plan, t, device);
-  FrameResult f{in.frame.scene, in.frame.im_id, t.estimate_s, {}};
+  FrameResult f{in.frame.scene, in.frame.im_id, stage1_s + t.estimate_s, {}};
   for (int id : plan.ids) {
     ObjectResult r;
     r.estimate = plan.query_of.count(id) ? est.at(plan.query_of.at(id)) : plan.skipped.at(id);
@@ -427,13 +481,18 @@ void run_all_frames(const EstimateArgs& a) {
   }
   if (!a.out_csv.empty()) write_bop_csv(a.out_csv, frames);
   if (!a.out_json.empty()) write_results_json(a.out_json, frames, &a.params);
-  std::printf("all frames: %zu frames, %zu objects, stage 2 %.1f s in all, %.2f s per frame\n", frames.size(), objects,
-              total_s, total_s / static_cast<double>(frames.size()));
+  std::printf("all frames: %zu frames, %zu objects, %s %.1f s in all, %.2f s per frame\n", frames.size(), objects,
+              a.boxes == "detector" ? "stages 1 + 2" : "stage 2", total_s, total_s / static_cast<double>(frames.size()));
 }
 
 void run_estimate(const EstimateArgs& a) {
-  if (a.all_frames) run_all_frames(a);
-  else estimate_frame(a);
+  if (!a.all_frames) {
+    estimate_frame(a);
+    return;
+  }
+  EstimateArgs b = a;  // the detector is loaded once for all frames
+  if (b.boxes == "detector") b.detector = std::make_shared<detector::Detector>(b.detector_model);
+  run_all_frames(b);
 }
 
 void add_filter_options(CLI::App& cmd, FilterParams& p) {
@@ -481,13 +540,17 @@ void register_estimate(CLI::App& app) {
   cmd->add_option("--camera", a->camera, "Without --dataset: camera JSON {cam_K: [9], depth_scale: mm per unit, width, height}")->group(in);
   cmd->add_option("--models", a->models, "Without --dataset: folder of obj_XXXXXX.{glb,gltf,ply} (+ models_info.json)")->group(in);
   const char* bx = "Boxes";
-  cmd->add_option("--boxes", a->boxes, "gt (ground-truth bbox_visib, or mask_visib) or a JSON file {\"<obj_id>\": [{xmin, ymin, xmax, ymax, c}]}; boxes are clipped to the image")->capture_default_str()->group(bx);
-  cmd->add_option("--objects", a->objects, "Objects to look for, e.g. 8,14,21. Default: every object with boxes")->group(bx);
+  cmd->add_option("--boxes", a->boxes, "detector (stage 1 on the RGB image: both stages from RGB-D alone), gt (ground-truth bbox_visib, or mask_visib: stage 2 alone) or a JSON file {\"<obj_id>\": [{xmin, ymin, xmax, ymax, c}]} (sand detect writes one); boxes are clipped to the image")->capture_default_str()->group(bx);
+  cmd->add_option("--objects", a->objects, "Objects to look for, e.g. 8,14,21. Default: every object with boxes; with --boxes detector, every detector class with a model whose best confidence reaches --min-peak")->group(bx);
+  cmd->add_option("--detector", a->detector_model, "With --boxes detector: the stage-1 model (NAME.onnx, configuration NAME.json beside it)")->capture_default_str()->group(bx);
+  cmd->add_option("--min-peak", a->det_min_peak, "With --boxes detector and no --objects: look for the classes whose best box confidence is at least this (0..1)")->capture_default_str()->check(CLI::Range(0.0, 1.0))->group(bx);
+  cmd->add_option("--top-k", a->det_top_k, "With --boxes detector: the K most confident boxes per class go to stage 2 (0 = every cell of every pyramid level)")->capture_default_str()->group(bx);
+  cmd->add_option("--min-box", a->det_min_box, "With --boxes detector: smallest object box the pyramid covers (pixels; the largest is the image height)")->capture_default_str()->group(bx);
   cmd->add_option("--box-jitter", a->noise.jitter, "Move each box side by Gaussian noise of this x box size")->capture_default_str()->group(bx);
   cmd->add_option("--distractors", a->noise.distractors, "Extra random boxes per object, confidence uniform in [0.1, 0.5]")->capture_default_str()->group(bx);
   add_filter_options(*cmd, a->params);
   cmd->add_option("--seed", a->params.seed, "Random seed of the filter and of the box noise")->capture_default_str();
-  cmd->add_option("--out-csv", a->out_csv, "BOP results CSV (present objects only; t in mm; time = stage-2 seconds)");
+  cmd->add_option("--out-csv", a->out_csv, "BOP results CSV (present objects only; t in mm; time = seconds of stage 1 (with --boxes detector) plus stage 2)");
   cmd->add_option("--out-json", a->out_json, "JSON with every object's pose (t in m and mm), weights, reason, refined box");
   cmd->add_option("--out-boxes", a->out_boxes, "Write the input boxes used (after jitter and distractors) as a boxes JSON");
   cmd->add_option("--overlay", a->overlay, "PNG of the estimated models' outlines and refined boxes on the RGB image");

@@ -28,7 +28,7 @@ struct ObjectResult {
 
 struct FrameResult {
   int scene_id = 0, im_id = 0;
-  double time_s = 0;  // seconds of stage 2 for the whole frame (BOP: time per image)
+  double time_s = 0;  // seconds for the whole frame: stage 1 (when run) + stage 2 (BOP: time per image)
   std::vector<ObjectResult> objects;
 };
 
