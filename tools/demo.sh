@@ -1,10 +1,10 @@
 #!/usr/bin/env bash
-# The README's demo command: installs what is missing, builds, then shows the current state of
-# the pipeline on the bundled real YCB-Video frame (assets/ycbv-real): the Vulkan devices; the
-# tiled renderer's atlas of the ground-truth poses with perturbed copies, with per object the
-# fraction of ground-truth-pose pixels whose rendered depth is within 1 cm of the real depth;
-# and stage 2, the particle filter, from ground-truth boxes (the detector of stage 1 is not
-# there yet), printing each pose against the ground truth and writing an overlay PNG.
+# The README's demo command: installs what is missing, builds, then runs both stages of the SAND
+# filter from RGB-D alone on a bundled real YCB-Video frame (assets/ycbv-real, frame 1): stage 1,
+# the FCN pyramid detector (the shipped model assets/detector/sand_fcn.onnx), proposes boxes for
+# every class; stage 2, the GPU particle filter, decides which objects are there and estimates
+# their poses. Prints the detected objects and their poses against the ground truth (ADD, or
+# ADD-S for symmetric objects), and writes the overlay and heatmap PNGs.
 set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
 build=${SAND_BUILD_DIR:-$root/build}
@@ -16,13 +16,15 @@ cd "$root"
 echo "== sand info"
 "$build/sand/sand" info
 echo
-echo "== sand render (real YCB-Video frame 1, ground truth + 8 perturbed poses per object)"
-"$build/sand/sand" render --dataset assets/ycbv-real --scene 0 --frame 1 --perturb 8 --tile 128 \
-  --out "$out/atlas.png"
+echo "== sand detect (stage 1 alone: the best box per class; stage 2 gets the 100 best per class)"
+"$build/sand/sand" detect --dataset assets/ycbv-real --scene 0 --frame 1 --top-k 100 \
+  --out "$out/boxes.json" --heatmaps "$out/heatmaps.png"
 echo
-echo "== sand estimate (stage 2 from ground-truth boxes: 625 particles, up to 200 iterations)"
-"$build/sand/sand" estimate --dataset assets/ycbv-real --scene 0 --frame 1 --boxes gt \
+echo "== sand estimate (both stages from RGB-D: detector boxes, then 625 particles, up to 200 iterations)"
+"$build/sand/sand" estimate --dataset assets/ycbv-real --scene 0 --frame 1 --boxes detector \
   --overlay "$out/overlay.png" --out-json "$out/estimate.json" --out-csv "$out/estimate.csv"
 echo
-echo "atlas PNG: $out/atlas.png"
+echo "ground truth of this frame: objects 8 (gelatin box), 14 (mug), 21 (foam brick); the table above"
+echo "gives each looked-for object's presence and, where it is in the ground truth, its ADD / ADD-S"
+echo "heatmap PNG: $out/heatmaps.png (stage 1's pyramid)"
 echo "overlay PNG: $out/overlay.png (estimated outlines and refined boxes on the RGB image)"
