@@ -17,6 +17,7 @@
 #include "sand/boxes.hpp"
 #include "sand/engine/error.hpp"
 #include "sand/filter.hpp"
+#include "sand/json_file.hpp"
 #include "sand/results.hpp"
 #include "test_support.hpp"
 
@@ -228,8 +229,15 @@ TEST_CASE("results: JSON round trip") {
   const fs::path file = sand::test::temp_dir("results") / "r.json";
   const sand::FrameResult f = sample_result();
   sand::FilterParams params;
+  params.sharpness_ramp = 17;  // every parameter the run used is recorded (the tempering ones were missing)
+  params.sharpness_start = 2;
   sand::write_results_json(file, std::span(&f, 1), &params);
   CHECK(read_file(file).find("\"t_mm\"") != std::string::npos);
+  const nlohmann::json pj = sand::read_json_file(file)["params"];
+  CHECK(pj["sharpness_ramp"] == 17);
+  CHECK(pj["sharpness_start"] == 2);
+  CHECK(pj["sharpness"] == params.sharpness);
+  CHECK(pj["init_depth_quantile_min"] == params.init_depth_quantile_min);
   const auto back = sand::read_results_json(file);
   REQUIRE(back.size() == 1);
   CHECK(back[0].scene_id == 3);

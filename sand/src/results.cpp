@@ -75,7 +75,9 @@ json params_json(const FilterParams& p) {
           {"lod_triangles", p.lod_triangles}, {"z_near_m", p.z_near}, {"z_far_m", p.z_far},
           {"init_depth_offset", p.init_depth_offset}, {"sigma_t0_m", p.noise.sigma_t0},
           {"sigma_t_min_m", p.noise.sigma_t_min}, {"sigma_r0_deg", p.noise.sigma_r0_deg},
-          {"sigma_r_min_deg", p.noise.sigma_r_min_deg}, {"decay", p.noise.decay}, {"seed", p.seed}};
+          {"sigma_r_min_deg", p.noise.sigma_r_min_deg}, {"decay", p.noise.decay}, {"seed", p.seed},
+          {"sharpness", p.sharpness}, {"sharpness_start", p.sharpness_start}, {"sharpness_ramp", p.sharpness_ramp},
+          {"init_depth_quantile_min", p.init_depth_quantile_min}, {"init_depth_quantile_max", p.init_depth_quantile_max}};
 }
 
 // Reading back: every access names the file and the entry on failure.
