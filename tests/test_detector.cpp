@@ -10,12 +10,14 @@
 #include <cmath>
 #include <cstdio>
 #include <fstream>
+#include <set>
 #include <sstream>
 
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "sand/bop.hpp"
 #include "sand/boxes.hpp"
 #include "sand/detector/detector.hpp"
 #include "sand/detector/train_data.hpp"
@@ -323,7 +325,8 @@ TEST_CASE("make-train-data: deterministic by seed, labels agree with the images"
     std::vector<std::string> f;
     std::stringstream ls(line);
     for (std::string x; std::getline(ls, x, ',');) f.push_back(x);
-    REQUIRE(f.size() == 10u);
+    REQUIRE(f.size() == 11u);
+    CHECK(f[10] == "render");
     const int cls = std::stoi(f[1]);
     CHECK(cls == (n < 6 ? n / 2 + 1 : 0));
     const cv::Mat img = cv::imread((dir / "a" / f[0]).string(), cv::IMREAD_UNCHANGED);
@@ -433,4 +436,62 @@ TEST_CASE("detector: the shipped model classifies fresh training-like crops and 
       CHECK(best > 0.5);
     }
   }
+}
+
+TEST_CASE("make-train-data --scenes: crops around a synthetic scene's instances, deterministic, labels inside the crop") {
+  const fs::path dir = sand::test::temp_dir("det_scenes");
+  std::string out;
+  REQUIRE(sand::test::run_sand("make-scenes --quiet --seed 77 --scenes 1 --views 2 --width 320 --height 240 --out " +
+                                   (dir / "ds").string(), out) == 0);
+  const BopDataset ds(dir / "ds");
+  std::set<int> present;
+  for (const auto& [im, list] : ds.scene_gt(0))
+    for (const auto& g : list) present.insert(g.obj_id);
+  TrainDataOptions o;
+  o.objects = find_train_objects({sand::test::assets() / "ycbv-real" / "models", sand::test::assets() / "lmo-models" / "models"}, {0, 100});
+  o.per_class = 3;
+  o.background = 6;
+  o.size = 64;
+  o.scenes = dir / "ds";
+  o.scene_fraction = 1.0;
+  make_train_data(o, dir / "a");
+  make_train_data(o, dir / "b");
+  const std::string la = slurp(dir / "a" / "labels.csv");
+  CHECK(la == slurp(dir / "b" / "labels.csv"));
+  CHECK(slurp(dir / "a" / "images" / "000000.png") == slurp(dir / "b" / "images" / "000000.png"));
+  const nlohmann::json meta = nlohmann::json::parse(slurp(dir / "a" / "dataset.json"));
+  CHECK(meta["scene_fraction"] == 1.0);
+  // Positives of classes with instances are scene crops (visib_fract written as 1); their box
+  // lies in the crop with a fill in [fill_min, fill_max] unless the crop edge cut it.
+  std::istringstream rows(la);
+  std::string line;
+  std::getline(rows, line);
+  int scene_crops = 0, backgrounds_from_scenes = 0;
+  while (std::getline(rows, line)) {
+    CAPTURE(line);
+    std::vector<std::string> f;
+    std::stringstream ls(line);
+    for (std::string x; std::getline(ls, x, ',');) f.push_back(x);
+    REQUIRE(f.size() == 11u);
+    const int cls = std::stoi(f[1]);
+    if (cls == 0) {
+      backgrounds_from_scenes += f[10] == "scene";
+      continue;
+    }
+    CHECK(f[10] == (present.count(std::stoi(f[2])) ? "scene" : "render"));
+    if (f[10] != "scene") continue;
+    ++scene_crops;
+    const int x0 = std::stoi(f[4]), y0 = std::stoi(f[5]), x1 = std::stoi(f[6]), y1 = std::stoi(f[7]);
+    CHECK(0 <= x0);
+    CHECK(x0 < x1);
+    CHECK(x1 <= 64);
+    CHECK(y1 <= 64);
+    CHECK(std::stod(f[9]) <= o.fill_max + 1.0 / 64);
+    const bool cut = x0 == 0 || y0 == 0 || x1 == 64 || y1 == 64;
+    if (!cut) CHECK(std::stod(f[9]) >= o.fill_min - 1.0 / 64);
+  }
+  CHECK(scene_crops == 3 * static_cast<int>(present.size()));
+  CHECK(backgrounds_from_scenes > 0);  // 20 tries per background: most find a clear window
+  o.scenes = dir / "nothing";
+  CHECK_THROWS_AS(make_train_data(o, dir / "c"), sand::Error);
 }

@@ -5,6 +5,7 @@
 #include <cstdio>
 #include <fstream>
 #include <map>
+#include <memory>
 #include <random>
 #include <regex>
 #include <set>
@@ -168,6 +169,82 @@ Lighting random_lighting(Rng& rng) {
   return l;
 }
 
+// Brightness, contrast, blur and sensor noise of every crop (float BGR 0..255 in, 8-bit out).
+void photometric(Rng& rng, cv::RNG& cvrng, cv::Mat f, cv::Mat& bgr) {
+  f = f * rng.uniform(0.75, 1.25) + cv::Scalar::all(rng.uniform(-25, 25));
+  if (rng.chance(0.6)) cv::GaussianBlur(f, f, cv::Size(0, 0), rng.uniform(0.3, 1.2));
+  cv::Mat noise(f.rows, f.cols, CV_32FC3);
+  cvrng.fill(noise, cv::RNG::NORMAL, 0.0, rng.uniform(1.0, 8.0));
+  f += noise;
+  f.convertTo(bgr, CV_8UC3);  // saturating
+}
+
+// --- crops of synthetic scenes --------------------------------------------------------------------
+
+struct SceneInstance {
+  int scene = 0, im_id = 0;
+  glm::dvec4 box;  // bbox_visib x, y, w, h
+};
+
+class SceneSource {
+ public:
+  SceneSource(const fs::path& root) : ds_(root) {
+    for (int scene : ds_.scenes()) {
+      const auto info = ds_.scene_gt_info(scene);
+      if (!info) throw Error((ds_.scene_dir(scene) / "scene_gt_info.json").string() + ": missing (needed for --scenes crops)");
+      const auto gt = ds_.scene_gt(scene);
+      for (const auto& [im, list] : gt) {
+        frames_.push_back({scene, im});
+        const auto it = info->find(im);
+        if (it == info->end()) continue;
+        for (size_t k = 0; k < list.size() && k < it->second.size(); ++k) {
+          const GtInfo& g = it->second[k];
+          if (!g.bbox_visib_valid()) continue;
+          all_[{scene, im}].push_back(g.bbox_visib);
+          if (std::max(g.bbox_visib[2], g.bbox_visib[3]) >= 16) by_obj_[list[k].obj_id].push_back({scene, im, g.bbox_visib});
+        }
+      }
+    }
+    if (frames_.empty()) throw Error(root.string() + ": no frames with ground truth (is it a `sand make-scenes` dataset?)");
+  }
+  const std::vector<SceneInstance>* instances(int obj_id) const {
+    const auto it = by_obj_.find(obj_id);
+    return it == by_obj_.end() || it->second.empty() ? nullptr : &it->second;
+  }
+  const std::vector<std::pair<int, int>>& frames() const { return frames_; }
+  const std::vector<glm::dvec4>& boxes(int scene, int im) const {
+    static const std::vector<glm::dvec4> none;
+    const auto it = all_.find({scene, im});
+    return it == all_.end() ? none : it->second;
+  }
+  cv::Mat rgb(int scene, int im) const {
+    const fs::path f = ds_.scene_dir(scene) / "rgb" / (bop_id6(im) + ".png");
+    cv::Mat m = cv::imread(f.string(), cv::IMREAD_COLOR);
+    if (m.empty()) throw Error(f.string() + ": cannot read the scene image");
+    return m;
+  }
+
+ private:
+  BopDataset ds_;
+  std::vector<std::pair<int, int>> frames_;
+  std::map<std::pair<int, int>, std::vector<glm::dvec4>> all_;
+  std::map<int, std::vector<SceneInstance>> by_obj_;
+};
+
+// The square [x0, x0 + side) x [y0, y0 + side) of `img` resized to S x S (reflected outside).
+cv::Mat crop_square(const cv::Mat& img, double x0, double y0, double side, int S) {
+  const double k = S / side;
+  const cv::Mat A = (cv::Mat_<double>(2, 3) << k, 0, -k * x0 + 0.5 * k - 0.5, 0, k, -k * y0 + 0.5 * k - 0.5);
+  // warpAffine has no area filter: when shrinking, blur first so that the crop does not alias.
+  cv::Mat src = img;
+  if (k < 1) cv::GaussianBlur(img, src, cv::Size(0, 0), 0.5 / k);
+  cv::Mat out;
+  cv::warpAffine(src, out, A, cv::Size(S, S), cv::INTER_LINEAR, cv::BORDER_REFLECT_101);
+  cv::Mat f;
+  out.convertTo(f, CV_32FC3);
+  return f;
+}
+
 // --- one image --------------------------------------------------------------------------------
 
 struct Placed {
@@ -177,6 +254,7 @@ struct Placed {
 };
 
 struct Label {
+  bool scene = false;  // cropped from a scene (else rendered)
   int cls = 0, obj_id = 0, bin = -1;
   int xmin = -1, ymin = -1, xmax = -1, ymax = -1;
   double visib = 0, fill = 0;
@@ -205,6 +283,10 @@ class Generator {
                int exclude, std::vector<Placed>& objs);
   void near_misses(Rng& rng, const Intrinsics& K, std::vector<Placed>& objs);
   void finish(Rng& rng, cv::RNG& cvrng, const ColorImage& img, cv::Mat& bgr);
+  bool from_scene(Rng& rng, cv::RNG& cvrng, int cls, cv::Mat& bgr, Label& lab);
+
+ public:
+  std::unique_ptr<SceneSource> scenes;
 };
 
 void Generator::clutter(Rng& rng, const Intrinsics& K, double z0, double r0, glm::dvec2 centre_px, double long_px,
@@ -262,18 +344,59 @@ void Generator::finish(Rng& rng, cv::RNG& cvrng, const ColorImage& img, cv::Mat&
       const size_t p = static_cast<size_t>(y) * S + x;
       f.at<cv::Vec3f>(y, x) = img.label[p] ? cv::Vec3f(img.rgb[3 * p + 2], img.rgb[3 * p + 1], img.rgb[3 * p]) : bg.at<cv::Vec3f>(y, x);
     }
-  f = f * rng.uniform(0.75, 1.25) + cv::Scalar::all(rng.uniform(-25, 25));
-  if (rng.chance(0.6)) cv::GaussianBlur(f, f, cv::Size(0, 0), rng.uniform(0.3, 1.2));
-  cv::Mat noise(S, S, CV_32FC3);
-  cvrng.fill(noise, cv::RNG::NORMAL, 0.0, rng.uniform(1.0, 8.0));
-  f += noise;
-  f.convertTo(bgr, CV_8UC3);  // saturating
+  photometric(rng, cvrng, f, bgr);
+}
+
+
+bool Generator::from_scene(Rng& rng, cv::RNG& cvrng, int cls, cv::Mat& bgr, Label& lab) {
+  const double S = o_.size;
+  if (cls > 0) {
+    const auto* list = scenes->instances(o_.objects[static_cast<size_t>(cls - 1)].obj_id);
+    if (!list) return false;
+    const SceneInstance& in = (*list)[static_cast<size_t>(rng.uniform_int(0, static_cast<int>(list->size()) - 1))];
+    const double L = std::max(in.box[2], in.box[3]);
+    const double side = L / rng.uniform(o_.fill_min, o_.fill_max);
+    const double cx = in.box[0] + 0.5 * in.box[2] + rng.uniform(-1, 1) * o_.centre_jitter * side;
+    const double cy = in.box[1] + 0.5 * in.box[3] + rng.uniform(-1, 1) * o_.centre_jitter * side;
+    const double x0 = cx - 0.5 * side, y0 = cy - 0.5 * side, k = S / side;
+    photometric(rng, cvrng, crop_square(scenes->rgb(in.scene, in.im_id), x0, y0, side, o_.size), bgr);
+    const auto px = [&](double v) { return std::clamp(static_cast<int>(std::lround(v)), 0, o_.size); };
+    lab.xmin = px((in.box[0] - x0) * k), lab.ymin = px((in.box[1] - y0) * k);
+    lab.xmax = px((in.box[0] + in.box[2] - x0) * k), lab.ymax = px((in.box[1] + in.box[3] - y0) * k);
+    if (lab.xmax <= lab.xmin || lab.ymax <= lab.ymin) return false;
+    lab.bin = aspect_bin(lab.xmax - lab.xmin, lab.ymax - lab.ymin, {kAspectLog2Centres.begin(), kAspectLog2Centres.end()});
+    lab.visib = 1;  // of the visible box (the scene's occlusion is in the image)
+    lab.fill = std::max(lab.xmax - lab.xmin, lab.ymax - lab.ymin) / S;
+    return true;
+  }
+  for (int attempt = 0; attempt < 20; ++attempt) {
+    const auto& [scene, im] = scenes->frames()[static_cast<size_t>(rng.uniform_int(0, static_cast<int>(scenes->frames().size()) - 1))];
+    const cv::Mat img = scenes->rgb(scene, im);
+    const double side = std::min({std::exp(rng.uniform(std::log(80.0), std::log(480.0))), double(img.cols), double(img.rows)});
+    const double x0 = rng.uniform(0, img.cols - side), y0 = rng.uniform(0, img.rows - side);
+    bool clear = true;
+    for (const glm::dvec4& b : scenes->boxes(scene, im)) {
+      const double dx = std::abs(b[0] + 0.5 * b[2] - (x0 + 0.5 * side)), dy = std::abs(b[1] + 0.5 * b[3] - (y0 + 0.5 * side));
+      if (std::max(b[2], b[3]) >= 0.25 * side && std::max(dx, dy) <= 0.35 * side) clear = false;
+    }
+    if (!clear) continue;
+    photometric(rng, cvrng, crop_square(img, x0, y0, side, o_.size), bgr);
+    return true;
+  }
+  return false;
 }
 
 Label Generator::make(int i, int cls, cv::Mat& bgr) {
   Rng rng(mix64(o_.seed ^ mix64(static_cast<uint64_t>(i) + 1)));
   cv::RNG cvrng(rng.next());
   const double S = o_.size;
+  if (scenes && rng.chance(o_.scene_fraction)) {
+    Label lab;
+    lab.cls = cls;
+    lab.scene = true;
+    if (from_scene(rng, cvrng, cls, bgr, lab)) return lab;
+    lab = Label{};  // no instance or no clear window: a rendered crop
+  }
   for (size_t m = 0; m < models_.size(); ++m) {
     meshes_[m].base_color_factor = models_[m].mesh.base_color_factor;
     for (int c = 0; c < 3; ++c) meshes_[m].base_color_factor[c] *= static_cast<float>(rng.uniform(0.8, 1.2));
@@ -384,11 +507,15 @@ void make_train_data(const TrainDataOptions& o, const fs::path& out,
     models.push_back(std::move(m));
   }
   Generator gen(o, std::move(models));
+  if (!o.scenes.empty()) {
+    if (!(o.scene_fraction >= 0 && o.scene_fraction <= 1)) throw Error("make-train-data: --scene-fraction must be in [0, 1]");
+    gen.scenes = std::make_unique<SceneSource>(o.scenes);
+  }
   const int K = static_cast<int>(o.objects.size());
   const int total = K * o.per_class + o.background;
   std::ofstream csv(out / "labels.csv");
   if (!csv) throw Error((out / "labels.csv").string() + ": cannot write");
-  csv << "file,class,obj_id,aspect_bin,xmin,ymin,xmax,ymax,visib_fract,fill\n";
+  csv << "file,class,obj_id,aspect_bin,xmin,ymin,xmax,ymax,visib_fract,fill,source\n";
   for (int i = 0; i < total; ++i) {
     const int cls = i < K * o.per_class ? i / o.per_class + 1 : 0;
     cv::Mat bgr;
@@ -397,8 +524,8 @@ void make_train_data(const TrainDataOptions& o, const fs::path& out,
     const std::string file = "images/" + bop_id6(i) + ".png";
     if (!cv::imwrite((out / file).string(), bgr)) throw Error((out / file).string() + ": cannot write");
     char line[256];
-    std::snprintf(line, sizeof line, "%s,%d,%d,%d,%d,%d,%d,%d,%.4f,%.4f\n", file.c_str(), lab.cls, lab.obj_id, lab.bin,
-                  lab.xmin, lab.ymin, lab.xmax, lab.ymax, lab.visib, lab.fill);
+    std::snprintf(line, sizeof line, "%s,%d,%d,%d,%d,%d,%d,%d,%.4f,%.4f,%s\n", file.c_str(), lab.cls, lab.obj_id, lab.bin,
+                  lab.xmin, lab.ymin, lab.xmax, lab.ymax, lab.visib, lab.fill, lab.scene ? "scene" : "render");
     csv << line;
     if (progress) progress({i + 1, total});
   }
@@ -415,6 +542,10 @@ void make_train_data(const TrainDataOptions& o, const fs::path& out,
   j["min_visib"] = o.min_visib;
   j["aspect_log2_centres"] = std::vector<double>(kAspectLog2Centres.begin(), kAspectLog2Centres.end());
   j["renderer"] = "cpu_render_color";
+  if (!o.scenes.empty()) {
+    j["scenes"] = fs::absolute(o.scenes).string();
+    j["scene_fraction"] = o.scene_fraction;
+  }
   for (int k = 0; k < K; ++k)
     j["classes"].push_back({{"index", k + 1}, {"obj_id", o.objects[static_cast<size_t>(k)].obj_id},
                             {"name", o.objects[static_cast<size_t>(k)].name}, {"model", o.objects[static_cast<size_t>(k)].model.string()}});

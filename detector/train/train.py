@@ -11,7 +11,7 @@ Run it with Debian's python (/usr/bin/python3: python3-torch, python3-torchvisio
 
 Input (the format of `sand make-train-data`, detector/include/sand/detector/train_data.hpp):
 DIR/dataset.json (classes, size, aspect_log2_centres, fill, ...) and DIR/labels.csv with rows
-file,class,obj_id,aspect_bin,xmin,ymin,xmax,ymax,visib_fract,fill (class 0 = background, whose
+file,class,obj_id,aspect_bin,xmin,ymin,xmax,ymax,visib_fract,fill,source (class 0 = background, whose
 aspect_bin -1 is ignored by the aspect loss). Images must be size x size.
 
 Training: SGD with momentum 0.9 and weight decay 5e-4, a one-cycle learning-rate schedule (linear

@@ -69,6 +69,8 @@ void register_make_train_data(CLI::App& app) {
   cmd->add_option("--fill-max", a->options.fill_max, "Largest long side of the object's box / S")->capture_default_str();
   cmd->add_option("--jitter", a->options.centre_jitter, "Box centre offset from the crop centre, +- this x S")->capture_default_str();
   cmd->add_option("--clutter", a->options.clutter_max, "At most this many other objects per image")->capture_default_str();
+  cmd->add_option("--scenes", a->options.scenes, "A `sand make-scenes` dataset: a fraction of the positives are crops around its instances, of the backgrounds crops with no centred object (use another --seed than the benchmark's)");
+  cmd->add_option("--scene-fraction", a->options.scene_fraction, "With --scenes: the fraction of each class's positives and of the backgrounds cropped from it (classes without instances stay rendered)")->capture_default_str();
   cmd->add_flag("--quiet", a->quiet, "No progress line on stderr");
   cmd->callback([a] { run_make_train_data(*a); });
 }

@@ -6,10 +6,11 @@
 //   DIR/dataset.json  {"generator", "size", "seed", "classes": [{"index", "obj_id", "name",
 //                      "model"}], "aspect_log2_centres", "fill": [min, max], "centre_jitter",
 //                      "per_class", "background", "images"}
-//   DIR/labels.csv    file,class,obj_id,aspect_bin,xmin,ymin,xmax,ymax,visib_fract,fill
+//   DIR/labels.csv    file,class,obj_id,aspect_bin,xmin,ymin,xmax,ymax,visib_fract,fill,source
 //                     (class 0 = background, then obj_id = 0, aspect_bin = -1, box = -1; the box
 //                     is the main object's VISIBLE box in the box convention of filter.hpp,
-//                     pixel i inside when xmin <= i < xmax; fill = long side / S)
+//                     pixel i inside when xmin <= i < xmax; fill = long side / S; source =
+//                     render or scene, see `scenes` below)
 //   DIR/images/NNNNNN.png  8-bit sRGB colour
 //
 // A positive: the object at a uniform random rotation, 0.5-1.5 m away, the camera's focal length
@@ -22,6 +23,7 @@
 // brightness jitter, Gaussian blur (sigma up to 1.2 px) and Gaussian sensor noise (sigma 1-8 of
 // 255). A background image: the same backgrounds, and in half of them 1-3 objects that a window
 // must NOT fire on (too small, long side < 0.25 S, or centred more than 0.35 S off the centre).
+// Optionally (TrainDataOptions::scenes) a fraction of both are crops of synthetic scenes instead.
 //
 // Deterministic: image i depends only on (seed, i) (std::mt19937_64 with our own uniform draws,
 // cv::RNG for noise images) and the models. Images are numbered class by class: per_class images
@@ -52,6 +54,17 @@ struct TrainDataOptions {
   double centre_jitter = 0.08;       // fraction of S
   int clutter_max = 3;
   double min_visib = 0.6;            // fraction of the main object's unoccluded pixels kept
+  // Crops of whole scenes (a `sand make-scenes` BOP dataset: rgb/, scene_gt.json,
+  // scene_gt_info.json): with probability scene_fraction a positive of class k is a square crop
+  // around a random instance of obj_id k with bbox_visib long side >= 16 px (fill and centre drawn
+  // as for rendered positives; the crop resized to S x S, reflected where it leaves the image),
+  // and a background is a random square of side 80-480 px (log-uniform) that holds no instance
+  // with long side >= 0.25 x side within 0.35 x side of its centre (20 tries, else rendered).
+  // Both get the rendered crops' brightness, contrast, blur and noise jitter. Classes without
+  // instances in the dataset stay rendered. Empty = rendered crops only (and the same images as
+  // before this option existed).
+  std::filesystem::path scenes;
+  double scene_fraction = 0.5;
 };
 
 // The object set: every obj_XXXXXX.{glb,gltf,ply} in each folder, the id offset of that folder
