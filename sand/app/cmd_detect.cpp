@@ -72,9 +72,7 @@ void run_detect(const DetectArgs& a) {
   opt.decode.top_k = a.top_k;
   opt.decode.obj_ids = a.objects;
   if (opt.decode.obj_ids.empty() && !dataset_ids.empty()) {
-    // Only the classes the dataset has models for: stage 2 needs a model per object.
-    for (const auto& c : cfg.classes)
-      if (dataset_ids.count(c.obj_id)) opt.decode.obj_ids.push_back(c.obj_id);
+    opt.decode.obj_ids = detector::classes_with_models(cfg, dataset_ids);
     if (opt.decode.obj_ids.empty()) throw Error(a.dataset + "/models has none of the detector's object ids");
   }
   detector::Detection d = detector::detect(det, image, opt);
@@ -130,9 +128,9 @@ void run_detect_eval(const DetectArgs& a) {
   opt.decode.top_k = std::max(a.top_k, a.recall_k);
   opt.decode.obj_ids = a.objects;
   if (opt.decode.obj_ids.empty()) {
-    const auto models = ds.models();
-    for (const auto& c : det.config().classes)
-      if (models.count(c.obj_id)) opt.decode.obj_ids.push_back(c.obj_id);
+    std::set<int> ids;
+    for (const auto& [id, info] : ds.models()) ids.insert(id);
+    opt.decode.obj_ids = detector::classes_with_models(det.config(), ids);
     if (opt.decode.obj_ids.empty()) throw Error(a.dataset + "/models has none of the detector's object ids");
   }
   BoxEvalOptions eo;
@@ -144,12 +142,14 @@ void run_detect_eval(const DetectArgs& a) {
     for (int im : ds.frames(scene)) todo.emplace_back(scene, im);
   if (todo.empty()) throw Error(a.dataset + ": no frames");
   double net_ms = 0;
+  size_t levels = 0;
   for (size_t k = 0; k < todo.size(); ++k) {
     const Frame f = ds.load_frame(todo[k].first, todo[k].second);
     if (f.rgb.empty()) throw Error(a.dataset + " scene " + std::to_string(f.scene) + " frame " + std::to_string(f.im_id) + ": no RGB image");
     const auto info = read_gt_info_boxes(ds.scene_dir(f.scene) / "scene_gt_info.json", f.im_id);
     const detector::Detection d = detector::detect(det, f.rgb, opt);
     net_ms += d.network_ms + d.decode_ms;
+    levels = d.pyramid.levels.size();
     ev.add(gt_boxes(f, info), d.boxes);
     if (!a.quiet) {
       std::fprintf(stderr, "\r  frame %zu/%zu  %.0f ms", k + 1, todo.size(), d.network_ms + d.decode_ms);
@@ -160,7 +160,7 @@ void run_detect_eval(const DetectArgs& a) {
   const auto models = ds.models();
   std::printf("stage 1 alone on %s: %zu frames, %.0f ms per frame (pyramid of %zu levels); presence: best box c >= %.2f; "
               "IoU of the best box; recall: a box with IoU > %.2f among the %zu best of the class\n",
-              a.dataset.c_str(), ev.frames(), net_ms / double(ev.frames()), opt.scales.empty() ? detector::default_scales(det.config().input_size, a.min_box, a.max_box > 0 ? a.max_box : 480).size() : opt.scales.size(),
+              a.dataset.c_str(), ev.frames(), net_ms / double(ev.frames()), levels,
               eo.presence_threshold, eo.iou_threshold, eo.recall_k);
   std::printf("%7s %-24s %5s %4s %4s %4s %9s %7s %7s %9s\n", "obj_id", "name", "inst", "TP", "FP", "FN", "precision",
               "recall", "IoU", "recall@K");

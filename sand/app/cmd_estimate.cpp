@@ -190,8 +190,7 @@ BoxMap detector_boxes(const EstimateArgs& a, const Input& in, double& stage1_s) 
   std::set<int> classes;
   for (const auto& c : det.config().classes) classes.insert(c.obj_id);
   if (wanted.empty()) {
-    for (int id : classes)
-      if (in.known_ids.count(id)) opt.decode.obj_ids.push_back(id);
+    opt.decode.obj_ids = detector::classes_with_models(det.config(), in.known_ids);
     if (opt.decode.obj_ids.empty())
       throw Error(a.detector_model + ": none of the detector's classes has a model in " + (in.dataset ? a.dataset + "/models" : a.models));
     opt.min_peak = a.det_min_peak;

@@ -11,6 +11,7 @@
 // outputs that do not match the configuration, an image that is not 8-bit colour) throws
 // sand::Error naming the file or value.
 #include <filesystem>
+#include <set>
 #include <string>
 #include <vector>
 
@@ -90,6 +91,10 @@ class Detector {
   std::filesystem::path onnx_;
   void forward(const cv::Mat& rgb_float_nchw, Level& level);
 };
+
+// The obj_ids of the configuration's classes (in its order) that are in `ids`: the classes a
+// dataset or a models folder has models for (stage 2 needs a model per object).
+std::vector<int> classes_with_models(const DetectorConfig& config, const std::set<int>& ids);
 
 // Stage 1 end to end on one image, as `sand detect` and `sand estimate --boxes detector` run it.
 struct DetectOptions {
