@@ -58,6 +58,21 @@ std::string slurp(const fs::path& f) {
   return ss.str();
 }
 
+// The data rows of a make-train-data labels.csv (header skipped), each split at the commas.
+std::vector<std::vector<std::string>> label_rows(const std::string& csv) {
+  std::vector<std::vector<std::string>> rows;
+  std::istringstream in(csv);
+  std::string line;
+  std::getline(in, line);
+  while (std::getline(in, line)) {
+    std::vector<std::string> f;
+    std::stringstream ls(line);
+    for (std::string x; std::getline(ls, x, ',');) f.push_back(x);
+    rows.push_back(std::move(f));
+  }
+  return rows;
+}
+
 cv::Mat random_image(int w, int h, uint64_t seed) {
   cv::Mat m(h, w, CV_8UC3);
   cv::RNG rng(seed);
@@ -315,16 +330,10 @@ TEST_CASE("make-train-data: deterministic by seed, labels agree with the images"
   CHECK(la != slurp(dir / "c" / "labels.csv"));
   CHECK(slurp(dir / "a" / "images" / "000001.png") == slurp(dir / "b" / "images" / "000001.png"));
   // Rows: 3 classes x 2 then 2 backgrounds; boxes inside the crop with the bin of their shape.
-  std::istringstream rows(la);
-  std::string line;
-  std::getline(rows, line);
   const std::vector<double> c(kAspectLog2Centres.begin(), kAspectLog2Centres.end());
   int n = 0;
-  while (std::getline(rows, line)) {
-    CAPTURE(line);
-    std::vector<std::string> f;
-    std::stringstream ls(line);
-    for (std::string x; std::getline(ls, x, ',');) f.push_back(x);
+  for (const auto& f : label_rows(la)) {
+    CAPTURE(f[0]);
     REQUIRE(f.size() == 11u);
     CHECK(f[10] == "render");
     const int cls = std::stoi(f[1]);
@@ -398,15 +407,10 @@ TEST_CASE("detector: the shipped model classifies fresh training-like crops and 
   o.size = S;
   o.seed = 90210;
   make_train_data(o, dir / "crops");
-  std::ifstream labels(dir / "crops" / "labels.csv");
-  std::string line;
-  std::getline(labels, line);
   int n = 0, right = 0;
-  while (std::getline(labels, line)) {
-    std::stringstream ls(line);
-    std::string file, cls;
-    std::getline(ls, file, ',');
-    std::getline(ls, cls, ',');
+  for (const auto& f : label_rows(slurp(dir / "crops" / "labels.csv"))) {
+    const std::string& file = f.at(0);
+    const std::string& cls = f.at(1);
     const Pyramid p = det.run(cv::imread((dir / "crops" / file).string()), {1.0});
     REQUIRE(p.levels.at(0).geometry.rows == 1);
     int best = 0;
@@ -463,15 +467,9 @@ TEST_CASE("make-train-data --scenes: crops around a synthetic scene's instances,
   CHECK(meta["scene_fraction"] == 1.0);
   // Positives of classes with instances are scene crops (visib_fract written as 1); their box
   // lies in the crop with a fill in [fill_min, fill_max] unless the crop edge cut it.
-  std::istringstream rows(la);
-  std::string line;
-  std::getline(rows, line);
   int scene_crops = 0, backgrounds_from_scenes = 0;
-  while (std::getline(rows, line)) {
-    CAPTURE(line);
-    std::vector<std::string> f;
-    std::stringstream ls(line);
-    for (std::string x; std::getline(ls, x, ',');) f.push_back(x);
+  for (const auto& f : label_rows(la)) {
+    CAPTURE(f[0]);
     REQUIRE(f.size() == 11u);
     const int cls = std::stoi(f[1]);
     if (cls == 0) {
