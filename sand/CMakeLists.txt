@@ -6,6 +6,7 @@ add_library(sand_core STATIC
   src/results.cpp
   src/eval.cpp
   src/eval_boxes.cpp
+  src/verify.cpp
   src/filter_reference.cpp
   src/synth/object_set.cpp
   src/synth/placement.cpp
@@ -30,6 +31,7 @@ add_executable(sand
   app/cmd_detect.cpp
   app/cmd_make_scenes.cpp
   app/cmd_eval.cpp
+  app/cmd_verify.cpp
   app/eval_plot.cpp)
 target_link_libraries(sand PRIVATE sand::core sand::engine sand::detector CLI11::CLI11 nlohmann_json::nlohmann_json sand::warnings)
 # The bundled real data the defaults of `sand bench` and the demo point at.

@@ -19,7 +19,8 @@ add_executable(sand_tests
   test_filter_gpu.cpp
   test_filter_e2e.cpp
   test_synth.cpp
-  test_color_render.cpp)
+  test_color_render.cpp
+  test_verify.cpp)
 target_link_libraries(sand_tests PRIVATE
   sand::core sand::engine sand::detector doctest::doctest nlohmann_json::nlohmann_json sand::warnings)
 target_compile_definitions(sand_tests PRIVATE

@@ -25,6 +25,7 @@
 #include "sand/engine/error.hpp"
 #include "sand/filter.hpp"
 #include "sand/results.hpp"
+#include "sand/verify.hpp"
 
 namespace sand::app {
 
@@ -46,6 +47,7 @@ struct EstimateArgs {
   size_t det_top_k = 100;
   std::shared_ptr<detector::Detector> detector;  // loaded once, shared by the frames of --all-frames
   FilterParams params;
+  VerifyParams verify;  // epsilon is taken from params
   std::string out_csv, out_json, overlay, out_boxes;
   bool quiet = false;
   bool score_gt = false;
@@ -367,6 +369,22 @@ std::vector<ObjectEstimate> run_filter(const EstimateArgs& a, const Input& in, c
   return out;
 }
 
+// The presence verification (sand/verify.hpp) of the filter's present estimates, on the full
+// models; an estimate that fails it becomes absent with the reason. Empty when both checks are off.
+std::vector<Verification> verify(const EstimateArgs& a, const Input& in, const Plan& p, std::vector<ObjectEstimate>& est) {
+  if (est.empty() || (!a.verify.colour && !a.verify.exclusive)) return {};
+  std::vector<VerifyItem> items;
+  for (size_t q = 0; q < est.size(); ++q)
+    items.push_back({est[q].obj_id, &p.meshes[p.queries[q].mesh], est[q].T_cam_obj, est[q].best_weight, est[q].present});
+  std::vector<Verification> v = verify_estimates(in.frame.depth, in.frame.rgb, in.frame.K, items, a.verify);
+  for (size_t q = 0; q < est.size(); ++q)
+    if (est[q].present && !v[q].present) {
+      est[q].present = false;
+      est[q].reason = v[q].reason;
+    }
+  return v;
+}
+
 // ADD (ADD-S for symmetric objects) against the nearest ground-truth instance of the object.
 void evaluate(ObjectResult& r, const Input& in) {
   if (!in.dataset || r.estimate.iterations == 0) return;
@@ -404,7 +422,7 @@ void print_table(const FrameResult& f, const Input& in) {
 
 void write_outputs(const EstimateArgs& a, const Input& in, const Plan& p, const FrameResult& f, const BoxMap& boxes) {
   if (!a.out_csv.empty()) write_bop_csv(a.out_csv, std::span(&f, 1));
-  if (!a.out_json.empty()) write_results_json(a.out_json, std::span(&f, 1), &a.params);
+  if (!a.out_json.empty()) write_results_json(a.out_json, std::span(&f, 1), &a.params, &a.verify);
   if (!a.out_boxes.empty()) write_boxes_json(a.out_boxes, boxes);
   if (a.overlay.empty()) return;
   std::vector<OverlayItem> items;
@@ -435,17 +453,22 @@ FrameResult estimate_frame(const EstimateArgs& a) {
   Timing t;
   std::string device;
   std::vector<ObjectEstimate> est = run_filter(a, in, plan, t, device);
-  FrameResult f{in.frame.scene, in.frame.im_id, stage1_s + t.estimate_s, {}};
+  const auto v0 = Clock::now();
+  const std::vector<Verification> ver = verify(a, in, plan, est);
+  const double verify_s = std::chrono::duration<double>(Clock::now() - v0).count();
+  FrameResult f{in.frame.scene, in.frame.im_id, stage1_s + t.estimate_s + verify_s, {}};
   for (int id : plan.ids) {
     ObjectResult r;
     r.estimate = plan.query_of.count(id) ? est.at(plan.query_of.at(id)) : plan.skipped.at(id);
+    if (plan.query_of.count(id) && !ver.empty() && est.at(plan.query_of.at(id)).present) r.verify = ver.at(plan.query_of.at(id));
     r.name = in.name(id);
     evaluate(r, in);
     f.objects.push_back(r);
   }
   print_table(f, in);
-  std::printf("stage 2: %.3f s for %zu object(s) x %u particles (setup %.3f s: LOD and pipelines)%s%s\n", t.estimate_s,
-              plan.queries.size(), a.params.particles, t.setup_s, device.empty() ? "" : ", device ", device.c_str());
+  std::printf("stage 2: %.3f s for %zu object(s) x %u particles (setup %.3f s: LOD and pipelines)%s%s; verification %.3f s\n",
+              t.estimate_s, plan.queries.size(), a.params.particles, t.setup_s, device.empty() ? "" : ", device ",
+              device.c_str(), verify_s);
   write_outputs(a, in, plan, f, boxes);
   return f;
 }
@@ -479,7 +502,7 @@ void run_all_frames(const EstimateArgs& a) {
     objects += frames.back().objects.size();
   }
   if (!a.out_csv.empty()) write_bop_csv(a.out_csv, frames);
-  if (!a.out_json.empty()) write_results_json(a.out_json, frames, &a.params);
+  if (!a.out_json.empty()) write_results_json(a.out_json, frames, &a.params, &a.verify);
   std::printf("all frames: %zu frames, %zu objects, %s %.1f s in all, %.2f s per frame\n", frames.size(), objects,
               a.boxes == "detector" ? "stages 1 + 2" : "stage 2", total_s, total_s / static_cast<double>(frames.size()));
 }
@@ -526,8 +549,9 @@ void add_filter_options(CLI::App& cmd, FilterParams& p) {
 
 void register_estimate(CLI::App& app) {
   auto* cmd = app.add_subcommand("estimate",
-      "Stage 2 on one RGB-D frame: the GPU particle filter refines boxes into 6-DoF poses (or finds the object "
-      "absent). Prints per object the weights, iterations and, with ground truth, ADD (ADD-S for symmetric "
+      "Stage 2 on one RGB-D frame: the GPU particle filter refines boxes into 6-DoF poses, then a presence "
+      "verification (colour agreement, exclusive explanation of the depth) rejects estimates that do not show their "
+      "object. Prints per object the weights, iterations and, with ground truth, ADD (ADD-S for symmetric "
       "objects) in mm; writes BOP CSV, JSON and an overlay PNG on request");
   auto a = std::make_shared<EstimateArgs>();
   const char* in = "Input";
@@ -548,6 +572,7 @@ void register_estimate(CLI::App& app) {
   cmd->add_option("--box-jitter", a->noise.jitter, "Move each box side by Gaussian noise of this x box size")->capture_default_str()->group(bx);
   cmd->add_option("--distractors", a->noise.distractors, "Extra random boxes per object, confidence uniform in [0.1, 0.5]")->capture_default_str()->group(bx);
   add_filter_options(*cmd, a->params);
+  add_verify_options(*cmd, a->verify);
   cmd->add_option("--seed", a->params.seed, "Random seed of the filter and of the box noise")->capture_default_str();
   cmd->add_option("--out-csv", a->out_csv, "BOP results CSV (present objects only; t in mm; time = seconds of stage 1 (with --boxes detector) plus stage 2)");
   cmd->add_option("--out-json", a->out_json, "JSON with every object's pose (t in m and mm), weights, reason, refined box");
@@ -559,6 +584,7 @@ void register_estimate(CLI::App& app) {
   add_device_flags(*cmd, a->device);
   cmd->callback([a] {
     a->noise.seed = a->params.seed;
+    a->verify.epsilon = a->params.epsilon;  // the verification's inliers are the filter's
     run_estimate(*a);
   });
 }

@@ -7,6 +7,7 @@
 #include <opencv2/core.hpp>
 
 #include "sand/engine/context.hpp"
+#include "sand/verify.hpp"
 
 namespace sand::app {
 
@@ -38,5 +39,9 @@ void register_make_train_data(CLI::App& app);
 void register_detect(CLI::App& app);
 void register_make_scenes(CLI::App& app);
 void register_eval(CLI::App& app);
+void register_verify(CLI::App& app);
+
+// The presence-verification options (--verify-colour, --colour-angle, ...) of estimate and verify.
+void add_verify_options(CLI::App& cmd, VerifyParams& params);
 
 }  // namespace sand::app

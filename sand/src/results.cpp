@@ -65,6 +65,7 @@ json object_json(const ObjectResult& o) {
     j["error_mm"] = *o.error_m * 1000.0;
     j["metric"] = o.metric;
   }
+  if (o.verify) j["verify"] = json::parse(verification_json(*o.verify));
   return j;
 }
 
@@ -164,9 +165,24 @@ std::string bop_csv(std::span<const FrameResult> frames) {
 
 void write_bop_csv(const fs::path& file, std::span<const FrameResult> frames) { write_text(file, bop_csv(frames)); }
 
-std::string results_json(std::span<const FrameResult> frames, const FilterParams* params) {
+std::string verification_json(const Verification& v) {
+  return json{{"footprint", v.footprint}, {"inliers", v.inliers}, {"occluded", v.occluded},
+              {"violations", v.violations}, {"colour_pixels", v.colour_pixels},
+              {"colour_agreement", v.colour_agreement}, {"shared", v.shared}, {"shared_with", v.shared_with}}
+      .dump();
+}
+
+std::string verify_params_json(const VerifyParams& p) {
+  return json{{"colour", p.colour}, {"exclusive", p.exclusive}, {"epsilon_m", p.epsilon},
+              {"colour_angle_deg", p.colour_angle_deg}, {"min_colour_agreement", p.min_colour_agreement},
+              {"min_colour_pixels", p.min_colour_pixels}, {"dark", p.dark}, {"max_shared", p.max_shared}}
+      .dump();
+}
+
+std::string results_json(std::span<const FrameResult> frames, const FilterParams* params, const VerifyParams* verify) {
   json doc = json::object();
   if (params) doc["params"] = params_json(*params);
+  if (verify) doc["verify_params"] = json::parse(verify_params_json(*verify));
   json arr = json::array();
   for (const FrameResult& f : frames) {
     json objs = json::array();
@@ -177,8 +193,9 @@ std::string results_json(std::span<const FrameResult> frames, const FilterParams
   return doc.dump(1) + "\n";
 }
 
-void write_results_json(const fs::path& file, std::span<const FrameResult> frames, const FilterParams* params) {
-  write_text(file, results_json(frames, params));
+void write_results_json(const fs::path& file, std::span<const FrameResult> frames, const FilterParams* params,
+                        const VerifyParams* verify) {
+  write_text(file, results_json(frames, params, verify));
 }
 
 std::vector<FrameResult> read_results_json(const fs::path& file) {

@@ -15,6 +15,7 @@
 
 #include "sand/bop.hpp"
 #include "sand/filter.hpp"
+#include "sand/verify.hpp"
 
 namespace sand {
 
@@ -24,6 +25,7 @@ struct ObjectResult {
   std::optional<double> error_m;  // pose error against ground truth (metres), if it exists
   std::string metric;             // "ADD" or "ADD-S" when error_m is set
   std::optional<double> adds_m;   // ADD-S whatever the symmetry (shows pose ambiguities), metres
+  std::optional<Verification> verify;  // the presence verification, when it ran on this estimate
 };
 
 struct FrameResult {
@@ -42,10 +44,16 @@ void write_bop_csv(const std::filesystem::path& file, std::span<const FrameResul
 // JSON: {"params": {...} (if given), "frames": [{"scene_id", "im_id", "time_s", "objects": [
 //   {"obj_id", "name", "present", "reason", "best_weight", "mean_weight", "iterations",
 //    "converged", "R" (9, row-major), "t_m" (3), "t_mm" (3), "refined_box" {xmin, ymin, xmax,
-//    ymax, c}, and "error_mm" + "metric" when ground truth exists}]}]}.
-std::string results_json(std::span<const FrameResult> frames, const FilterParams* params = nullptr);
+//    ymax, c}, "error_mm" + "metric" when ground truth exists, and "verify" {footprint, inliers,
+//    occluded, violations, colour_pixels, colour_agreement (-1 = not measured), shared, shared_with} when it ran}]}]}.
+// With `verify`, a top-level "verify_params" block records the verification's parameters.
+std::string results_json(std::span<const FrameResult> frames, const FilterParams* params = nullptr,
+                         const VerifyParams* verify = nullptr);
 void write_results_json(const std::filesystem::path& file, std::span<const FrameResult> frames,
-                        const FilterParams* params = nullptr);
+                        const FilterParams* params = nullptr, const VerifyParams* verify = nullptr);
+// The "verify" block of one object and the "verify_params" block, as JSON text.
+std::string verification_json(const Verification& v);
+std::string verify_params_json(const VerifyParams& p);
 // Reads what write_results_json wrote (poses from "R" and "t_m"); throws sand::Error naming the
 // file and the entry for anything else.
 std::vector<FrameResult> read_results_json(const std::filesystem::path& file);

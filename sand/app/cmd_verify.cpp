@@ -1,0 +1,131 @@
+// `sand verify`: re-decides the presence of every estimate of a results JSON with the colour and
+// exclusive-explanation checks (sand/verify.hpp), without running stage 2 again. `sand estimate`
+// runs the same checks after the filter; this command lets the checks' parameters be studied on
+// results already computed, and prints, where the dataset has ground truth, how the decisions split
+// between objects that are in the frame and objects that are not.
+#include <cstdio>
+#include <filesystem>
+#include <map>
+#include <memory>
+
+#include <nlohmann/json.hpp>
+
+#include "common.hpp"
+#include "sand/bop.hpp"
+#include "sand/engine/error.hpp"
+#include "sand/json_file.hpp"
+#include "sand/results.hpp"
+#include "sand/verify.hpp"
+
+namespace sand::app {
+
+namespace {
+
+namespace fs = std::filesystem;
+
+struct VerifyArgs {
+  std::string dataset, results, out_json, out_csv;
+  VerifyParams params;
+  bool quiet = false;
+};
+
+// Decisions against ground truth: claims of objects in the frame (and of those with an error
+// under 2 cm) and of objects not in it, kept or rejected.
+struct Tally {
+  size_t in_kept = 0, in_rejected = 0, good_kept = 0, good_rejected = 0, out_kept = 0, out_rejected = 0;
+};
+
+void run_verify(const VerifyArgs& a) {
+  const BopDataset ds(a.dataset);
+  std::vector<FrameResult> frames = read_results_json(a.results);
+  nlohmann::json doc = read_json_file(a.results);
+  std::map<int, std::unique_ptr<Mesh>> meshes;
+  Tally t;
+  size_t before = 0, after = 0;
+  for (size_t f = 0; f < frames.size(); ++f) {
+    FrameResult& fr = frames[f];
+    const Frame frame = ds.load_frame(fr.scene_id, fr.im_id);
+    std::vector<VerifyItem> items;
+    for (const ObjectResult& r : fr.objects) {
+      const int id = r.estimate.obj_id;
+      if (r.estimate.present && !meshes.count(id)) meshes[id] = std::make_unique<Mesh>(load_mesh(ds.model_path(id)));
+      items.push_back({id, r.estimate.present ? meshes[id].get() : nullptr, r.estimate.T_cam_obj, r.estimate.best_weight,
+                       r.estimate.present});
+    }
+    const std::vector<Verification> v = verify_estimates(frame.depth, frame.rgb, frame.K, items, a.params);
+    if (!a.quiet)
+      std::printf("== scene %d image %d\n%-7s %-22s %7s %9s %13s %7s %7s %7s %9s  %s\n", fr.scene_id, fr.im_id, "obj_id",
+                  "name", "in gt", "error(mm)", "inl/foot", "colour", "shared", "present", "verified", "reason");
+    nlohmann::json& jobjs = doc["frames"][f]["objects"];
+    for (size_t i = 0; i < fr.objects.size(); ++i) {
+      ObjectEstimate& e = fr.objects[i].estimate;
+      bool in_gt = false;
+      for (const GtPose& g : frame.gt) in_gt |= g.obj_id == e.obj_id;
+      const nlohmann::json& jo = jobjs[i];
+      const double err_mm = jo.contains("error_mm") ? jo["error_mm"].get<double>() : -1;
+      const bool was = e.present;
+      before += was;
+      if (was) {
+        e.present = v[i].present;
+        if (!v[i].present) e.reason = v[i].reason;
+        after += e.present;
+        if (!frame.gt.empty()) {
+          if (in_gt) (e.present ? t.in_kept : t.in_rejected)++;
+          else (e.present ? t.out_kept : t.out_rejected)++;
+          if (in_gt && err_mm >= 0 && err_mm < 20) (e.present ? t.good_kept : t.good_rejected)++;
+        }
+      }
+      if (was) jobjs[i]["verify"] = nlohmann::json::parse(verification_json(v[i]));
+      jobjs[i]["present"] = e.present;
+      jobjs[i]["reason"] = e.reason;
+      if (!a.quiet) {
+        char err[32] = "-", col[16] = "-", inl[32];
+        std::snprintf(inl, sizeof inl, "%u/%u", v[i].inliers, v[i].footprint);
+        if (err_mm >= 0) std::snprintf(err, sizeof err, "%.1f", err_mm);
+        if (v[i].colour_agreement >= 0) std::snprintf(col, sizeof col, "%.2f", v[i].colour_agreement);
+        std::printf("%-7d %-22s %7s %9s %13s %7s %7.2f %7s %9s  %s\n", e.obj_id, fr.objects[i].name.c_str(),
+                    frame.gt.empty() ? "?" : in_gt ? "yes" : "no", err, inl, col, v[i].shared, was ? "yes" : "no",
+                    e.present ? "yes" : "no", was && !e.present ? e.reason.c_str() : "");
+      }
+    }
+  }
+  std::printf("verified %zu frames: %zu of %zu present claims kept\n", frames.size(), after, before);
+  if (t.in_kept + t.in_rejected + t.out_kept + t.out_rejected > 0)
+    std::printf("against ground truth: objects in the frame kept %zu, rejected %zu (of those under 2 cm: kept %zu, "
+                "rejected %zu); objects not in the frame kept %zu, rejected %zu\n",
+                t.in_kept, t.in_rejected, t.good_kept, t.good_rejected, t.out_kept, t.out_rejected);
+  doc["verify_params"] = nlohmann::json::parse(verify_params_json(a.params));
+  if (!a.out_json.empty()) write_json_file(a.out_json, doc);
+  if (!a.out_csv.empty()) write_bop_csv(a.out_csv, frames);
+}
+
+}  // namespace
+
+void add_verify_options(CLI::App& cmd, VerifyParams& p) {
+  const char* g = "Presence verification (after the filter)";
+  cmd.add_option("--verify-colour", p.colour, "Colour check: absent when the model's colours disagree with the image (true/false)")->capture_default_str()->group(g);
+  cmd.add_option("--verify-exclusive", p.exclusive, "Exclusive check: absent when a better estimate already explains most of its depth inliers (true/false)")->capture_default_str()->group(g);
+  cmd.add_option("--colour-angle", p.colour_angle_deg, "Colour check: a pixel agrees when its linear RGB is within this angle (degrees) of the model's albedo")->capture_default_str()->group(g);
+  cmd.add_option("--min-colour-agreement", p.min_colour_agreement, "Colour check: fraction of compared pixels that must agree (0..1)")->capture_default_str()->check(CLI::Range(0.0, 1.0))->group(g);
+  cmd.add_option("--min-colour-pixels", p.min_colour_pixels, "Colour check: fewer compared pixels than this and the check passes (not measured)")->capture_default_str()->group(g);
+  cmd.add_option("--dark", p.dark, "Colour check: observed pixels whose largest linear channel (0..1) is under this are not compared")->capture_default_str()->group(g);
+  cmd.add_option("--max-shared", p.max_shared, "Exclusive check: the largest fraction of its inliers an earlier estimate may have claimed (0..1)")->capture_default_str()->check(CLI::Range(0.0, 1.0))->group(g);
+}
+
+void register_verify(CLI::App& app) {
+  auto* cmd = app.add_subcommand("verify",
+      "Re-decide the presence of a results JSON's estimates with the colour and exclusive-explanation checks "
+      "(the ones sand estimate runs after the filter) without running stage 2 again; prints per object the "
+      "inliers, colour agreement and shared fraction, and with ground truth how the decisions split");
+  auto a = std::make_shared<VerifyArgs>();
+  cmd->add_option("--dataset", a->dataset, "BOP dataset folder the results were computed on")->required();
+  cmd->add_option("--results", a->results, "Results JSON written by sand estimate --out-json")->required();
+  cmd->add_option("--out-json", a->out_json, "The results JSON with presence re-decided and a \"verify\" block per object");
+  cmd->add_option("--out-csv", a->out_csv, "BOP results CSV of the objects still present");
+  cmd->add_option("--epsilon", a->params.epsilon, "Depth inlier distance (metres; use the filter's)")->capture_default_str();
+  add_verify_options(*cmd, a->params);
+  cmd->add_flag("--quiet", a->quiet, "Only the summary lines");
+  cmd->callback([a] { run_verify(*a); });
+}
+
+}  // namespace sand::app
