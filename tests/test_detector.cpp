@@ -385,9 +385,10 @@ TEST_CASE("training tool smoke test: make-train-data, train.py one epoch, ONNX e
 }
 
 // The shipped model (tools/train_detector.sh wrote it; CI does not train). Two checks that can
-// fail: on fresh crops of the training distribution (a seed the training never saw) the class of
-// each crop's single cell is right as often as the held-out validation said (0.933 when it was
-// trained; 0.85 leaves room for the sampling noise of 210 crops), and on the bundled real frames
+// fail: on fresh crops of the training distribution (seeds the training never saw; scene crops
+// as the model's JSON says it was trained, from fresh scenes) the class of each crop's single cell
+// is right nearly as often as the held-out validation said (0.933 / 0.940 for the models trained
+// without / with scene crops; 0.85 leaves room for the sampling noise of 210 crops), and on the bundled real frames
 // every present object has a good box (IoU > 0.5 with bbox_visib) among its 300 best (what the
 // shipped model reached: see the README; the synthetic-to-real gap is large).
 TEST_CASE("detector: the shipped model classifies fresh training-like crops and boxes the real objects") {
@@ -406,6 +407,14 @@ TEST_CASE("detector: the shipped model classifies fresh training-like crops and 
   o.background = 14;
   o.size = S;
   o.seed = 90210;
+  const nlohmann::json model_json = nlohmann::json::parse(slurp(fs::path(onnx).replace_extension(".json")));
+  const nlohmann::json& gen = model_json.at("data").at("generator");
+  if (gen.contains("scenes") && !gen["scenes"].is_null() && gen.value("scene_fraction", 0.0) > 0) {
+    std::string out;
+    REQUIRE(sand::test::run_sand("make-scenes --out " + (dir / "scenes").string() + " --seed 90210 --scenes 8 --quiet", out) == 0);
+    o.scenes = dir / "scenes";
+    o.scene_fraction = gen["scene_fraction"].get<double>();
+  }
   make_train_data(o, dir / "crops");
   int n = 0, right = 0;
   for (const auto& f : label_rows(slurp(dir / "crops" / "labels.csv"))) {
