@@ -334,7 +334,7 @@ TEST_CASE("make-train-data: deterministic by seed, labels agree with the images"
   int n = 0;
   for (const auto& f : label_rows(la)) {
     CAPTURE(f[0]);
-    REQUIRE(f.size() == 11u);
+    REQUIRE(f.size() == 12u);
     CHECK(f[10] == "render");
     const int cls = std::stoi(f[1]);
     CHECK(cls == (n < 6 ? n / 2 + 1 : 0));
@@ -382,6 +382,42 @@ TEST_CASE("training tool smoke test: make-train-data, train.py one epoch, ONNX e
   double sum = 0;
   for (int k = 0; k <= 6; ++k) sum += p.levels[0].class_at(k, 0, 0);
   CHECK(sum == doctest::Approx(1.0).epsilon(1e-4));
+}
+
+// Bug fixed: crops cut from one scene share its objects, background and lighting, and train.py
+// split them per crop, so near-copies sat on both sides (a model trained so scored 0.94 on its
+// validation crops, 0.80 on crops of fresh scenes). Now whole scenes are held out.
+TEST_CASE("train.py holds out whole scenes: no scene has crops on both sides of the split") {
+  const fs::path dir = sand::test::temp_dir("det_split");
+  std::string out;
+  const std::string models = (sand::test::assets() / "ycbv-real" / "models").string();
+  REQUIRE(sand::test::run_sand("make-scenes --quiet --seed 31 --scenes 4 --width 320 --height 240 --models " + models +
+                                   " --out " + (dir / "ds").string(), out) == 0);
+  REQUIRE(sand::test::run_sand("make-train-data --quiet --models " + models + " --scenes " + (dir / "ds").string() +
+                                   " --scene-fraction 0.5 --per-class 6 --background 6 --size 64 --seed 3 --out " +
+                                   (dir / "data").string(), out) == 0);
+  std::set<int> in_csv;
+  int rendered = 0;
+  for (const auto& f : label_rows(slurp(dir / "data" / "labels.csv"))) {
+    REQUIRE(f.size() == 12u);
+    if (f[10] == "scene") in_csv.insert(std::stoi(f[11]));
+    else rendered += 1;
+  }
+  REQUIRE(in_csv.size() >= 2);  // 4 scenes of 3-6 objects: most classes have instances
+  REQUIRE(rendered > 0);
+  python("train.py --data " + (dir / "data").string() + " --out " + (dir / "split.onnx").string() +
+         " --epochs 1 --batch 8 --width 0.0625 --seed 1 --threads 2 --val-fraction 0.25");
+  const nlohmann::json cfg = nlohmann::json::parse(slurp(dir / "split.json"));
+  const auto train = cfg["data"]["scenes_train"].get<std::vector<int>>();
+  const auto val = cfg["data"]["scenes_val"].get<std::vector<int>>();
+  CHECK_FALSE(train.empty());
+  CHECK_FALSE(val.empty());
+  std::set<int> both(train.begin(), train.end());
+  for (int s : val) CHECK_FALSE(both.count(s));  // disjoint
+  both.insert(val.begin(), val.end());
+  CHECK(both == in_csv);
+  CHECK(cfg["data"]["val"].get<int>() > 0);
+  CHECK(cfg["data"]["train"].get<int>() + cfg["data"]["val"].get<int>() == cfg["data"]["images"].get<int>());
 }
 
 // The shipped model (tools/train_detector.sh wrote it; CI does not train). Two checks that can
@@ -479,8 +515,9 @@ TEST_CASE("make-train-data --scenes: crops around a synthetic scene's instances,
   int scene_crops = 0, backgrounds_from_scenes = 0;
   for (const auto& f : label_rows(la)) {
     CAPTURE(f[0]);
-    REQUIRE(f.size() == 11u);
+    REQUIRE(f.size() == 12u);
     const int cls = std::stoi(f[1]);
+    CHECK(f[11] == (f[10] == "scene" ? "0" : "-1"));  // the dataset's one scene
     if (cls == 0) {
       backgrounds_from_scenes += f[10] == "scene";
       continue;

@@ -255,6 +255,7 @@ struct Placed {
 
 struct Label {
   bool scene = false;  // cropped from a scene (else rendered)
+  int scene_id = -1;   // that scene's id (-1 for a rendered crop)
   int cls = 0, obj_id = 0, bin = -1;
   int xmin = -1, ymin = -1, xmax = -1, ymax = -1;
   double visib = 0, fill = 0;
@@ -360,6 +361,7 @@ bool Generator::from_scene(Rng& rng, cv::RNG& cvrng, int cls, cv::Mat& bgr, Labe
     const double cy = in.box[1] + 0.5 * in.box[3] + rng.uniform(-1, 1) * o_.centre_jitter * side;
     const double x0 = cx - 0.5 * side, y0 = cy - 0.5 * side, k = S / side;
     photometric(rng, cvrng, crop_square(scenes->rgb(in.scene, in.im_id), x0, y0, side, o_.size), bgr);
+    lab.scene_id = in.scene;
     const auto px = [&](double v) { return std::clamp(static_cast<int>(std::lround(v)), 0, o_.size); };
     lab.xmin = px((in.box[0] - x0) * k), lab.ymin = px((in.box[1] - y0) * k);
     lab.xmax = px((in.box[0] + in.box[2] - x0) * k), lab.ymax = px((in.box[1] + in.box[3] - y0) * k);
@@ -381,6 +383,7 @@ bool Generator::from_scene(Rng& rng, cv::RNG& cvrng, int cls, cv::Mat& bgr, Labe
     }
     if (!clear) continue;
     photometric(rng, cvrng, crop_square(img, x0, y0, side, o_.size), bgr);
+    lab.scene_id = scene;
     return true;
   }
   return false;
@@ -515,7 +518,7 @@ void make_train_data(const TrainDataOptions& o, const fs::path& out,
   const int total = K * o.per_class + o.background;
   std::ofstream csv(out / "labels.csv");
   if (!csv) throw Error((out / "labels.csv").string() + ": cannot write");
-  csv << "file,class,obj_id,aspect_bin,xmin,ymin,xmax,ymax,visib_fract,fill,source\n";
+  csv << "file,class,obj_id,aspect_bin,xmin,ymin,xmax,ymax,visib_fract,fill,source,scene\n";
   for (int i = 0; i < total; ++i) {
     const int cls = i < K * o.per_class ? i / o.per_class + 1 : 0;
     cv::Mat bgr;
@@ -524,8 +527,9 @@ void make_train_data(const TrainDataOptions& o, const fs::path& out,
     const std::string file = "images/" + bop_id6(i) + ".png";
     if (!cv::imwrite((out / file).string(), bgr)) throw Error((out / file).string() + ": cannot write");
     char line[256];
-    std::snprintf(line, sizeof line, "%s,%d,%d,%d,%d,%d,%d,%d,%.4f,%.4f,%s\n", file.c_str(), lab.cls, lab.obj_id, lab.bin,
-                  lab.xmin, lab.ymin, lab.xmax, lab.ymax, lab.visib, lab.fill, lab.scene ? "scene" : "render");
+    std::snprintf(line, sizeof line, "%s,%d,%d,%d,%d,%d,%d,%d,%.4f,%.4f,%s,%d\n", file.c_str(), lab.cls, lab.obj_id, lab.bin,
+                  lab.xmin, lab.ymin, lab.xmax, lab.ymax, lab.visib, lab.fill, lab.scene ? "scene" : "render",
+                  lab.scene ? lab.scene_id : -1);
     csv << line;
     if (progress) progress({i + 1, total});
   }

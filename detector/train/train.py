@@ -11,14 +11,21 @@ Run it with Debian's python (/usr/bin/python3: python3-torch, python3-torchvisio
 
 Input (the format of `sand make-train-data`, detector/include/sand/detector/train_data.hpp):
 DIR/dataset.json (classes, size, aspect_log2_centres, fill, ...) and DIR/labels.csv with rows
-file,class,obj_id,aspect_bin,xmin,ymin,xmax,ymax,visib_fract,fill,source (class 0 = background, whose
-aspect_bin -1 is ignored by the aspect loss). Images must be size x size.
+file,class,obj_id,aspect_bin,xmin,ymin,xmax,ymax,visib_fract,fill,source,scene (class 0 = background,
+whose aspect_bin -1 is ignored by the aspect loss; scene = the id of the scene a crop was cut from,
+-1 for a rendered crop; older folders without the column count as rendered). Images must be size x
+size.
 
 Training: SGD with momentum 0.9 and weight decay 5e-4, a one-cycle learning-rate schedule (linear
 warm-up over the first 5% of steps, cosine decay), loss = CE(class) + CE(aspect, objects only),
 random horizontal shifts of up to 8 px and colour gain as augmentation, a fixed seed for the
-split, initialisation and batch order. The held-out split (stratified by class) is never trained
-on; its class accuracy, aspect accuracy (objects only) and the chance levels are in the JSON.
+split, initialisation and batch order. The held-out split is never trained on: rendered crops are
+split stratified by class; crops cut from scenes (make-train-data --scenes) are split by scene, a
+seeded val_fraction of the scenes held out whole, because crops of one scene share its objects,
+background and lighting, and a per-crop split would put near-copies on both sides (it did: a model
+trained that way scored 0.94 on its validation crops and 0.80 on crops of fresh scenes). Its class
+accuracy, aspect accuracy (objects only), the chance levels and the scenes on each side are in the
+JSON.
 """
 import argparse
 import csv
@@ -66,32 +73,48 @@ def load_dataset(folder):
                 fail(f"{labels_path}:{n}: class {cls} outside 0..{K}")
             if cls > 0 and not 0 <= abin < A:
                 fail(f"{labels_path}:{n}: aspect_bin {abin} outside 0..{A - 1} for an object")
-            rows.append((r["file"], cls, abin if cls > 0 else -1))
+            scene = int(r.get("scene") or -1) if r.get("source", "render") == "scene" else -1
+            rows.append((r["file"], cls, abin if cls > 0 else -1, scene))
     if not rows:
         fail(f"{labels_path}: no images")
     images = torch.empty(len(rows), 3, size, size, dtype=torch.uint8)
-    for i, (file, _, _) in enumerate(rows):
+    for i, (file, _, _, _) in enumerate(rows):
         img = read_image(os.path.join(folder, file))
         if img.shape[1:] != (size, size):
             fail(f"{os.path.join(folder, file)}: {img.shape[2]}x{img.shape[1]}, expected {size}x{size}")
         images[i] = img
     cls = torch.tensor([r[1] for r in rows])
     asp = torch.tensor([r[2] for r in rows])
-    return meta, images, cls, asp
+    scenes = [r[3] for r in rows]
+    return meta, images, cls, asp, scenes
 
 
-def split(cls, val_fraction, seed):
-    """Stratified by class: the last round(val_fraction x n_c) of a seeded permutation per class."""
+def split(cls, val_fraction, seed, scenes=None):
+    """Rendered crops (scene -1): stratified by class, the first round(val_fraction x n_c) of a
+    seeded permutation per class. Scene crops: by scene, the first round(val_fraction x n_scenes)
+    of a seeded permutation of the scene ids (at least one when there are two or more) held out
+    with all their crops."""
     g = random.Random(seed)
+    labels = cls.tolist()
+    scenes = scenes if scenes is not None else [-1] * len(labels)
     train, val = [], []
-    for c in sorted(set(cls.tolist())):
-        idx = [i for i, x in enumerate(cls.tolist()) if x == c]
+    for c in sorted(set(labels)):
+        idx = [i for i, x in enumerate(labels) if x == c and scenes[i] < 0]
         g.shuffle(idx)
         nv = int(round(val_fraction * len(idx)))
         if val_fraction > 0 and len(idx) >= 2:
             nv = max(1, nv)
         val += idx[:nv]
         train += idx[nv:]
+    ids = sorted(set(s for s in scenes if s >= 0))
+    g.shuffle(ids)
+    nv = int(round(val_fraction * len(ids)))
+    if val_fraction > 0 and len(ids) >= 2:
+        nv = max(1, nv)
+    held = set(ids[:nv])
+    for i, s in enumerate(scenes):
+        if s >= 0:
+            (val if s in held else train).append(i)
     return torch.tensor(sorted(train)), torch.tensor(sorted(val))
 
 
@@ -177,10 +200,12 @@ def main():
     torch.manual_seed(args.seed)
     random.seed(args.seed)
     np.random.seed(args.seed)
-    meta, images, cls, asp = load_dataset(args.data)
+    meta, images, cls, asp, scenes = load_dataset(args.data)
     size, K = int(meta["size"]), len(meta["classes"])
     A = len(meta["aspect_log2_centres"])
-    tr, va = split(cls, args.val_fraction, args.seed)
+    tr, va = split(cls, args.val_fraction, args.seed, scenes)
+    scenes_train = sorted(set(scenes[i] for i in tr.tolist() if scenes[i] >= 0))
+    scenes_val = sorted(set(scenes[i] for i in va.tolist() if scenes[i] >= 0))
     print(f"data: {len(images)} images {size}x{size}, {K} classes + background; train {len(tr)}, val {len(va)}"
           f" ({time.time() - t_start:.1f} s to load)", flush=True)
 
@@ -262,7 +287,8 @@ def main():
         "box_fill": 0.5 * (meta["fill"][0] + meta["fill"][1]),
         "seed": args.seed,
         "data": {"folder": os.path.abspath(args.data), "images": len(images), "train": len(tr), "val": len(va),
-                 "generator": meta},
+                 "split": "rendered crops stratified by class, scene crops by whole scene",
+                 "scenes_train": scenes_train, "scenes_val": scenes_val, "generator": meta},
         "training": {"epochs_run": len(history), "epochs": args.epochs, "batch": args.batch, "lr": args.lr,
                      "optimizer": args.optimizer, "dropout": args.dropout,
                      "augment": not args.no_augment, "threads": args.threads, "parameters": params,

@@ -6,11 +6,12 @@
 //   DIR/dataset.json  {"generator", "size", "seed", "classes": [{"index", "obj_id", "name",
 //                      "model"}], "aspect_log2_centres", "fill": [min, max], "centre_jitter",
 //                      "per_class", "background", "images"}
-//   DIR/labels.csv    file,class,obj_id,aspect_bin,xmin,ymin,xmax,ymax,visib_fract,fill,source
+//   DIR/labels.csv    file,class,obj_id,aspect_bin,xmin,ymin,xmax,ymax,visib_fract,fill,source,scene
 //                     (class 0 = background, then obj_id = 0, aspect_bin = -1, box = -1; the box
 //                     is the main object's VISIBLE box in the box convention of filter.hpp,
 //                     pixel i inside when xmin <= i < xmax; fill = long side / S; source =
-//                     render or scene, see `scenes` below)
+//                     render or scene, see `scenes` below; scene = the scene id a scene crop
+//                     was cut from, -1 for a rendered one: train.py holds out whole scenes)
 //   DIR/images/NNNNNN.png  8-bit sRGB colour
 //
 // A positive: the object at a uniform random rotation, 0.5-1.5 m away, the camera's focal length
