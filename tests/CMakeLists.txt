@@ -20,9 +20,11 @@ add_executable(sand_tests
   test_filter_e2e.cpp
   test_synth.cpp
   test_color_render.cpp
-  test_verify.cpp)
+  test_verify.cpp
+  ${PROJECT_SOURCE_DIR}/sand/app/eval_plot.cpp)
 target_link_libraries(sand_tests PRIVATE
   sand::core sand::engine sand::detector doctest::doctest nlohmann_json::nlohmann_json sand::warnings)
+target_include_directories(sand_tests PRIVATE ${PROJECT_SOURCE_DIR}/sand/app)
 target_compile_definitions(sand_tests PRIVATE
   SAND_ASSETS_DIR="${PROJECT_SOURCE_DIR}/assets"
   SAND_BINARY="$<TARGET_FILE:sand>")

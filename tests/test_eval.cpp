@@ -20,6 +20,7 @@
 #include "sand/eval_boxes.hpp"
 #include "sand/json_file.hpp"
 #include "sand/results.hpp"
+#include "eval_plot.hpp"
 #include "test_support.hpp"
 
 namespace fs = std::filesystem;
@@ -471,4 +472,30 @@ TEST_CASE("eval_boxes: stage-1 presence, best-box IoU and recall at K on hand-ma
   CHECK(*all.precision() == doctest::Approx(2.0 / 3.0));
   CHECK(*all.recall() == doctest::Approx(2.0 / 3.0));
   CHECK(*all.recall_at_k() == doctest::Approx(2.0 / 3.0));
+}
+
+// Bug fixed: the legend always sat bottom right, over the curves of poor results (low everywhere;
+// the 30-scene benchmark's curves ran under it from 3 to 10 cm).
+TEST_CASE("eval plot: the legend goes where the curves are not") {
+  std::vector<double> t;
+  for (int i = 0; i <= 100; ++i) t.push_back(0.001 * i);
+  sand::app::PlotCurve low{"stages 1+2 + verification, a long label", "AUC 0.127, <2cm 0.09, n=166", {}};
+  sand::app::PlotCurve steep{"gt boxes", "AUC 0.9", {}};
+  for (int i = 0; i <= 100; ++i) {
+    low.accuracy.push_back(0.04 + 0.0003 * i);  // 0.04 .. 0.07: under a one-line legend
+    steep.accuracy.push_back(std::min(1.0, i / 10.0));  // 1 from 1 cm on
+  }
+  const cv::Size size(800, 600);
+  const cv::Rect a = sand::app::plot_legend_box(t, std::span(&low, 1), size);
+  CHECK(a.y + a.height < size.height / 2);  // poor results: the top is free
+  const cv::Rect b = sand::app::plot_legend_box(t, std::span(&steep, 1), size);
+  CHECK(b.y > size.height / 2);  // good results: bottom right, as before
+  CHECK(b.x > size.width / 2);
+  const std::vector<sand::app::PlotCurve> both{low, steep};
+  const cv::Rect c = sand::app::plot_legend_box(t, both, size);
+  CHECK(c.x + c.width <= size.width);
+  CHECK(c.y >= 0);
+  const cv::Mat img = sand::app::plot_accuracy_curves(t, both, "test", "accuracy");
+  CHECK(img.size() == size);
+  CHECK_THROWS_AS(sand::app::plot_legend_box(std::vector<double>{0.01}, std::span(&low, 1), size), sand::Error);
 }

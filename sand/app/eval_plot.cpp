@@ -2,7 +2,9 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <cstdio>
+#include <iterator>
 
 #include <opencv2/imgproc.hpp>
 
@@ -56,6 +58,10 @@ struct PlotArea {
   }
 };
 
+PlotArea plot_area(cv::Size size, const std::vector<double>& x_cm) {
+  return {cv::Rect(75, 45, size.width - 75 - 25, size.height - 45 - 65), x_cm.front(), x_cm.back()};
+}
+
 void draw_axes(cv::Mat& img, const PlotArea& f, const std::string& y_label) {
   const double span = f.x1 - f.x0;
   const double step = span > 20 ? 5 : (span > 5 ? 1 : (span > 2 ? 0.5 : 0.1));
@@ -85,17 +91,47 @@ void draw_curve(cv::Mat& img, const PlotArea& f, std::span<const double> x_cm, c
   }
 }
 
-// Bottom right inside the plot (the curves rise towards the top right, leaving it free).
-void draw_legend(cv::Mat& img, const PlotArea& f, std::span<const PlotCurve> curves) {
-  const double scale = 0.5;
+// The legend's size for these curves.
+cv::Size legend_size(std::span<const PlotCurve> curves) {
   int width = 0, base = 0;
-  const int line_h = 22;
   for (const PlotCurve& c : curves) {
     const std::string s = c.note.empty() ? c.label : c.label + "  (" + c.note + ")";
-    width = std::max(width, cv::getTextSize(s, kFont, scale, 1, &base).width);
+    width = std::max(width, cv::getTextSize(s, kFont, 0.5, 1, &base).width);
   }
-  const int w = width + 50, h = line_h * static_cast<int>(curves.size()) + 10;
-  const cv::Rect box(f.area.x + f.area.width - w - 10, f.area.y + f.area.height - h - 10, w, h);
+  return {width + 50, 22 * static_cast<int>(curves.size()) + 10};
+}
+
+// Inside the plot, in the corner (bottom right, top left, then top right) that the fewest curve
+// points fall in: accuracy curves rise to the right, so good results leave the bottom right free
+// and poor ones (low everywhere) the top left.
+cv::Rect place_legend(const PlotArea& f, std::span<const double> x_cm, std::span<const PlotCurve> curves) {
+  const cv::Size sz = legend_size(curves);
+  const int x_right = f.area.x + f.area.width - sz.width - 10, y_bottom = f.area.y + f.area.height - sz.height - 10;
+  const cv::Rect corners[] = {{x_right, y_bottom, sz.width, sz.height},
+                              {f.area.x + 10, f.area.y + 10, sz.width, sz.height},
+                              {x_right, f.area.y + 10, sz.width, sz.height}};
+  size_t best = 0, best_hits = SIZE_MAX;
+  for (size_t k = 0; k < std::size(corners); ++k) {
+    size_t hits = 0;
+    for (const PlotCurve& c : curves)
+      for (size_t i = 1; i < x_cm.size(); ++i)
+        for (int s = 0; s <= 8; ++s) {  // points along each segment, so a steep one is not missed
+          const double t = s / 8.0;
+          const cv::Point p = f.at(x_cm[i - 1] + t * (x_cm[i] - x_cm[i - 1]),
+                                   c.accuracy[i - 1] + t * (c.accuracy[i] - c.accuracy[i - 1]));
+          hits += corners[k].contains(p);
+        }
+    if (hits < best_hits) {
+      best_hits = hits;
+      best = k;
+    }
+  }
+  return corners[best];
+}
+
+void draw_legend(cv::Mat& img, const cv::Rect& box, std::span<const PlotCurve> curves) {
+  const double scale = 0.5;
+  const int line_h = 22;
   cv::rectangle(img, box, cv::Scalar(255, 255, 255), cv::FILLED);
   cv::rectangle(img, box, cv::Scalar(160, 160, 160), 1);
   for (size_t i = 0; i < curves.size(); ++i) {
@@ -114,6 +150,15 @@ void draw_legend(cv::Mat& img, const PlotArea& f, std::span<const PlotCurve> cur
 
 }  // namespace
 
+cv::Rect plot_legend_box(std::span<const double> thresholds_m, std::span<const PlotCurve> curves, cv::Size size) {
+  if (thresholds_m.size() < 2) throw Error("plot: need at least 2 thresholds");
+  for (const PlotCurve& c : curves)
+    if (c.accuracy.size() != thresholds_m.size()) throw Error("plot: curve \"" + c.label + "\" has the wrong length");
+  std::vector<double> x_cm;
+  for (const double t : thresholds_m) x_cm.push_back(t * 100.0);
+  return place_legend(plot_area(size, x_cm), x_cm, curves);
+}
+
 cv::Mat plot_accuracy_curves(std::span<const double> thresholds_m, std::span<const PlotCurve> curves,
                              const std::string& title, const std::string& y_label, cv::Size size) {
   if (thresholds_m.size() < 2) throw Error("plot: need at least 2 thresholds");
@@ -124,11 +169,11 @@ cv::Mat plot_accuracy_curves(std::span<const double> thresholds_m, std::span<con
   cv::Mat img(size, CV_8UC3, cv::Scalar(255, 255, 255));
   std::vector<double> x_cm;
   for (const double t : thresholds_m) x_cm.push_back(t * 100.0);
-  const PlotArea f{cv::Rect(75, 45, size.width - 75 - 25, size.height - 45 - 65), x_cm.front(), x_cm.back()};
+  const PlotArea f = plot_area(size, x_cm);
   draw_axes(img, f, y_label);
   text(img, title, {size.width / 2, 14}, 0.6, kInk, 1, 2);
   for (size_t i = 0; i < curves.size(); ++i) draw_curve(img, f, x_cm, curves[i], i);
-  if (!curves.empty()) draw_legend(img, f, curves);
+  if (!curves.empty()) draw_legend(img, place_legend(f, x_cm, curves), curves);
   return img;
 }
 

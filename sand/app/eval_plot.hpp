@@ -19,6 +19,10 @@ struct PlotCurve {
 // with axes, ticks, grid, axis labels, title and a legend; up to 10 distinguishable colours,
 // then they repeat with a dashed line. Throws sand::Error if a curve's length differs from the
 // thresholds' or there are fewer than 2 thresholds.
+// Where the legend goes for these curves (pixels of the image): the corner inside the plot that
+// covers the fewest curve points (bottom right, top left, top right, in that order on ties).
+cv::Rect plot_legend_box(std::span<const double> thresholds_m, std::span<const PlotCurve> curves, cv::Size size = {800, 600});
+
 cv::Mat plot_accuracy_curves(std::span<const double> thresholds_m, std::span<const PlotCurve> curves,
                              const std::string& title, const std::string& y_label, cv::Size size = {800, 600});
 
