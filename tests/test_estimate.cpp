@@ -10,6 +10,7 @@
 #include <sstream>
 
 #include <glm/gtc/matrix_transform.hpp>
+#include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
@@ -553,7 +554,9 @@ TEST_CASE("estimate cli: --boxes detector (the default) runs stage 1 on the fram
   REQUIRE(run_sand("detect --quiet --dataset " + ycbv() + " --scene 0 --frame 1 --objects 8,14,21 --top-k 100 --out " +
                        (dir / "det.json").string(), out) == 0);
   // The default --boxes is the detector; with --objects the listed classes are looked for.
-  int rc = run_sand("estimate --dataset " + ycbv() + " --scene 0 --frame 1 --objects 8,14,21" + small + " --out-boxes " +
+  // --presence 0: every estimate reaches the verification, whatever 3 iterations reach;
+  // --min-colour-agreement 1: it rejects every estimate whose colour it measured.
+  int rc = run_sand("estimate --dataset " + ycbv() + " --scene 0 --frame 1 --objects 8,14,21 --presence 0 --min-colour-agreement 1" + small + " --out-boxes " +
                         (dir / "used.json").string() + " --out-json " + (dir / "r.json").string(), out);
   INFO(out);
   REQUIRE(rc == 0);
@@ -572,6 +575,21 @@ TEST_CASE("estimate cli: --boxes detector (the default) runs stage 1 on the fram
   const auto frames = sand::read_results_json(dir / "r.json");
   REQUIRE(frames.size() == 1u);
   CHECK(frames[0].objects.size() == 3u);
+  // The presence verification ran and is recorded for every object it checked, also for those it
+  // rejected (bug fixed: the block was written only for objects still present).
+  const auto j = nlohmann::json::parse(sand::test::read_file(dir / "r.json"));
+  CHECK(j["verify_params"]["max_shared"] == 0.5);
+  int checked = 0, rejected = 0;
+  for (const auto& o : j["frames"][0]["objects"]) {
+    CAPTURE(o["obj_id"]);
+    checked += o.contains("verify");
+    rejected += o["present"] == false;
+    const bool rejected_by_verify = o["reason"].get<std::string>().rfind("verify: ", 0) == 0;
+    if (o["present"] == true || rejected_by_verify) CHECK(o.contains("verify"));
+    if (o.contains("verify")) CHECK(o["verify"]["footprint"].get<int>() > 0);
+  }
+  CHECK(checked == 3);
+  CHECK(rejected > 0);
   // Without --objects: the classes with a model whose best box reaches --min-peak. At 1.0 (above
   // every softmax output here) none does: nothing to look for is a result, not an error.
   rc = run_sand("estimate --dataset " + ycbv() + " --scene 0 --frame 1 --min-peak 1" + small, out);

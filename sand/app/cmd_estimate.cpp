@@ -460,7 +460,7 @@ FrameResult estimate_frame(const EstimateArgs& a) {
   for (int id : plan.ids) {
     ObjectResult r;
     r.estimate = plan.query_of.count(id) ? est.at(plan.query_of.at(id)) : plan.skipped.at(id);
-    if (plan.query_of.count(id) && !ver.empty() && est.at(plan.query_of.at(id)).present) r.verify = ver.at(plan.query_of.at(id));
+    if (plan.query_of.count(id) && !ver.empty() && ver.at(plan.query_of.at(id)).checked) r.verify = ver.at(plan.query_of.at(id));
     r.name = in.name(id);
     evaluate(r, in);
     f.objects.push_back(r);

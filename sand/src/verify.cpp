@@ -90,6 +90,7 @@ std::vector<Verification> verify_estimates(const DepthImage& depth, const cv::Ma
       continue;
     }
     if (!it.mesh) throw Error("verify: object " + std::to_string(it.obj_id) + " has no mesh");
+    v.checked = true;
     const SceneObject so{0, it.T_cam_obj};
     const ColorImage img = cpu_render_color(std::span<const Mesh>(it.mesh, 1), K, std::span(&so, 1), albedo_only);
     const glm::vec4 f = it.mesh->base_color_factor;

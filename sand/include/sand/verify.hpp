@@ -62,6 +62,7 @@ struct VerifyItem {
 };
 
 struct Verification {
+  bool checked = false;           // the checks ran (the item was present)
   unsigned footprint = 0;         // rendered pixels
   unsigned inliers = 0;           // of those, observed depth valid and within epsilon
   unsigned occluded = 0;          // observed depth more than epsilon in front (hidden: no evidence)
