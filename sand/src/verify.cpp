@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <cstdio>
 #include <map>
 #include <string>
 
@@ -23,13 +24,10 @@ std::string fmt(double v, int digits) {
   return s;
 }
 
-// Per item: the rendered albedo and depth of the model alone at its pose.
 // Per item: its depth-inlier pixels (indices into the image).
 struct Render {
   std::vector<uint32_t> inliers;
 };
-
-
 
 }  // namespace
 
