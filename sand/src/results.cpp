@@ -54,6 +54,18 @@ std::string csv_row(const FrameResult& f, const ObjectEstimate& e) {
 
 json box_json(const Box& b) { return {{"xmin", b.xmin}, {"ymin", b.ymin}, {"xmax", b.xmax}, {"ymax", b.ymax}, {"c", b.c}}; }
 
+json verification_obj(const Verification& v) {
+  return {{"footprint", v.footprint}, {"inliers", v.inliers}, {"occluded", v.occluded}, {"violations", v.violations},
+          {"colour_pixels", v.colour_pixels}, {"colour_agreement", v.colour_agreement}, {"shared", v.shared},
+          {"shared_with", v.shared_with}};
+}
+
+json verify_params_obj(const VerifyParams& p) {
+  return {{"colour", p.colour}, {"exclusive", p.exclusive}, {"epsilon_m", p.epsilon},
+          {"colour_angle_deg", p.colour_angle_deg}, {"min_colour_agreement", p.min_colour_agreement},
+          {"min_colour_pixels", p.min_colour_pixels}, {"dark", p.dark}, {"max_shared", p.max_shared}};
+}
+
 json object_json(const ObjectResult& o) {
   const ObjectEstimate& e = o.estimate;
   json j = {{"obj_id", e.obj_id}, {"name", o.name}, {"present", e.present}, {"reason", e.reason},
@@ -65,7 +77,7 @@ json object_json(const ObjectResult& o) {
     j["error_mm"] = *o.error_m * 1000.0;
     j["metric"] = o.metric;
   }
-  if (o.verify) j["verify"] = json::parse(verification_json(*o.verify));
+  if (o.verify) j["verify"] = verification_obj(*o.verify);
   return j;
 }
 
@@ -165,24 +177,14 @@ std::string bop_csv(std::span<const FrameResult> frames) {
 
 void write_bop_csv(const fs::path& file, std::span<const FrameResult> frames) { write_text(file, bop_csv(frames)); }
 
-std::string verification_json(const Verification& v) {
-  return json{{"footprint", v.footprint}, {"inliers", v.inliers}, {"occluded", v.occluded},
-              {"violations", v.violations}, {"colour_pixels", v.colour_pixels},
-              {"colour_agreement", v.colour_agreement}, {"shared", v.shared}, {"shared_with", v.shared_with}}
-      .dump();
-}
+std::string verification_json(const Verification& v) { return verification_obj(v).dump(); }
 
-std::string verify_params_json(const VerifyParams& p) {
-  return json{{"colour", p.colour}, {"exclusive", p.exclusive}, {"epsilon_m", p.epsilon},
-              {"colour_angle_deg", p.colour_angle_deg}, {"min_colour_agreement", p.min_colour_agreement},
-              {"min_colour_pixels", p.min_colour_pixels}, {"dark", p.dark}, {"max_shared", p.max_shared}}
-      .dump();
-}
+std::string verify_params_json(const VerifyParams& p) { return verify_params_obj(p).dump(); }
 
 std::string results_json(std::span<const FrameResult> frames, const FilterParams* params, const VerifyParams* verify) {
   json doc = json::object();
   if (params) doc["params"] = params_json(*params);
-  if (verify) doc["verify_params"] = json::parse(verify_params_json(*verify));
+  if (verify) doc["verify_params"] = verify_params_obj(*verify);
   json arr = json::array();
   for (const FrameResult& f : frames) {
     json objs = json::array();
