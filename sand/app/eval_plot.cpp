@@ -148,27 +148,30 @@ void draw_legend(cv::Mat& img, const cv::Rect& box, std::span<const PlotCurve> c
   }
 }
 
-}  // namespace
-
-cv::Rect plot_legend_box(std::span<const double> thresholds_m, std::span<const PlotCurve> curves, cv::Size size) {
-  if (thresholds_m.size() < 2) throw Error("plot: need at least 2 thresholds");
-  for (const PlotCurve& c : curves)
-    if (c.accuracy.size() != thresholds_m.size()) throw Error("plot: curve \"" + c.label + "\" has the wrong length");
-  std::vector<double> x_cm;
-  for (const double t : thresholds_m) x_cm.push_back(t * 100.0);
-  return place_legend(plot_area(size, x_cm), x_cm, curves);
-}
-
-cv::Mat plot_accuracy_curves(std::span<const double> thresholds_m, std::span<const PlotCurve> curves,
-                             const std::string& title, const std::string& y_label, cv::Size size) {
+// The thresholds in cm, after checking that there are at least 2 and every curve has one
+// accuracy per threshold (sand::Error otherwise).
+std::vector<double> checked_x_cm(std::span<const double> thresholds_m, std::span<const PlotCurve> curves) {
   if (thresholds_m.size() < 2) throw Error("plot: need at least 2 thresholds");
   for (const PlotCurve& c : curves)
     if (c.accuracy.size() != thresholds_m.size())
       throw Error("plot: curve \"" + c.label + "\" has " + std::to_string(c.accuracy.size()) + " points, the thresholds " +
                   std::to_string(thresholds_m.size()));
-  cv::Mat img(size, CV_8UC3, cv::Scalar(255, 255, 255));
   std::vector<double> x_cm;
   for (const double t : thresholds_m) x_cm.push_back(t * 100.0);
+  return x_cm;
+}
+
+}  // namespace
+
+cv::Rect plot_legend_box(std::span<const double> thresholds_m, std::span<const PlotCurve> curves, cv::Size size) {
+  const std::vector<double> x_cm = checked_x_cm(thresholds_m, curves);
+  return place_legend(plot_area(size, x_cm), x_cm, curves);
+}
+
+cv::Mat plot_accuracy_curves(std::span<const double> thresholds_m, std::span<const PlotCurve> curves,
+                             const std::string& title, const std::string& y_label, cv::Size size) {
+  const std::vector<double> x_cm = checked_x_cm(thresholds_m, curves);
+  cv::Mat img(size, CV_8UC3, cv::Scalar(255, 255, 255));
   const PlotArea f = plot_area(size, x_cm);
   draw_axes(img, f, y_label);
   text(img, title, {size.width / 2, 14}, 0.6, kInk, 1, 2);
