@@ -7,6 +7,7 @@
 #include <cmath>
 #include <map>
 #include <memory>
+#include <utility>
 
 #include <nlohmann/json.hpp>
 
@@ -39,6 +40,11 @@ struct RealFrame {
   }
   std::vector<Verification> verify(const std::vector<VerifyItem>& items, const VerifyParams& p = {}) const {
     return verify_estimates(frame.depth, frame.rgb, frame.K, items, p);
+  }
+  // {a's, b's} verification with the items given in order (a, b) and in order (b, a).
+  std::vector<std::pair<Verification, Verification>> both_orders(const VerifyItem& a, const VerifyItem& b) const {
+    const auto ab = verify({a, b}), ba = verify({b, a});
+    return {{ab[0], ab[1]}, {ba[1], ba[0]}};
   }
 };
 
@@ -90,25 +96,15 @@ TEST_CASE("verify: another class's model at a real object's pose") {
   SUBCASE("the mustard bottle on the gelatin box, next to the box's true estimate, is rejected") {
     // Alone it passes colour (30% of its pixels agree: the printed box is not all red); the box
     // explains the surface better. Whatever the order and the weights.
-    for (bool box_first : {true, false}) {
-      CAPTURE(box_first);
-      std::vector<VerifyItem> items = {r.item(8, r.gt(8), 1.6), r.item(5, r.gt(8), 1.9)};
-      if (!box_first) std::swap(items[0], items[1]);
-      const auto v = r.verify(items);
-      CHECK(v[box_first ? 0 : 1].present);
-      CHECK_FALSE(v[box_first ? 1 : 0].present);
+    for (const auto& [box, mustard] : r.both_orders(r.item(8, r.gt(8), 1.6), r.item(5, r.gt(8), 1.9))) {
+      CHECK(box.present);
+      CHECK_FALSE(mustard.present);
     }
   }
   SUBCASE("a red model on the red foam brick passes colour but is explained away by the brick") {
     // The gelatin box (red) at the brick's pose: colour cannot tell them apart, the depth can: the
     // box sticks out of the brick, so less of its footprint is supported. Either order of items.
-    for (bool brick_first : {true, false}) {
-      CAPTURE(brick_first);
-      std::vector<VerifyItem> items = {r.item(21, r.gt(21), 1.7), r.item(8, r.gt(21), 1.9)};
-      if (!brick_first) std::swap(items[0], items[1]);
-      const auto v = r.verify(items);
-      const Verification& brick = v[brick_first ? 0 : 1];
-      const Verification& box = v[brick_first ? 1 : 0];
+    for (const auto& [brick, box] : r.both_orders(r.item(21, r.gt(21), 1.7), r.item(8, r.gt(21), 1.9))) {
       CHECK(brick.present);
       CHECK(box.colour_agreement >= 0.2);  // passed the colour check
       CHECK(explanation_score(box) < explanation_score(brick));

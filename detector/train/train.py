@@ -95,23 +95,23 @@ def split(cls, val_fraction, seed, scenes=None):
     of a seeded permutation of the scene ids (at least one when there are two or more) held out
     with all their crops."""
     g = random.Random(seed)
+
+    def held_out(n):  # round(val_fraction x n), at least 1 of 2 or more
+        nv = int(round(val_fraction * n))
+        return max(1, nv) if val_fraction > 0 and n >= 2 else nv
+
     labels = cls.tolist()
     scenes = scenes if scenes is not None else [-1] * len(labels)
     train, val = [], []
     for c in sorted(set(labels)):
         idx = [i for i, x in enumerate(labels) if x == c and scenes[i] < 0]
         g.shuffle(idx)
-        nv = int(round(val_fraction * len(idx)))
-        if val_fraction > 0 and len(idx) >= 2:
-            nv = max(1, nv)
+        nv = held_out(len(idx))
         val += idx[:nv]
         train += idx[nv:]
     ids = sorted(set(s for s in scenes if s >= 0))
     g.shuffle(ids)
-    nv = int(round(val_fraction * len(ids)))
-    if val_fraction > 0 and len(ids) >= 2:
-        nv = max(1, nv)
-    held = set(ids[:nv])
+    held = set(ids[:held_out(len(ids))])
     for i, s in enumerate(scenes):
         if s >= 0:
             (val if s in held else train).append(i)
