@@ -6,7 +6,9 @@ add_library(sand_core STATIC
   src/results.cpp
   src/eval.cpp
   src/eval_boxes.cpp
+  src/evidence.cpp
   src/verify.cpp
+  src/flips.cpp
   src/filter_reference.cpp
   src/synth/object_set.cpp
   src/synth/placement.cpp

@@ -579,9 +579,12 @@ TEST_CASE("estimate cli: --boxes detector (the default) runs stage 1 on the fram
   // rejected (bug fixed: the block was written only for objects still present).
   const auto j = nlohmann::json::parse(sand::test::read_file(dir / "r.json"));
   CHECK(j["verify_params"]["max_shared"] == 0.5);
+  CHECK(j["flip_params"]["enabled"] == true);
   int checked = 0, rejected = 0;
   for (const auto& o : j["frames"][0]["objects"]) {
     CAPTURE(o["obj_id"]);
+    CHECK(o.contains("flip"));  // --presence 0: every estimate reached the flip disambiguation
+    CHECK(o["flip"]["candidates"].size() == 4);
     checked += o.contains("verify");
     rejected += o["present"] == false;
     const bool rejected_by_verify = o["reason"].get<std::string>().rfind("verify: ", 0) == 0;

@@ -103,4 +103,14 @@ std::filesystem::path temp_dir(const std::string& tag) {
   return templ;
 }
 
+Mesh box_mesh(glm::vec3 half) {
+  Mesh m;
+  m.name = "box";
+  for (int i = 0; i < 8; ++i) m.positions.emplace_back(i & 1 ? half.x : -half.x, i & 2 ? half.y : -half.y, i & 4 ? half.z : -half.z);
+  const uint32_t f[12][3] = {{0, 2, 1}, {1, 2, 3}, {4, 5, 6}, {5, 7, 6}, {0, 1, 4}, {1, 5, 4},
+                             {2, 6, 3}, {3, 6, 7}, {0, 4, 2}, {2, 4, 6}, {1, 3, 5}, {3, 7, 5}};
+  for (const auto& t : f) m.indices.insert(m.indices.end(), {t[0], t[1], t[2]});
+  return m;
+}
+
 }  // namespace sand::test

@@ -37,6 +37,9 @@ std::string read_file(const std::filesystem::path& file);
 // message containing `needle`, no internal error.
 void expect_sand_error(const std::string& args, const std::string& needle, const std::string& env = "");
 
+// A closed box mesh centred at the origin with the given half extents (metres), 12 triangles.
+Mesh box_mesh(glm::vec3 half);
+
 // Bounding rectangle of a mask: pixel (i, j) inside when xmin <= i < xmax, ymin <= j < ymax.
 Box mask_box(const cv::Mat& mask, double c = 1.0);
 

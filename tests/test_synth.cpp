@@ -42,16 +42,6 @@ DepthImage plane(int w, int h, const PinholeCamera& cam, double z0, double tilt 
   return d;
 }
 
-Mesh box_mesh(glm::vec3 half) {
-  Mesh m;
-  m.name = "box";
-  for (int i = 0; i < 8; ++i) m.positions.emplace_back(i & 1 ? half.x : -half.x, i & 2 ? half.y : -half.y, i & 4 ? half.z : -half.z);
-  const uint32_t f[12][3] = {{0, 2, 1}, {1, 2, 3}, {4, 5, 6}, {5, 7, 6}, {0, 1, 4}, {1, 5, 4},
-                             {2, 6, 3}, {3, 6, 7}, {0, 4, 2}, {2, 4, 6}, {1, 3, 5}, {3, 7, 5}};
-  for (const auto& t : f) m.indices.insert(m.indices.end(), {t[0], t[1], t[2]});
-  return m;
-}
-
 std::string file_bytes(const fs::path& p) {
   std::ifstream f(p, std::ios::binary);
   return {std::istreambuf_iterator<char>(f), {}};
@@ -165,7 +155,7 @@ TEST_CASE("synth sensor: holes in the projector's shadow, at grazing angles and 
 }
 
 TEST_CASE("synth placement: stable poses of a box are its faces, the largest first") {
-  const Mesh box = box_mesh({0.05f, 0.03f, 0.01f});
+  const Mesh box = test::box_mesh({0.05f, 0.03f, 0.01f});
   const std::vector<StablePose> poses = stable_poses(box);
   REQUIRE(poses.size() == 6);
   double total = 0;

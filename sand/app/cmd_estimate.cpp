@@ -48,6 +48,7 @@ struct EstimateArgs {
   std::shared_ptr<detector::Detector> detector;  // loaded once, shared by the frames of --all-frames
   FilterParams params;
   VerifyParams verify;  // epsilon is taken from params
+  FlipParams flips;     // evidence parameters taken from verify
   std::string out_csv, out_json, overlay, out_boxes;
   bool quiet = false;
   bool score_gt = false;
@@ -369,6 +370,23 @@ std::vector<ObjectEstimate> run_filter(const EstimateArgs& a, const Input& in, c
   return out;
 }
 
+// The flip disambiguation (sand/flips.hpp) of the filter's present estimates, on the full models:
+// an estimate may be replaced by one of its half turns (its refined box becomes that pose's
+// full-model footprint). Per query, the decision (empty when it did not run).
+std::vector<std::optional<FlipDecision>> flips(const EstimateArgs& a, const Input& in, const Plan& p,
+                                               std::vector<ObjectEstimate>& est) {
+  std::vector<std::optional<FlipDecision>> out(est.size());
+  if (!a.flips.enabled) return out;
+  const ObservedFrame frame = observe(in.frame.depth, in.frame.rgb, in.frame.K, true, "flips");
+  for (size_t q = 0; q < est.size(); ++q) {
+    if (!est[q].present) continue;
+    const Mesh& mesh = p.meshes[p.queries[q].mesh];
+    out[q] = disambiguate_flips(frame, mesh, principal_axes(mesh), est[q].T_cam_obj, a.flips);
+    apply_flip(*out[q], est[q]);
+  }
+  return out;
+}
+
 // The presence verification (sand/verify.hpp) of the filter's present estimates, on the full
 // models; an estimate that fails it becomes absent with the reason. Empty when both checks are off.
 std::vector<Verification> verify(const EstimateArgs& a, const Input& in, const Plan& p, std::vector<ObjectEstimate>& est) {
@@ -422,7 +440,7 @@ void print_table(const FrameResult& f, const Input& in) {
 
 void write_outputs(const EstimateArgs& a, const Input& in, const Plan& p, const FrameResult& f, const BoxMap& boxes) {
   if (!a.out_csv.empty()) write_bop_csv(a.out_csv, std::span(&f, 1));
-  if (!a.out_json.empty()) write_results_json(a.out_json, std::span(&f, 1), &a.params, &a.verify);
+  if (!a.out_json.empty()) write_results_json(a.out_json, std::span(&f, 1), &a.params, &a.verify, &a.flips);
   if (!a.out_boxes.empty()) write_boxes_json(a.out_boxes, boxes);
   if (a.overlay.empty()) return;
   std::vector<OverlayItem> items;
@@ -454,21 +472,28 @@ FrameResult estimate_frame(const EstimateArgs& a) {
   std::string device;
   std::vector<ObjectEstimate> est = run_filter(a, in, plan, t, device);
   const auto v0 = Clock::now();
+  const std::vector<std::optional<FlipDecision>> flip = flips(a, in, plan, est);
+  const auto v1 = Clock::now();
   const std::vector<Verification> ver = verify(a, in, plan, est);
-  const double verify_s = std::chrono::duration<double>(Clock::now() - v0).count();
-  FrameResult f{in.frame.scene, in.frame.im_id, stage1_s + t.estimate_s + verify_s, {}};
+  const double flips_s = std::chrono::duration<double>(v1 - v0).count();
+  const double verify_s = std::chrono::duration<double>(Clock::now() - v1).count();
+  FrameResult f{in.frame.scene, in.frame.im_id, stage1_s + t.estimate_s + flips_s + verify_s, {}};
   for (int id : plan.ids) {
     ObjectResult r;
     r.estimate = plan.query_of.count(id) ? est.at(plan.query_of.at(id)) : plan.skipped.at(id);
     if (plan.query_of.count(id) && !ver.empty() && ver.at(plan.query_of.at(id)).checked) r.verify = ver.at(plan.query_of.at(id));
+    if (plan.query_of.count(id)) r.flip = flip.at(plan.query_of.at(id));
     r.name = in.name(id);
     evaluate(r, in);
     f.objects.push_back(r);
   }
   print_table(f, in);
-  std::printf("stage 2: %.3f s for %zu object(s) x %u particles (setup %.3f s: LOD and pipelines)%s%s; verification %.3f s\n",
+  size_t flipped = 0;
+  for (const auto& d : flip) flipped += d && d->chosen > 0;
+  std::printf("stage 2: %.3f s for %zu object(s) x %u particles (setup %.3f s: LOD and pipelines)%s%s; flips %.3f s "
+              "(%zu estimate(s) replaced by a half turn); verification %.3f s\n",
               t.estimate_s, plan.queries.size(), a.params.particles, t.setup_s, device.empty() ? "" : ", device ",
-              device.c_str(), verify_s);
+              device.c_str(), flips_s, flipped, verify_s);
   write_outputs(a, in, plan, f, boxes);
   return f;
 }
@@ -502,7 +527,7 @@ void run_all_frames(const EstimateArgs& a) {
     objects += frames.back().objects.size();
   }
   if (!a.out_csv.empty()) write_bop_csv(a.out_csv, frames);
-  if (!a.out_json.empty()) write_results_json(a.out_json, frames, &a.params, &a.verify);
+  if (!a.out_json.empty()) write_results_json(a.out_json, frames, &a.params, &a.verify, &a.flips);
   std::printf("all frames: %zu frames, %zu objects, %s %.1f s in all, %.2f s per frame\n", frames.size(), objects,
               a.boxes == "detector" ? "stages 1 + 2" : "stage 2", total_s, total_s / static_cast<double>(frames.size()));
 }
@@ -549,7 +574,8 @@ void add_filter_options(CLI::App& cmd, FilterParams& p) {
 
 void register_estimate(CLI::App& app) {
   auto* cmd = app.add_subcommand("estimate",
-      "Stage 2 on one RGB-D frame: the GPU particle filter refines boxes into 6-DoF poses, then a presence "
+      "Stage 2 on one RGB-D frame: the GPU particle filter refines boxes into 6-DoF poses, a flip "
+      "disambiguation re-chooses each pose among its half turns about the model's principal axes, then a presence "
       "verification (colour agreement, exclusive explanation of the depth) rejects estimates that do not show their "
       "object. Prints per object the weights, iterations and, with ground truth, ADD (ADD-S for symmetric "
       "objects) in mm; writes BOP CSV, JSON and an overlay PNG on request");
@@ -572,6 +598,7 @@ void register_estimate(CLI::App& app) {
   cmd->add_option("--box-jitter", a->noise.jitter, "Move each box side by Gaussian noise of this x box size")->capture_default_str()->group(bx);
   cmd->add_option("--distractors", a->noise.distractors, "Extra random boxes per object, confidence uniform in [0.1, 0.5]")->capture_default_str()->group(bx);
   add_filter_options(*cmd, a->params);
+  add_flip_options(*cmd, a->flips);
   add_verify_options(*cmd, a->verify);
   cmd->add_option("--seed", a->params.seed, "Random seed of the filter and of the box noise")->capture_default_str();
   cmd->add_option("--out-csv", a->out_csv, "BOP results CSV (present objects only; t in mm; time = seconds of stage 1 (with --boxes detector) plus stage 2)");
@@ -585,6 +612,7 @@ void register_estimate(CLI::App& app) {
   cmd->callback([a] {
     a->noise.seed = a->params.seed;
     a->verify.epsilon = a->params.epsilon;  // the verification's inliers are the filter's
+    flip_params_from(a->verify, a->flips);
     run_estimate(*a);
   });
 }

@@ -1,6 +1,7 @@
 // `sand verify`: re-decides the presence of every estimate of a results JSON with the colour and
-// exclusive-explanation checks (sand/verify.hpp), without running stage 2 again. `sand estimate`
-// runs the same checks after the filter; this command lets the checks' parameters be studied on
+// exclusive-explanation checks (sand/verify.hpp), without running stage 2 again, after the flip
+// disambiguation (sand/flips.hpp; --flips false skips it). `sand estimate` runs the same steps
+// after the filter; this command lets the checks' parameters be studied on
 // results already computed, and prints, where the dataset has ground truth, how the decisions split
 // between objects that are in the frame and objects that are not.
 #include <cstdio>
@@ -13,6 +14,7 @@
 #include "common.hpp"
 #include "sand/bop.hpp"
 #include "sand/engine/error.hpp"
+#include "sand/flips.hpp"
 #include "sand/json_file.hpp"
 #include "sand/results.hpp"
 #include "sand/verify.hpp"
@@ -26,6 +28,7 @@ namespace fs = std::filesystem;
 struct VerifyArgs {
   std::string dataset, results, out_json, out_csv;
   VerifyParams params;
+  FlipParams flips;
   bool quiet = false;
 };
 
@@ -40,15 +43,36 @@ void run_verify(const VerifyArgs& a) {
   std::vector<FrameResult> frames = read_results_json(a.results);
   nlohmann::json doc = read_json_file(a.results);
   std::map<int, std::unique_ptr<Mesh>> meshes;
+  std::map<int, PrincipalAxes> axes;
+  size_t flipped = 0;
   Tally t;
   size_t before = 0, after = 0;
   for (size_t f = 0; f < frames.size(); ++f) {
     FrameResult& fr = frames[f];
     const Frame frame = ds.load_frame(fr.scene_id, fr.im_id);
     std::vector<VerifyItem> items;
-    for (const ObjectResult& r : fr.objects) {
+    const ObservedFrame observed = observe(frame.depth, frame.rgb, frame.K, true, "flips");
+    for (size_t i = 0; i < fr.objects.size(); ++i) {
+      ObjectResult& r = fr.objects[i];
       const int id = r.estimate.obj_id;
-      if (r.estimate.present && !meshes.count(id)) meshes[id] = std::make_unique<Mesh>(load_mesh(ds.model_path(id)));
+      if (r.estimate.present && !meshes.count(id)) {
+        meshes[id] = std::make_unique<Mesh>(load_mesh(ds.model_path(id)));
+        axes[id] = principal_axes(*meshes[id]);
+      }
+      if (r.estimate.present && a.flips.enabled) {
+        const FlipDecision d = disambiguate_flips(observed, *meshes[id], axes[id], r.estimate.T_cam_obj, a.flips);
+        if (!a.quiet)
+          std::printf("flips of %d: scores %.0f %.0f %.0f %.0f%s -> candidate %d\n", id, d.score[0], d.score[1],
+                      d.score[2], d.score[3], d.colour_used ? " (with colour)" : "", d.chosen);
+        if (apply_flip(d, r.estimate)) {
+          ++flipped;
+          nlohmann::json& jo = doc["frames"][f]["objects"][i];
+          jo.update(nlohmann::json::parse(pose_json(r.estimate)));
+          jo.erase("error_mm");  // of the old pose: sand eval computes the new one
+          jo.erase("metric");
+        }
+        doc["frames"][f]["objects"][i]["flip"] = nlohmann::json::parse(flip_json(d));
+      }
       items.push_back({id, r.estimate.present ? meshes[id].get() : nullptr, r.estimate.T_cam_obj, r.estimate.best_weight,
                        r.estimate.present});
     }
@@ -89,12 +113,14 @@ void run_verify(const VerifyArgs& a) {
       }
     }
   }
+  if (a.flips.enabled) std::printf("flips: %zu estimate(s) replaced by a flip\n", flipped);
   std::printf("verified %zu frames: %zu of %zu present claims kept\n", frames.size(), after, before);
   if (t.in_kept + t.in_rejected + t.out_kept + t.out_rejected > 0)
     std::printf("against ground truth: objects in the frame kept %zu, rejected %zu (of those under 2 cm: kept %zu, "
                 "rejected %zu); objects not in the frame kept %zu, rejected %zu\n",
                 t.in_kept, t.in_rejected, t.good_kept, t.good_rejected, t.out_kept, t.out_rejected);
   doc["verify_params"] = nlohmann::json::parse(verify_params_json(a.params));
+  if (a.flips.enabled) doc["flip_params"] = nlohmann::json::parse(flip_params_json(a.flips));
   if (!a.out_json.empty()) write_json_file(a.out_json, doc);
   if (!a.out_csv.empty()) write_bop_csv(a.out_csv, frames);
 }
@@ -112,10 +138,22 @@ void add_verify_options(CLI::App& cmd, VerifyParams& p) {
   cmd.add_option("--max-shared", p.max_shared, "Exclusive check: the largest fraction of its inliers an earlier estimate may have claimed (0..1)")->capture_default_str()->check(CLI::Range(0.0, 1.0))->group(g);
 }
 
+void add_flip_options(CLI::App& cmd, FlipParams& p) {
+  const char* g = "Flip disambiguation (after the filter, before the verification)";
+  cmd.add_option("--flips", p.enabled, "Re-choose each present estimate among itself and its half turns about the model's principal axes, by inliers x support x colour agreement (true/false)")->capture_default_str()->group(g);
+  cmd.add_option("--flip-min-gain", p.min_gain, "A flip replaces the estimate only if its score exceeds the estimate's by more than this fraction")->capture_default_str()->check(CLI::NonNegativeNumber)->group(g);
+}
+
+void flip_params_from(const VerifyParams& verify, FlipParams& flips) {
+  flips.evidence = {verify.epsilon, verify.colour_angle_deg, verify.dark};
+  flips.min_colour_pixels = verify.min_colour_pixels;
+}
+
 void register_verify(CLI::App& app) {
   auto* cmd = app.add_subcommand("verify",
       "Re-decide the presence of a results JSON's estimates with the colour and exclusive-explanation checks "
-      "(the ones sand estimate runs after the filter) without running stage 2 again; prints per object the "
+      "(the ones sand estimate runs after the filter, after the same flip disambiguation) without running stage 2 "
+      "again; prints per object the "
       "inliers, colour agreement and shared fraction, and with ground truth how the decisions split");
   auto a = std::make_shared<VerifyArgs>();
   cmd->add_option("--dataset", a->dataset, "BOP dataset folder the results were computed on")->required();
@@ -124,8 +162,12 @@ void register_verify(CLI::App& app) {
   cmd->add_option("--out-csv", a->out_csv, "BOP results CSV of the objects still present");
   cmd->add_option("--epsilon", a->params.epsilon, "Depth inlier distance (metres; use the filter's)")->capture_default_str();
   add_verify_options(*cmd, a->params);
+  add_flip_options(*cmd, a->flips);
   cmd->add_flag("--quiet", a->quiet, "Only the summary lines");
-  cmd->callback([a] { run_verify(*a); });
+  cmd->callback([a] {
+    flip_params_from(a->params, a->flips);
+    run_verify(*a);
+  });
 }
 
 }  // namespace sand::app

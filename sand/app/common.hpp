@@ -7,6 +7,7 @@
 #include <opencv2/core.hpp>
 
 #include "sand/engine/context.hpp"
+#include "sand/flips.hpp"
 #include "sand/verify.hpp"
 
 namespace sand::app {
@@ -43,5 +44,9 @@ void register_verify(CLI::App& app);
 
 // The presence-verification options (--verify-colour, --colour-angle, ...) of estimate and verify.
 void add_verify_options(CLI::App& cmd, VerifyParams& params);
+// The flip disambiguation's options (sand/flips.hpp): --flips, --flip-min-gain. Its evidence
+// parameters are the verification's (flip_params_from).
+void add_flip_options(CLI::App& cmd, FlipParams& params);
+void flip_params_from(const VerifyParams& verify, FlipParams& flips);
 
 }  // namespace sand::app

@@ -60,6 +60,21 @@ json verification_obj(const Verification& v) {
           {"shared_with", v.shared_with}};
 }
 
+json flip_obj(const FlipDecision& d) {
+  json c = json::array();
+  for (size_t k = 0; k < d.candidates.size(); ++k)
+    c.push_back({{"score", d.score[k]}, {"inliers", d.evidence[k].inliers}, {"violations", d.evidence[k].violations},
+                 {"support", d.evidence[k].support()}, {"colour_agreement", d.colour_agreement[k]}});
+  return {{"chosen", d.chosen}, {"colour_used", d.colour_used}, {"candidates", c}};
+}
+
+json flip_params_obj(const FlipParams& p) { return {{"enabled", p.enabled}, {"min_gain", p.min_gain}}; }
+
+json pose_obj(const ObjectEstimate& e) {
+  return {{"R", rotation_row_major(e.T_cam_obj)}, {"t_m", translation(e.T_cam_obj, 1.0)},
+          {"t_mm", translation(e.T_cam_obj, 1000.0)}, {"refined_box", box_json(e.refined_box)}};
+}
+
 json verify_params_obj(const VerifyParams& p) {
   return {{"colour", p.colour}, {"exclusive", p.exclusive}, {"epsilon_m", p.epsilon},
           {"colour_angle_deg", p.colour_angle_deg}, {"min_colour_agreement", p.min_colour_agreement},
@@ -70,14 +85,14 @@ json object_json(const ObjectResult& o) {
   const ObjectEstimate& e = o.estimate;
   json j = {{"obj_id", e.obj_id}, {"name", o.name}, {"present", e.present}, {"reason", e.reason},
             {"best_weight", e.best_weight}, {"mean_weight", e.mean_weight}, {"iterations", e.iterations},
-            {"converged", e.converged}, {"R", rotation_row_major(e.T_cam_obj)},
-            {"t_m", translation(e.T_cam_obj, 1.0)}, {"t_mm", translation(e.T_cam_obj, 1000.0)},
-            {"refined_box", box_json(e.refined_box)}};
+            {"converged", e.converged}};
+  j.update(pose_obj(e));
   if (o.error_m) {
     j["error_mm"] = *o.error_m * 1000.0;
     j["metric"] = o.metric;
   }
   if (o.verify) j["verify"] = verification_obj(*o.verify);
+  if (o.flip) j["flip"] = flip_obj(*o.flip);
   return j;
 }
 
@@ -181,10 +196,18 @@ std::string verification_json(const Verification& v) { return verification_obj(v
 
 std::string verify_params_json(const VerifyParams& p) { return verify_params_obj(p).dump(); }
 
-std::string results_json(std::span<const FrameResult> frames, const FilterParams* params, const VerifyParams* verify) {
+std::string flip_json(const FlipDecision& d) { return flip_obj(d).dump(); }
+
+std::string flip_params_json(const FlipParams& p) { return flip_params_obj(p).dump(); }
+
+std::string pose_json(const ObjectEstimate& e) { return pose_obj(e).dump(); }
+
+std::string results_json(std::span<const FrameResult> frames, const FilterParams* params, const VerifyParams* verify,
+                         const FlipParams* flips) {
   json doc = json::object();
   if (params) doc["params"] = params_json(*params);
   if (verify) doc["verify_params"] = verify_params_obj(*verify);
+  if (flips) doc["flip_params"] = flip_params_obj(*flips);
   json arr = json::array();
   for (const FrameResult& f : frames) {
     json objs = json::array();
@@ -196,8 +219,8 @@ std::string results_json(std::span<const FrameResult> frames, const FilterParams
 }
 
 void write_results_json(const fs::path& file, std::span<const FrameResult> frames, const FilterParams* params,
-                        const VerifyParams* verify) {
-  write_text(file, results_json(frames, params, verify));
+                        const VerifyParams* verify, const FlipParams* flips) {
+  write_text(file, results_json(frames, params, verify, flips));
 }
 
 std::vector<FrameResult> read_results_json(const fs::path& file) {

@@ -15,6 +15,7 @@
 
 #include "sand/bop.hpp"
 #include "sand/filter.hpp"
+#include "sand/flips.hpp"
 #include "sand/verify.hpp"
 
 namespace sand {
@@ -26,6 +27,7 @@ struct ObjectResult {
   std::string metric;             // "ADD" or "ADD-S" when error_m is set
   std::optional<double> adds_m;   // ADD-S whatever the symmetry (shows pose ambiguities), metres
   std::optional<Verification> verify;  // the presence verification, when it ran on this estimate
+  std::optional<FlipDecision> flip;    // the flip disambiguation, when it ran on this estimate
 };
 
 struct FrameResult {
@@ -45,15 +47,24 @@ void write_bop_csv(const std::filesystem::path& file, std::span<const FrameResul
 //   {"obj_id", "name", "present", "reason", "best_weight", "mean_weight", "iterations",
 //    "converged", "R" (9, row-major), "t_m" (3), "t_mm" (3), "refined_box" {xmin, ymin, xmax,
 //    ymax, c}, "error_mm" + "metric" when ground truth exists, and "verify" {footprint, inliers,
-//    occluded, violations, colour_pixels, colour_agreement (-1 = not measured), shared, shared_with} when it ran}]}]}.
-// With `verify`, a top-level "verify_params" block records the verification's parameters.
+//    occluded, violations, colour_pixels, colour_agreement (-1 = not measured), shared, shared_with} when it ran,
+//    and "flip" {chosen (0 = the filter's estimate kept, 1-3 = the half turn about principal axis
+//    0-2), colour_used, candidates [4 x {score, inliers, violations, support, colour_agreement}]}
+//    when the flip disambiguation ran}]}]}.
+// With `verify`, a top-level "verify_params" block records the verification's parameters; with
+// `flips`, a "flip_params" block {enabled, min_gain} those of the flip disambiguation.
 std::string results_json(std::span<const FrameResult> frames, const FilterParams* params = nullptr,
-                         const VerifyParams* verify = nullptr);
+                         const VerifyParams* verify = nullptr, const FlipParams* flips = nullptr);
 void write_results_json(const std::filesystem::path& file, std::span<const FrameResult> frames,
-                        const FilterParams* params = nullptr, const VerifyParams* verify = nullptr);
+                        const FilterParams* params = nullptr, const VerifyParams* verify = nullptr,
+                        const FlipParams* flips = nullptr);
 // The "verify" block of one object and the "verify_params" block, as JSON text.
 std::string verification_json(const Verification& v);
+// The "flip" block of one object, and its pose entries ("R", "t_m", "t_mm", "refined_box").
+std::string flip_json(const FlipDecision& d);
+std::string pose_json(const ObjectEstimate& e);
 std::string verify_params_json(const VerifyParams& p);
+std::string flip_params_json(const FlipParams& p);
 // Reads what write_results_json wrote (poses from "R" and "t_m"); throws sand::Error naming the
 // file and the entry for anything else.
 std::vector<FrameResult> read_results_json(const std::filesystem::path& file);

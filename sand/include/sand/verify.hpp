@@ -38,6 +38,7 @@
 #include "sand/engine/camera.hpp"
 #include "sand/engine/cpu_raster.hpp"
 #include "sand/engine/mesh.hpp"
+#include "sand/evidence.hpp"  // the pixel counts (measure_pose) and colour_angle_deg
 
 namespace sand {
 
@@ -84,9 +85,5 @@ std::vector<Verification> verify_estimates(const DepthImage& depth, const cv::Ma
 // The order of the exclusive claims: inliers / (inliers + violations) x colour agreement (0.5 when
 // not measured); 0 when no pixel of the footprint is seen.
 double explanation_score(const Verification& v);
-
-// The colour check's per-pixel test, exposed for tests: the angle (degrees) between two linear
-// RGB vectors; 0 when both are zero, 90 when exactly one is.
-double colour_angle_deg(const glm::vec3& a, const glm::vec3& b);
 
 }  // namespace sand

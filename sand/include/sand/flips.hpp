@@ -1,0 +1,76 @@
+#pragma once
+// Flip disambiguation after stage 2: is the estimate, or one of its 180-degree flips about the
+// model's principal axes, the pose the frame shows?
+//
+// Why: the filter's weight counts depth inliers within epsilon (about 1 cm). Many objects are
+// nearly symmetric under a half turn about a principal axis (boxes, cans, bottles, the mug's body
+// without its handle): the flipped pose renders a depth within epsilon of the true one almost
+// everywhere, so the filter cannot tell the two apart and keeps whichever mode its particles
+// found. On the synthetic benchmark with ground-truth boxes, 13 of the 24 estimates with an error
+// over 2 cm (scenes 0-9) were the true pose turned by 174-180 degrees about a model axis. The
+// colours can tell them apart where the model has a texture or vertex colours; the depth can
+// where the shape is not quite symmetric.
+//
+// Candidates: the estimate T and T * M_a for the half turns about the three principal axes a of
+// the model's surface (area-weighted second moments) through its surface centroid c,
+// M_a = translate(c) * rot_a(180 deg) * translate(-c), so that the flipped model occupies about
+// the same space. Each candidate is measured with measure_pose (sand/evidence.hpp) and scored
+//   score = inliers x support x colour agreement,
+// with support = inliers / (inliers + violations) and the colour agreement used only when it was
+// measured for every candidate (else 1 for all). The estimate is replaced by the best flip only if
+// that flip's score exceeds the estimate's by more than min_gain (relative): the estimate is the
+// filter's refined mode, a flip is not refined, and a tie must keep the filter's answer. (Refining
+// each flip first by a few rounds of random perturbations on the same score was tried: on the
+// benchmark below it changed no decision for the better and cost 10 times as much.)
+//
+// Measured (2 cores, lavapipe; scenes of `sand make-scenes --seed 1`): with ground-truth boxes on
+// scenes 0-9, ADD(-S) < 2 cm rose from 0.593 to 0.610 (59 instances); with the shipped detector on
+// all 30 scenes (with the presence verification after it), from 0.090 to 0.102 (166 instances).
+// It cannot help where the model has no texture and a box-like shape (the YCB gelatin box and
+// mustard bottle here: the four candidates score within 1% of each other), nor where the model's
+// colour is uniform (most LM-O vertex colours): there the frame does not tell the flips apart.
+#include <array>
+
+#include <glm/glm.hpp>
+
+#include "sand/evidence.hpp"
+#include "sand/filter.hpp"
+
+namespace sand {
+
+struct FlipParams {
+  bool enabled = true;
+  double min_gain = 0.1;          // a flip must score more than (1 + min_gain) x the estimate
+  unsigned min_colour_pixels = 100;  // colour compared on fewer pixels: not measured
+  EvidenceParams evidence;
+};
+
+// Surface centroid (metres, model frame) and principal axes (unit columns, by decreasing
+// variance) of a mesh, from the area-weighted second moments of its triangles.
+struct PrincipalAxes {
+  glm::vec3 centroid{0.0f};
+  glm::mat3 axes{1.0f};
+  glm::vec3 variance{0.0f};  // along each axis, m^2
+};
+PrincipalAxes principal_axes(const Mesh& mesh);
+
+// The estimate and its three flips: [0] = T, [1 + a] = T * M_a (see above).
+std::array<glm::mat4, 4> flip_candidates(const PrincipalAxes& axes, const glm::mat4& T_cam_obj);
+
+struct FlipDecision {
+  int chosen = 0;                      // index into candidates (0: the estimate kept)
+  std::array<glm::mat4, 4> candidates;
+  std::array<PoseEvidence, 4> evidence;
+  std::array<double, 4> score{};
+  std::array<double, 4> colour_agreement{};  // per candidate, -1 = not measured
+  bool colour_used = false;            // colour measured on every candidate
+};
+
+FlipDecision disambiguate_flips(const ObservedFrame& frame, const Mesh& mesh, const PrincipalAxes& axes,
+                                const glm::mat4& T_cam_obj, const FlipParams& params = {});
+
+// Applies the decision to the estimate: the chosen flip's pose and, as its refined box, that
+// pose's full-model footprint (c kept). Returns whether the estimate changed (chosen > 0).
+bool apply_flip(const FlipDecision& d, ObjectEstimate& e);
+
+}  // namespace sand
