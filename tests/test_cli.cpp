@@ -56,6 +56,16 @@ TEST_CASE("cli: sand bench --render-only runs (a smoke test; speed is reported, 
   CHECK(out.find("full") != std::string::npos);
 }
 
+TEST_CASE("cli: sand bench (the filter) runs, and times the paper's configuration at --paper-tile (a smoke test)") {
+  std::string out;
+  REQUIRE(run_sand("bench --tiles 16 --objects 1 --particles 8 --iterations 1 --cpu-iterations 1 --lod-triangles 100 "
+                   "--paper-objects 1 --paper-tile 16", out) == 0);
+  INFO(out);
+  CHECK(out.find("hyp/s") != std::string::npos);
+  CHECK(out.find("paper configuration (625 x 200), object 8, T=16,") != std::string::npos);
+  CHECK(out.find("(200 iterations)") != std::string::npos);
+}
+
 TEST_CASE("cli: bad input gives a clear error and exit code 2") {
   const std::string png = (sand::test::temp_dir("bad") / "a.png").string();
   SUBCASE("missing dataset folder") { expect_sand_error("render --dataset /nonexistent/ds --out " + png, "/nonexistent/ds"); }

@@ -160,6 +160,7 @@ void register_bench(CLI::App& app) {
   cmd->add_option("--iterations", f->iterations, "Filter: timed iterations per configuration (median)")->capture_default_str()->check(CLI::PositiveNumber);
   cmd->add_option("--cpu-iterations", f->cpu_iterations, "Filter: CPU reference iterations per configuration (0 = skip)")->capture_default_str();
   cmd->add_option("--paper-objects", f->paper_objects, "Filter: objects to time in the paper's configuration, 625 particles x 200 iterations (0 = skip)")->capture_default_str();
+  cmd->add_option("--paper-tile", f->params.tile_size, "Filter: tile size T of the paper's-configuration timing (the filter's default)")->capture_default_str();
   add_device_flags(*cmd, a->device);
   cmd->callback([a, f] {
     a->tiles = f->tiles;
