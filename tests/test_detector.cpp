@@ -423,8 +423,9 @@ TEST_CASE("train.py holds out whole scenes: no scene has crops on both sides of 
 // The shipped model (tools/train_detector.sh wrote it; CI does not train). Two checks that can
 // fail: on fresh crops of the training distribution (seeds the training never saw; scene crops
 // as the model's JSON says it was trained, from fresh scenes) the class of each crop's single cell
-// is right nearly as often as the held-out validation said (0.933 / 0.940 for the models trained
-// without / with scene crops; 0.85 leaves room for the sampling noise of 210 crops), and on the bundled real frames
+// is right nearly as often as the held-out validation said (0.933 for the model trained without
+// scene crops; 0.906 for the shipped one, trained with crops of 300 scenes and validated on 30
+// held-out scenes, which scores 0.871 here; 0.85 leaves room for the sampling noise of 210 crops), and on the bundled real frames
 // every present object has a good box (IoU > 0.5 with bbox_visib) among its 300 best (what the
 // shipped model reached: see the README; the synthetic-to-real gap is large).
 TEST_CASE("detector: the shipped model classifies fresh training-like crops and boxes the real objects") {
