@@ -24,8 +24,9 @@
 // benchmark below it changed no decision for the better and cost 10 times as much.)
 //
 // Measured (2 cores, lavapipe; scenes of `sand make-scenes --seed 1`): with ground-truth boxes on
-// scenes 0-9, ADD(-S) < 2 cm rose from 0.593 to 0.610 (59 instances); with the shipped detector on
-// all 30 scenes (with the presence verification after it), from 0.090 to 0.102 (166 instances).
+// scenes 0-9, ADD(-S) < 2 cm rose from 0.593 to 0.610 (59 instances); with the previous detector
+// (no scene crops) on all 30 scenes, with the presence verification after it, from 0.090 to 0.102
+// (166 instances).
 // It cannot help where the model has no texture and a box-like shape (the YCB gelatin box and
 // mustard bottle here: the four candidates score within 1% of each other), nor where the model's
 // colour is uniform (most LM-O vertex colours): there the frame does not tell the flips apart.
