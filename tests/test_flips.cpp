@@ -170,14 +170,7 @@ TEST_CASE("evidence: measure_pose counts and bad input") {
 TEST_CASE("sand verify: the flips put a half-turned mug back and record the decision") {
   const RealFrame r(1);
   const glm::mat4 turned = flip_candidates(principal_axes(r.meshes.at(14)), r.gt(14))[2];
-  FrameResult f{0, 1, 1.0, {}};
-  ObjectResult o;
-  o.estimate.obj_id = 14;
-  o.estimate.T_cam_obj = turned;
-  o.estimate.best_weight = 1.6;
-  o.estimate.present = true;
-  o.estimate.iterations = 50;
-  f.objects.push_back(o);
+  FrameResult f{0, 1, 1.0, {sand::test::present_result(14, turned, 1.6)}};
   const auto dir = sand::test::temp_dir("flips_cli");
   sand::write_results_json(dir / "in.json", std::span(&f, 1));
   for (const bool on : {true, false}) {

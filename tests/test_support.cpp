@@ -103,6 +103,16 @@ std::filesystem::path temp_dir(const std::string& tag) {
   return templ;
 }
 
+ObjectResult present_result(int obj_id, const glm::mat4& T_cam_obj, double best_weight) {
+  ObjectResult o;
+  o.estimate.obj_id = obj_id;
+  o.estimate.T_cam_obj = T_cam_obj;
+  o.estimate.best_weight = best_weight;
+  o.estimate.present = true;
+  o.estimate.iterations = 50;
+  return o;
+}
+
 Mesh box_mesh(glm::vec3 half) {
   Mesh m;
   m.name = "box";

@@ -7,6 +7,7 @@
 
 #include "sand/engine/context.hpp"
 #include "sand/filter.hpp"
+#include "sand/results.hpp"
 
 namespace sand::test {
 
@@ -36,6 +37,9 @@ std::string read_file(const std::filesystem::path& file);
 // Runs `sand args` and CHECKs the contract of bad input: exit code 2, one "sand: error: "
 // message containing `needle`, no internal error.
 void expect_sand_error(const std::string& args, const std::string& needle, const std::string& env = "");
+
+// A results-file entry as sand estimate writes it for a present estimate after 50 iterations.
+ObjectResult present_result(int obj_id, const glm::mat4& T_cam_obj, double best_weight);
 
 // A closed box mesh centred at the origin with the given half extents (metres), 12 triangles.
 Mesh box_mesh(glm::vec3 half);

@@ -169,15 +169,8 @@ TEST_CASE("sand verify: re-decides a results file's presence and records why") {
   // A results file as sand estimate writes it: the three objects at their ground-truth poses and
   // the mustard bottle (not in the frame) on the gelatin box.
   FrameResult f{0, 1, 1.0, {}};
-  for (auto [id, pose] : std::vector<std::pair<int, glm::mat4>>{{8, r.gt(8)}, {14, r.gt(14)}, {21, r.gt(21)}, {5, r.gt(8)}}) {
-    ObjectResult o;
-    o.estimate.obj_id = id;
-    o.estimate.T_cam_obj = pose;
-    o.estimate.best_weight = 1.8;
-    o.estimate.present = true;
-    o.estimate.iterations = 50;
-    f.objects.push_back(o);
-  }
+  for (auto [id, pose] : std::vector<std::pair<int, glm::mat4>>{{8, r.gt(8)}, {14, r.gt(14)}, {21, r.gt(21)}, {5, r.gt(8)}})
+    f.objects.push_back(sand::test::present_result(id, pose, 1.8));
   const auto dir = sand::test::temp_dir("verify_cli");
   sand::write_results_json(dir / "in.json", std::span(&f, 1));
   std::string out;
