@@ -184,6 +184,8 @@ sand::FrameResult sample_result() {
   present.estimate.converged = true;
   present.estimate.present = true;
   present.estimate.refined_box = {10, 20, 110, 220, 1.75};
+  present.estimate.box_index = 3;
+  present.estimate.box = {12, 18, 100, 230, 0.8};
   present.error_m = 0.0123;
   present.metric = "ADD";
   sand::ObjectResult absent;
@@ -253,6 +255,8 @@ TEST_CASE("results: JSON round trip") {
   CHECK(a.estimate.iterations == 37);
   CHECK(a.estimate.best_weight == 1.75);
   CHECK(same(a.estimate.refined_box, b.estimate.refined_box));
+  CHECK(same(a.estimate.box, b.estimate.box));  // the box the estimate's particle carries
+  CHECK(a.estimate.box_index == 3);
   for (int c = 0; c < 4; ++c)
     for (int r = 0; r < 4; ++r) CHECK(a.estimate.T_cam_obj[c][r] == doctest::Approx(b.estimate.T_cam_obj[c][r]).epsilon(1e-6));
   REQUIRE(a.error_m);

@@ -36,6 +36,10 @@ Synthetic synthesize(const Mesh& mesh, const glm::mat4& T, const Intrinsics& K, 
   return s;
 }
 
+bool same_box(const Box& a, const Box& b) {
+  return a.xmin == b.xmin && a.ymin == b.ymin && a.xmax == b.xmax && a.ymax == b.ymax && a.c == b.c;
+}
+
 }  // namespace
 
 TEST_CASE("filter end to end: a synthetic frame of a real asymmetric model, ADD under 5 mm") {
@@ -59,6 +63,43 @@ TEST_CASE("filter end to end: a synthetic frame of a real asymmetric model, ADD 
   CHECK(add < 0.005);
   CHECK(std::abs(est[0].refined_box.xmin - s.box.xmin) < 5);
   CHECK(std::abs(est[0].refined_box.ymax - s.box.ymax) < 5);
+  CHECK(test::gpu().validation_errors() == 0);
+}
+
+TEST_CASE("filter end to end: the estimate reports the box its particle carries") {
+  // Object 1 has two boxes, one on the model and one over the background plane; object 0 comes
+  // first so that object 1's boxes do not start at 0 in the flattened list. Whichever box wins,
+  // the reported index must be the one whose (pose, box) weight is the estimate's best weight:
+  // the estimate's pose is rescored with each of object 1's boxes by the same GPU pass.
+  const Intrinsics K{{1066.778, 1067.487, 312.9869, 241.3109}, 640, 480};
+  const Mesh driller = load_mesh(test::assets() / "lmo-models/models/obj_000008.ply");
+  glm::mat4 T = glm::mat4_cast(glm::normalize(glm::quat(0.8f, 0.3f, -0.4f, 0.2f)));
+  T[3] = glm::vec4(0.03f, -0.02f, 0.75f, 1.0f);
+  const Synthetic s = synthesize(driller, T, K, 11);
+  const Box background{5, 5, 60, 60, 0.5};
+  REQUIRE(s.box.xmin > background.xmax);
+  FilterParams p;
+  p.seed = 5;
+  p.particles = 64;
+  p.max_iterations = 20;
+  ParticleFilter pf(test::gpu(), std::span<const Mesh>(&driller, 1), p);
+  const std::vector<ObjectQuery> q{{7, 0, {s.box}}, {8, 0, {background, s.box}}};
+  const auto est = pf.estimate({&s.depth, K}, q);
+  REQUIRE(est.size() == 2);
+  CHECK(est[0].box_index == 0);
+  REQUIRE(est[1].box_index < 2);
+  CHECK(same_box(est[1].box, q[1].boxes[est[1].box_index]));
+  std::vector<gpu::Particle> parts = pf.particles();
+  for (uint32_t j = 0; j < 2; ++j) parts[p.particles + j] = make_particle(est[1].T_cam_obj, 1 + j, 1);  // global boxes 1, 2
+  pf.set_particles(parts);
+  pf.set_active(0, false);
+  pf.set_active(1, true);
+  pf.score();
+  const auto sc = pf.scores();
+  const double own = sc[p.particles + est[1].box_index].weight.x, other = sc[p.particles + 1 - est[1].box_index].weight.x;
+  MESSAGE("object 1: box ", est[1].box_index, ", best weight ", est[1].best_weight, ", rescored ", own, ", with the other box ", other);
+  CHECK(own == doctest::Approx(est[1].best_weight).epsilon(1e-5));
+  CHECK(std::abs(other - est[1].best_weight) > 0.05);
   CHECK(test::gpu().validation_errors() == 0);
 }
 

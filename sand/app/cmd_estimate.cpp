@@ -304,45 +304,58 @@ ProgressFn progress_line(bool quiet) {
   };
 }
 
-// --score-gt: the weight of the ground-truth pose next to the estimate's, both scored with the
-// object's highest-confidence box by the same GPU pass. W(gt) > W(estimate) means the search
-// missed the true pose; W(gt) <= W(estimate) means the weight itself prefers the estimate.
+// --score-gt: the weight of the ground-truth pose next to the estimate's, by the same GPU pass. The
+// estimate is scored with the box its particle carries; the ground-truth pose with every box of
+// the object (as many as there are particle slots), and the best of those is reported with the
+// box's index and confidence, and also with the estimate's box. W(gt) > W(estimate) means the
+// search missed the true pose; W(gt) <= W(estimate) for every box means the weight itself
+// prefers the estimate.
 void print_gt_scores(ParticleFilter& filter, const Observation& obs, const Input& in, const Plan& p,
                      const std::vector<ObjectEstimate>& est) {
   filter.load(obs, p.queries);
   std::vector<gpu::Particle> parts = filter.particles();
-  const auto& boxes = filter.boxes();
   const auto& objects = filter.objects();
+  std::vector<uint32_t> first_box(p.queries.size(), 0);
+  for (size_t o = 1; o < p.queries.size(); ++o)
+    first_box[o] = first_box[o - 1] + static_cast<uint32_t>(p.queries[o - 1].boxes.size());
   std::vector<int> gt_of(p.queries.size(), -1);
+  std::vector<uint32_t> scored(p.queries.size(), 0);  // boxes the ground truth was scored with
   for (size_t o = 0; o < p.queries.size(); ++o) {
-    int best_box = -1;
-    for (size_t b = 0; b < boxes.size(); ++b)
-      if (static_cast<size_t>(boxes[b].info.y) == o && (best_box < 0 || boxes[b].info.x > boxes[best_box].info.x))
-        best_box = static_cast<int>(b);
     for (size_t g = 0; g < in.frame.gt.size(); ++g)
       if (in.frame.gt[g].obj_id == p.queries[o].obj_id) gt_of[o] = static_cast<int>(g);
-    if (best_box < 0 || gt_of[o] < 0 || objects[o].range.y < 2) continue;
+    if (gt_of[o] < 0 || objects[o].range.y < 3 || est[o].iterations == 0) continue;
     const uint32_t first = objects[o].range.x, count = objects[o].range.y;
-    for (uint32_t i = 0; i < count; ++i)
-      parts[first + i] = make_particle(i == 1 ? est[o].T_cam_obj : in.frame.gt[gt_of[o]].T_cam_obj,
-                                       static_cast<uint32_t>(best_box), static_cast<uint32_t>(o));
+    const uint32_t own = first_box[o] + est[o].box_index, ob = static_cast<uint32_t>(o);
+    const glm::mat4& gt = in.frame.gt[static_cast<size_t>(gt_of[o])].T_cam_obj;
+    parts[first] = make_particle(est[o].T_cam_obj, own, ob);
+    parts[first + 1] = make_particle(gt, own, ob);
+    scored[o] = std::min<uint32_t>(count - 2, static_cast<uint32_t>(p.queries[o].boxes.size()));
+    for (uint32_t j = 0; j < scored[o]; ++j) parts[first + 2 + j] = make_particle(gt, first_box[o] + j, ob);
   }
   filter.set_particles(parts);
   filter.score();
   const std::vector<gpu::TileScore> sc = filter.scores();
-  std::printf("%-7s %9s %9s   %-26s %-26s\n", "obj_id", "W(gt)", "W(est)", "gt: N_b N_r N_in_box N_in", "estimate: same");
+  std::printf("%-7s %9s %9s %12s %9s %6s %6s   %-24s %-24s\n", "obj_id", "W(est)", "W(gt)", "W(gt) best", "box", "c",
+              "boxes", "estimate: N_b N_r Nib Nin", "gt, best box: same");
   for (size_t o = 0; o < p.queries.size(); ++o) {
-    if (gt_of[o] < 0 || objects[o].range.y < 2 || !objects[o].range.z) {
-      std::printf("%-7d %9s %9s   (no ground truth or no particles)\n", p.queries[o].obj_id, "-", "-");
+    if (scored[o] == 0) {
+      std::printf("%-7d %9s   (no ground truth, or it did not run)\n", p.queries[o].obj_id, "-");
       continue;
     }
-    const gpu::TileScore& g = sc[objects[o].range.x];
-    const gpu::TileScore& e = sc[objects[o].range.x + 1];
-    char gs[64], es[64];
-    std::snprintf(gs, sizeof gs, "%u %u %u %u", g.n_b, g.n_r, g.n_in_box, g.n_in);
+    const uint32_t first = objects[o].range.x;
+    uint32_t best = 0;
+    for (uint32_t j = 1; j < scored[o]; ++j)
+      if (sc[first + 2 + j].weight.x > sc[first + 2 + best].weight.x) best = j;
+    const gpu::TileScore& e = sc[first];
+    const gpu::TileScore& g = sc[first + 2 + best];
+    char es[64], gs[64];
     std::snprintf(es, sizeof es, "%u %u %u %u", e.n_b, e.n_r, e.n_in_box, e.n_in);
-    std::printf("%-7d %9.3f %9.3f   %-26s %-26s\n", p.queries[o].obj_id, g.weight.x, e.weight.x, gs, es);
+    std::snprintf(gs, sizeof gs, "%u %u %u %u", g.n_b, g.n_r, g.n_in_box, g.n_in);
+    std::printf("%-7d %9.3f %9.3f %12.3f %9u %6.3f %6u   %-24s %-24s\n", p.queries[o].obj_id, e.weight.x,
+                sc[first + 1].weight.x, g.weight.x, best, p.queries[o].boxes[best].c, scored[o], es, gs);
   }
+  std::printf("(W(gt): the ground-truth pose with the estimate's box; W(gt) best: with the best of the object's "
+              "first `boxes` boxes, index `box`, confidence c)\n");
 }
 
 struct Timing {

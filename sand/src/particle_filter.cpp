@@ -364,6 +364,8 @@ std::vector<ObjectEstimate> ParticleFilter::estimate(const Observation& obs, std
   const uint32_t n_obj = static_cast<uint32_t>(queries.size());
   std::vector<ObjectEstimate> out(n_obj);
   std::vector<double> best(n_obj, -1.0);
+  std::vector<uint32_t> first_box(n_obj, 0);  // boxes are flattened object by object
+  for (uint32_t b = static_cast<uint32_t>(m.boxes.size()); b-- > 0;) first_box[static_cast<uint32_t>(m.boxes[b].info.y)] = b;
   for (uint32_t o = 0; o < n_obj; ++o) {
     out[o].obj_id = queries[o].obj_id;
     if (!m.objects[o].range.z) out[o].reason = m.absent_reason[o];
@@ -383,6 +385,7 @@ std::vector<ObjectEstimate> ParticleFilter::estimate(const Observation& obs, std
       if (red[o].stats.y > best[o]) {  // best particle seen so far, any generation
         best[o] = red[o].stats.y;
         e.T_cam_obj = particle_pose(parts[red[o].best.x]);
+        e.box_index = parts[red[o].best.x].meta.x - first_box[o];
       }
       best_mean = std::max(best_mean, e.mean_weight);
       if (k + 1 >= m.params.min_iterations && e.mean_weight > m.params.tau) {
@@ -405,6 +408,7 @@ std::vector<ObjectEstimate> ParticleFilter::estimate(const Observation& obs, std
     if (!e.present) e.reason = "best weight " + std::to_string(best[o]) + " is under the presence threshold " +
                                std::to_string(m.params.presence_threshold);
     e.refined_box = footprint_box(m.lods[queries[o].mesh], e.T_cam_obj, m.K, ro, best[o]);
+    if (e.box_index < queries[o].boxes.size()) e.box = queries[o].boxes[e.box_index];
   }
   return out;
 }

@@ -87,6 +87,10 @@ json object_json(const ObjectResult& o) {
             {"best_weight", e.best_weight}, {"mean_weight", e.mean_weight}, {"iterations", e.iterations},
             {"converged", e.converged}};
   j.update(pose_obj(e));
+  if (e.iterations > 0) {
+    j["box_index"] = e.box_index;
+    j["box"] = box_json(e.box);
+  }
   if (o.error_m) {
     j["error_mm"] = *o.error_m * 1000.0;
     j["metric"] = o.metric;
@@ -161,6 +165,12 @@ ObjectResult Reader::object(const json& j, const std::string& where) const {
   const json& b = at(j, "refined_box", where);
   const std::string bw = where + " refined_box";
   e.refined_box = Box{num(b, "xmin", bw), num(b, "ymin", bw), num(b, "xmax", bw), num(b, "ymax", bw), num(b, "c", bw)};
+  if (j.contains("box")) {  // optional: files written before it was recorded lack it
+    const json& x = at(j, "box", where);
+    const std::string xw = where + " box";
+    e.box = Box{num(x, "xmin", xw), num(x, "ymin", xw), num(x, "xmax", xw), num(x, "ymax", xw), num(x, "c", xw)};
+    e.box_index = static_cast<uint32_t>(num(j, "box_index", where));
+  }
   if (j.contains("error_mm")) {
     o.error_m = num(j, "error_mm", where) / 1000.0;
     const json& m = at(j, "metric", where);

@@ -95,6 +95,10 @@ struct ObjectEstimate {
   bool present = false;       // best weight >= presence_threshold
   std::string reason;         // why absent (or why it could not run), empty otherwise
   Box refined_box;            // projected footprint of the estimate (c = best weight)
+  // The box the estimate's particle carries (a child keeps its parent's box): its index in the
+  // query's box list, and the box. Meaningful when iterations > 0.
+  uint32_t box_index = 0;
+  Box box;
 };
 
 struct Progress {
