@@ -497,7 +497,9 @@ TEST_CASE("estimate cli: a small run writes CSV, JSON, boxes and overlay, and th
 
 TEST_CASE("estimate cli: --score-gt scores the ground-truth pose with the filter's own weight") {
   // With 8 particles and 2 iterations the estimate is poor; the ground-truth pose of every object
-  // must still explain most of its box and its rendering (W = N_in_box/N_b + N_in/N_r + 0.1 c).
+  // must still explain most of its box and its rendering: W = N_in_box/N_b + N_in/N_r + gamma c
+  // with c = 1 (ground-truth boxes), gamma = 1 by default. One box per object, so the best box
+  // for the ground truth is the estimate's box (index 0) and both columns agree.
   std::string out;
   REQUIRE(run_sand("estimate --quiet --dataset " + ycbv() + " --frame 1 --boxes gt --particles 8 --iterations 2 --score-gt", out) == 0);
   std::istringstream lines(out);
@@ -505,14 +507,17 @@ TEST_CASE("estimate cli: --score-gt scores the ground-truth pose with the filter
   int rows = 0;
   while (std::getline(lines, line)) {
     std::istringstream row(line);
-    int id = 0;
-    double w_gt = 0, w_est = 0;
-    if (!(row >> id >> w_gt >> w_est)) continue;
-    if (line.find("yes") != std::string::npos || line.find("no ") != std::string::npos) continue;  // results table
+    int id = 0, box = -1, boxes = 0;
+    double w_est = 0, w_gt = 0, w_gt_best = 0, c = 0;
+    if (!(row >> id >> w_est >> w_gt >> w_gt_best >> box >> c >> boxes)) continue;
     INFO(line);
     ++rows;
-    CHECK(w_gt > 1.3);
-    CHECK(w_gt <= 2.1 + 1e-6);
+    CHECK(w_gt_best > 2.2);
+    CHECK(w_gt_best <= 3.0 + 1e-6);
+    CHECK(w_gt == doctest::Approx(w_gt_best));
+    CHECK(box == 0);
+    CHECK(c == 1.0);
+    CHECK(boxes == 1);
     CHECK(w_est >= 0.0);
   }
   CHECK(rows == 3);

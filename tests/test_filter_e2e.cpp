@@ -2,10 +2,12 @@
 // noise and a background plane), a box around it; the filter must recover the pose.
 #include <doctest/doctest.h>
 
+#include <cmath>
 #include <random>
 
 #include <glm/gtc/quaternion.hpp>
 
+#include "sand/engine/error.hpp"
 #include "sand/filter.hpp"
 #include "sand/results.hpp"
 #include "test_support.hpp"
@@ -116,4 +118,29 @@ TEST_CASE("filter end to end: no valid depth in the box means absent with a reas
   CHECK_FALSE(est[0].present);
   CHECK(est[0].reason.find("no valid depth") != std::string::npos);
   CHECK(est[0].iterations == 0);
+}
+
+TEST_CASE("filter: impossible weight coefficients and confidences are clear errors") {
+  const Mesh ape = load_mesh(test::assets() / "lmo-models/models/obj_000001.ply");
+  const std::span<const Mesh> one(&ape, 1);
+  FilterParams p;
+  p.gamma = -0.5;
+  CHECK_THROWS_WITH_AS(ParticleFilter(test::gpu(), one, p), doctest::Contains("finite and >= 0"), Error);
+  p.gamma = std::nan("");
+  CHECK_THROWS_WITH_AS(ParticleFilter(test::gpu(), one, p), doctest::Contains("finite and >= 0"), Error);
+  // W^s summed in 40.24 fixed point over the particles would wrap 64 bits: (1 + 1 + 30)^16 = 1.2e24.
+  p.gamma = 30.0;
+  p.sharpness = 16;
+  CHECK_THROWS_WITH_AS(ParticleFilter(test::gpu(), one, p), doctest::Contains("64-bit fixed-point"), Error);
+  p.sharpness = 8;  // 32^8 x 2^24 x 625 = 1.2e22: still too large
+  CHECK_THROWS_WITH_AS(ParticleFilter(test::gpu(), one, p), doctest::Contains("64-bit fixed-point"), Error);
+  p.gamma = 1.0;  // the default range: 3^8 x 2^24 x 625 = 6.9e13 fits
+  CHECK_NOTHROW(ParticleFilter(test::gpu(), one, p));
+  // A confidence above 1 would break the bound above (and is not a probability).
+  const Intrinsics K{{500, 500, 160, 120}, 320, 240};
+  DepthImage depth{320, 240, std::vector<float>(320 * 240, 0.8f)};
+  p.particles = 8;
+  ParticleFilter pf(test::gpu(), one, p);
+  const std::vector<ObjectQuery> q{{1, 0, {Box{100, 80, 180, 160, 1.5}}}};
+  CHECK_THROWS_WITH_AS(pf.estimate({&depth, K}, q), doctest::Contains("c in [0, 1]"), Error);
 }

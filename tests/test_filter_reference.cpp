@@ -206,7 +206,7 @@ TEST_CASE("filter reference: reduction per object") {
 
 TEST_CASE("filter reference: systematic resampling") {
   SUBCASE("unbiased: chi-square of ancestor counts over many iterations, floor/ceil per iteration") {
-    // 625 particles with weights in [0, 2.1] (the range of W with the default alpha, beta, gamma)
+    // 625 particles with weights in [0, 2.1] (the range of W at alpha = beta = 1, gamma = 0.1)
     // and some zeros: the total S is about 2^33, so a 64-bit U * S would wrap.
     const uint32_t N = 625, iterations = 400;
     Synthetic s({N});

@@ -562,12 +562,12 @@ void add_filter_options(CLI::App& cmd, FilterParams& p) {
   cmd.add_option("--min-iterations", p.min_iterations, "Convergence is not tested before this many iterations")->capture_default_str()->group(g);
   cmd.add_option("--alpha", p.alpha, "Weight of N_in_box / N_b: how much of the box the pose explains")->capture_default_str()->group(g);
   cmd.add_option("--beta", p.beta, "Weight of N_in / N_r: how much of the rendered pose the depth confirms")->capture_default_str()->group(g);
-  cmd.add_option("--gamma", p.gamma, "Weight of the box confidence c")->capture_default_str()->group(g);
+  cmd.add_option("--gamma", p.gamma, "Weight of the box confidence c (c is in [0, 1]; the paper gives no value; with detector boxes 1 did clearly better than 0.1, see sand/filter.hpp)")->capture_default_str()->group(g);
   cmd.add_option("--epsilon", p.epsilon, "Inlier distance between rendered and observed 3-D points (metres)")->capture_default_str()->group(g);
   cmd.add_option("--sharpness", p.sharpness, "Resample in proportion to W^sharpness (integer 1-16; 1 = the paper's W)")->capture_default_str()->check(CLI::Range(1, 16))->group(g);
   cmd.add_option("--sharpness-start", p.sharpness_start, "Tempering: sharpness at iteration 0, rising linearly to --sharpness over --sharpness-ramp iterations")->capture_default_str()->check(CLI::Range(1, 16))->group(g);
   cmd.add_option("--sharpness-ramp", p.sharpness_ramp, "Tempering: iterations from --sharpness-start to --sharpness (0 = no ramp)")->capture_default_str()->group(g);
-  cmd.add_option("--tau", p.tau, "Convergence: stop when an object's mean weight exceeds tau")->capture_default_str()->group(g);
+  cmd.add_option("--tau", p.tau, "Convergence: stop when an object's mean weight exceeds tau (W is at most alpha + beta + gamma)")->capture_default_str()->group(g);
   cmd.add_option("--presence", p.presence_threshold, "Best weight under this: the object is reported absent")->capture_default_str()->group(g);
   cmd.add_option("--tile", p.tile_size, "Tile side T (samples) of each particle's window")->capture_default_str()->group(g);
   cmd.add_option("--lod-triangles", p.lod_triangles, "Triangle budget of the rendered level of detail")->capture_default_str()->group(g);

@@ -78,9 +78,9 @@ glm::vec4 uniform_rotation(float u1, float u2, float u3) {
 void check_box(const Box& b, int obj_id, size_t j) {
   const bool finite = std::isfinite(b.xmin) && std::isfinite(b.ymin) && std::isfinite(b.xmax) && std::isfinite(b.ymax) &&
                       std::isfinite(b.c);
-  if (!finite || b.xmax <= b.xmin || b.ymax <= b.ymin || b.c < 0)
+  if (!finite || b.xmax <= b.xmin || b.ymax <= b.ymin || b.c < 0 || b.c > 1)
     throw Error("object " + std::to_string(obj_id) + ": box " + std::to_string(j) +
-                " is not a box (need xmin < xmax, ymin < ymax, c >= 0, all finite)");
+                " is not a box (need xmin < xmax, ymin < ymax, c in [0, 1], all finite)");
 }
 
 }  // namespace

@@ -239,6 +239,18 @@ ParticleFilter::ParticleFilter(const Context& ctx, std::span<const Mesh> meshes,
   if (params.sharpness < 1 || params.sharpness > 16) throw Error("sharpness must be an integer from 1 to 16");
   if (params.sharpness_ramp && (params.sharpness_start < 1 || params.sharpness_start > 16))
     throw Error("sharpness start must be an integer from 1 to 16");
+  if (!(params.alpha >= 0 && params.beta >= 0 && params.gamma >= 0) ||
+      !std::isfinite(params.alpha + params.beta + params.gamma))
+    throw Error("the weight coefficients alpha, beta and gamma must be finite and >= 0");
+  {
+    // Resampling sums W^s in 40.24 fixed point over an object's particles in 64 bits; W is at most
+    // alpha + beta + gamma (c in [0, 1]). Refuse what would wrap instead of resampling garbage.
+    const double s = std::max<double>(params.sharpness, params.sharpness_ramp ? params.sharpness_start : 1);
+    const double total = std::pow(params.alpha + params.beta + params.gamma, s) * SAND_WEIGHT_ONE * params.particles;
+    if (!(total < 9.0e18))
+      throw Error("(alpha + beta + gamma)^sharpness x particles is too large for the resampling's 64-bit fixed-point "
+                  "sums (at most about 5e11): lower the weight coefficients, the sharpness or the particle count");
+  }
   if (meshes.empty()) throw Error("the filter needs at least one model");
   if (!ctx.physical_device().getFeatures().shaderInt64)
     throw Error(ctx.chosen().name + " lacks shaderInt64, which the filter's exact resampling needs");

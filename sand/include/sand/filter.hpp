@@ -48,7 +48,13 @@ struct FilterParams {
   uint32_t min_iterations = 5;      // convergence is not tested before this many iterations
   double alpha = 1.0;               // weight of N_in_box / N_b (how much of the box is explained)
   double beta = 1.0;                // weight of N_in / N_r (how much of the hypothesis is confirmed)
-  double gamma = 0.1;               // weight of the box confidence c
+  // Weight of the box confidence c (the paper gives no value). With ground-truth boxes (c = 1 for
+  // all) it only shifts every weight; with the detector's 100 boxes per class it decides which
+  // boxes' hypotheses win: at 0.1 the winners sat mostly in low-confidence boxes (c 0.02-0.5)
+  // that a wrong pose explains almost fully, e.g. a flat face flush with the table. Measured on
+  // 8 validation scenes (make-scenes --seed 3, 40 instances, detector boxes): 20 % under 2 cm at
+  // 0.1, 30-33 % at 1 or 2, 14 % at 0.5 (28 instances).
+  double gamma = 1.0;
   double epsilon = 0.01;            // metres: inlier distance (sensor resolution)
   // Resampling draws children in proportion to W^sharpness. 1 is the paper's rule read
   // literally; with W in [0, alpha + beta + gamma] its selection pressure is too weak for 625
@@ -63,7 +69,11 @@ struct FilterParams {
   uint32_t sharpness_start = 1;
   uint32_t sharpness_ramp = 40;
   uint32_t sharpness_at(uint32_t k) const;
-  double tau = 1.5;                 // convergence: mean weight of an object's particles above tau
+  // Convergence: mean weight of an object's particles above tau. With gamma = 1 and c near 1,
+  // 2.3 asks as much of the fit (alpha and beta terms) as 1.5 did at gamma = 0.1; at 1.5 the
+  // filter stopped after about 34 iterations with coarse poses (validation above: 17.5 % under
+  // 1 cm against 30 % at 2.3).
+  double tau = 2.3;
   double presence_threshold = 0.6;  // best weight below this: the object is reported absent
   uint32_t tile_size = 64;          // T: tile side in samples
   size_t lod_triangles = 1000;      // triangle budget of the rendered level of detail
