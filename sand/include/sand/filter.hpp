@@ -53,7 +53,7 @@ struct FilterParams {
   // boxes' hypotheses win: at 0.1 the winners sat mostly in low-confidence boxes (c 0.02-0.5)
   // that a wrong pose explains almost fully, e.g. a flat face flush with the table. Measured on
   // 8 validation scenes (make-scenes --seed 3, 40 instances, detector boxes): 20 % under 2 cm at
-  // 0.1, 30-33 % at 1 or 2, 14 % at 0.5 (28 instances).
+  // 0.1 (tau 1.5) and at 0.5 (tau 1.8), 30-32.5 % at 1 (tau 1.5-2.3) and 2 (tau 3).
   double gamma = 1.0;
   double epsilon = 0.01;            // metres: inlier distance (sensor resolution)
   // Resampling draws children in proportion to W^sharpness. 1 is the paper's rule read
