@@ -498,8 +498,8 @@ TEST_CASE("estimate cli: a small run writes CSV, JSON, boxes and overlay, and th
 TEST_CASE("estimate cli: --score-gt scores the ground-truth pose with the filter's own weight") {
   // With 8 particles and 2 iterations the estimate is poor; the ground-truth pose of every object
   // must still explain most of its box and its rendering: W = N_in_box/N_b + N_in/N_r + gamma c
-  // with c = 1 (ground-truth boxes), gamma = 1 by default. One box per object, so the best box
-  // for the ground truth is the estimate's box (index 0) and both columns agree.
+  // with c = 1 (ground-truth boxes) and gamma 0.1 (the default for them). One box per object, so
+  // the best box for the ground truth is the estimate's box (index 0) and both columns agree.
   std::string out;
   REQUIRE(run_sand("estimate --quiet --dataset " + ycbv() + " --frame 1 --boxes gt --particles 8 --iterations 2 --score-gt", out) == 0);
   std::istringstream lines(out);
@@ -512,8 +512,8 @@ TEST_CASE("estimate cli: --score-gt scores the ground-truth pose with the filter
     if (!(row >> id >> w_est >> w_gt >> w_gt_best >> box >> c >> boxes)) continue;
     INFO(line);
     ++rows;
-    CHECK(w_gt_best > 2.2);
-    CHECK(w_gt_best <= 3.0 + 1e-6);
+    CHECK(w_gt_best > 1.3);
+    CHECK(w_gt_best <= 2.1 + 1e-6);
     CHECK(w_gt == doctest::Approx(w_gt_best));
     CHECK(box == 0);
     CHECK(c == 1.0);
@@ -589,6 +589,9 @@ TEST_CASE("estimate cli: --boxes detector (the default) runs stage 1 on the fram
   const auto j = nlohmann::json::parse(sand::test::read_file(dir / "r.json"));
   CHECK(j["verify_params"]["max_shared"] == 0.5);
   CHECK(j["flip_params"]["enabled"] == true);
+  // Detector boxes have graded confidences: gamma and tau default to the values chosen for them.
+  CHECK(j["params"]["gamma"] == sand::k_graded_gamma);
+  CHECK(j["params"]["tau"] == sand::k_graded_tau);
   int checked = 0, rejected = 0;
   for (const auto& o : j["frames"][0]["objects"]) {
     CAPTURE(o["obj_id"]);
@@ -614,4 +617,26 @@ TEST_CASE("estimate cli: --boxes detector (the default) runs stage 1 on the fram
   expect_sand_error("estimate --rgb " + frame_dir() + "/rgb/000001.png --depth " + frame_dir() + "/depth/000001.png --camera " +
                         camera_file(dir).string() + " --models " + models.string() + " --objects 77",
                     "object 77 is not a class of the detector");
+}
+
+TEST_CASE("estimate cli: gamma and tau default by box source, and given values win") {
+  const fs::path dir = sand::test::temp_dir("estgamma");
+  const std::string small = " --quiet --dataset " + ycbv() + " --scene 0 --frame 1 --objects 21 --particles 8 --iterations 2 --tile 32";
+  std::string out;
+  const auto params_of = [&](const std::string& args) {
+    const fs::path file = dir / "r.json";
+    REQUIRE(run_sand("estimate" + small + args + " --out-json " + file.string(), out) == 0);
+    return nlohmann::json::parse(sand::test::read_file(file))["params"];
+  };
+  const sand::FilterParams lib;
+  const auto gt = params_of(" --boxes gt");
+  CHECK(gt["gamma"] == lib.gamma);  // equal confidences: the library defaults
+  CHECK(gt["tau"] == lib.tau);
+  CHECK(lib.gamma != sand::k_graded_gamma);
+  const auto given = params_of(" --boxes detector --gamma 0.3 --tau 1.9");
+  CHECK(given["gamma"] == 0.3);
+  CHECK(given["tau"] == 1.9);
+  const auto one = params_of(" --boxes detector --gamma 0.4");
+  CHECK(one["gamma"] == 0.4);
+  CHECK(one["tau"] == sand::k_graded_tau);
 }

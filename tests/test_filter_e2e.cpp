@@ -134,7 +134,7 @@ TEST_CASE("filter: impossible weight coefficients and confidences are clear erro
   CHECK_THROWS_WITH_AS(ParticleFilter(test::gpu(), one, p), doctest::Contains("64-bit fixed-point"), Error);
   p.sharpness = 8;  // 32^8 x 2^24 x 625 = 1.2e22: still too large
   CHECK_THROWS_WITH_AS(ParticleFilter(test::gpu(), one, p), doctest::Contains("64-bit fixed-point"), Error);
-  p.gamma = 1.0;  // the default range: 3^8 x 2^24 x 625 = 6.9e13 fits
+  p.gamma = 1.0;  // the range for detector boxes (k_graded_gamma): 3^8 x 2^24 x 625 = 6.9e13 fits
   CHECK_NOTHROW(ParticleFilter(test::gpu(), one, p));
   // A confidence above 1 would break the bound above (and is not a probability).
   const Intrinsics K{{500, 500, 160, 120}, 320, 240};

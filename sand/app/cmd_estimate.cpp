@@ -562,12 +562,12 @@ void add_filter_options(CLI::App& cmd, FilterParams& p) {
   cmd.add_option("--min-iterations", p.min_iterations, "Convergence is not tested before this many iterations")->capture_default_str()->group(g);
   cmd.add_option("--alpha", p.alpha, "Weight of N_in_box / N_b: how much of the box the pose explains")->capture_default_str()->group(g);
   cmd.add_option("--beta", p.beta, "Weight of N_in / N_r: how much of the rendered pose the depth confirms")->capture_default_str()->group(g);
-  cmd.add_option("--gamma", p.gamma, "Weight of the box confidence c (c is in [0, 1]; the paper gives no value; with detector boxes 1 did clearly better than 0.1, see sand/filter.hpp)")->capture_default_str()->group(g);
+  cmd.add_option("--gamma", p.gamma, "Weight of the box confidence c (c is in [0, 1]; the paper gives no value). Default with --boxes detector: 1 (graded confidences; see sand/filter.hpp), else 0.1")->capture_default_str()->group(g);
   cmd.add_option("--epsilon", p.epsilon, "Inlier distance between rendered and observed 3-D points (metres)")->capture_default_str()->group(g);
   cmd.add_option("--sharpness", p.sharpness, "Resample in proportion to W^sharpness (integer 1-16; 1 = the paper's W)")->capture_default_str()->check(CLI::Range(1, 16))->group(g);
   cmd.add_option("--sharpness-start", p.sharpness_start, "Tempering: sharpness at iteration 0, rising linearly to --sharpness over --sharpness-ramp iterations")->capture_default_str()->check(CLI::Range(1, 16))->group(g);
   cmd.add_option("--sharpness-ramp", p.sharpness_ramp, "Tempering: iterations from --sharpness-start to --sharpness (0 = no ramp)")->capture_default_str()->group(g);
-  cmd.add_option("--tau", p.tau, "Convergence: stop when an object's mean weight exceeds tau (W is at most alpha + beta + gamma)")->capture_default_str()->group(g);
+  cmd.add_option("--tau", p.tau, "Convergence: stop when an object's mean weight exceeds tau (W is at most alpha + beta + gamma). Default with --boxes detector: 2.3, else 1.5")->capture_default_str()->group(g);
   cmd.add_option("--presence", p.presence_threshold, "Best weight under this: the object is reported absent")->capture_default_str()->group(g);
   cmd.add_option("--tile", p.tile_size, "Tile side T (samples) of each particle's window")->capture_default_str()->group(g);
   cmd.add_option("--lod-triangles", p.lod_triangles, "Triangle budget of the rendered level of detail")->capture_default_str()->group(g);
@@ -622,7 +622,13 @@ void register_estimate(CLI::App& app) {
   cmd->add_flag("--all-frames", a->all_frames, "With --dataset: every frame of every scene in turn (--scene/--frame ignored); --out-csv/--out-json hold all frames, --overlay names a folder (one PNG per frame)")->group(in);
   cmd->add_flag("--score-gt", a->score_gt, "Also score the ground-truth pose (needs --dataset) with the same weight as the estimate and print both: tells a search failure (W(gt) > W(est)) from a weight that prefers a wrong pose");
   add_device_flags(*cmd, a->device);
-  cmd->callback([a] {
+  cmd->callback([a, cmd] {
+    // Detector boxes have graded confidences: unless given, gamma and tau take the values chosen
+    // for them (sand/filter.hpp, k_graded_gamma); ground-truth and file boxes keep the defaults.
+    if (a->boxes == "detector") {
+      if (cmd->get_option("--gamma")->count() == 0) a->params.gamma = k_graded_gamma;
+      if (cmd->get_option("--tau")->count() == 0) a->params.tau = k_graded_tau;
+    }
     a->noise.seed = a->params.seed;
     a->verify.epsilon = a->params.epsilon;  // the verification's inliers are the filter's
     flip_params_from(a->verify, a->flips);

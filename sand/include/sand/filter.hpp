@@ -48,13 +48,13 @@ struct FilterParams {
   uint32_t min_iterations = 5;      // convergence is not tested before this many iterations
   double alpha = 1.0;               // weight of N_in_box / N_b (how much of the box is explained)
   double beta = 1.0;                // weight of N_in / N_r (how much of the hypothesis is confirmed)
-  // Weight of the box confidence c (the paper gives no value). With ground-truth boxes (c = 1 for
-  // all) it only shifts every weight; with the detector's 100 boxes per class it decides which
-  // boxes' hypotheses win: at 0.1 the winners sat mostly in low-confidence boxes (c 0.02-0.5)
-  // that a wrong pose explains almost fully, e.g. a flat face flush with the table. Measured on
-  // 8 validation scenes (make-scenes --seed 3, 40 instances, detector boxes): 20 % under 2 cm at
-  // 0.1 (tau 1.5) and at 0.5 (tau 1.8), 30-32.5 % at 1 (tau 1.5-2.3) and 2 (tau 3).
-  double gamma = 1.0;
+  // Weight of the box confidence c (the paper gives no value). 0.1 suits boxes of equal
+  // confidence (ground truth): there gamma c only adds a constant to every W, which weakens the
+  // selection of W^sharpness (at 1: 57.6 % under 2 cm on benchmark scenes 0-9 from ground-truth
+  // boxes against 61.0 %, and a synthetic driller missed). With a detector's graded confidences it
+  // must count as much as a fit term, or hypotheses in low-confidence boxes that a wrong pose
+  // explains almost fully win (e.g. a flat face flush with the table): see k_graded_gamma.
+  double gamma = 0.1;
   double epsilon = 0.01;            // metres: inlier distance (sensor resolution)
   // Resampling draws children in proportion to W^sharpness. 1 is the paper's rule read
   // literally; with W in [0, alpha + beta + gamma] its selection pressure is too weak for 625
@@ -69,11 +69,7 @@ struct FilterParams {
   uint32_t sharpness_start = 1;
   uint32_t sharpness_ramp = 40;
   uint32_t sharpness_at(uint32_t k) const;
-  // Convergence: mean weight of an object's particles above tau. With gamma = 1 and c near 1,
-  // 2.3 asks as much of the fit (alpha and beta terms) as 1.5 did at gamma = 0.1; at 1.5 the
-  // filter stopped after about 34 iterations with coarse poses (validation above: 17.5 % under
-  // 1 cm against 30 % at 2.3).
-  double tau = 2.3;
+  double tau = 1.5;                 // convergence: mean weight of an object's particles above tau
   double presence_threshold = 0.6;  // best weight below this: the object is reported absent
   uint32_t tile_size = 64;          // T: tile side in samples
   size_t lod_triangles = 1000;      // triangle budget of the rendered level of detail
@@ -88,6 +84,15 @@ struct FilterParams {
   NoiseSchedule noise;
   uint64_t seed = 1;
 };
+
+// gamma and tau for boxes of graded confidence (a detector's; `sand estimate --boxes detector`
+// uses them unless told otherwise). Chosen on 8 validation scenes (make-scenes --seed 3, not the
+// benchmark; 40 instances, detector boxes): under 2 cm 20 % at gamma 0.1 (tau 1.5) and at 0.5
+// (tau 1.8), 30-32.5 % at 1 (tau 1.5-2.3) and at 2 (tau 3). tau 2.3 asks of the fit terms what
+// 1.5 asks at gamma 0.1 when c is near 1; at 1.5 the filter stopped after about 34 iterations with
+// coarse poses (17.5 % under 1 cm against 30 %).
+inline constexpr double k_graded_gamma = 1.0;
+inline constexpr double k_graded_tau = 2.3;
 
 // What to look for: one object with its model and its boxes.
 struct ObjectQuery {
