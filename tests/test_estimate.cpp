@@ -41,16 +41,12 @@ std::string error_of(const std::function<void()>& f) {
   return "";
 }
 
-bool same(const sand::Box& a, const sand::Box& b) {
-  return a.xmin == b.xmin && a.ymin == b.ymin && a.xmax == b.xmax && a.ymax == b.ymax && a.c == b.c;
-}
-
 bool same(const sand::BoxMap& a, const sand::BoxMap& b) {
   if (a.size() != b.size()) return false;
   for (const auto& [id, list] : a) {
     if (!b.count(id) || b.at(id).size() != list.size()) return false;
     for (size_t i = 0; i < list.size(); ++i)
-      if (!same(list[i], b.at(id)[i])) return false;
+      if (!sand::test::same_box(list[i], b.at(id)[i])) return false;
   }
   return true;
 }
@@ -135,8 +131,8 @@ TEST_CASE("boxes: jitter and distractors are deterministic by seed") {
 TEST_CASE("boxes: clipping to the image drops boxes entirely outside") {
   const auto out = sand::clip_boxes({{-50, -20, 100, 90, 0.5}, {700, 10, 800, 50, 1.0}, {600, 400, 700, 500, 1.0}}, 640, 480);
   REQUIRE(out.size() == 2);
-  CHECK(same(out[0], sand::Box{0, 0, 100, 90, 0.5}));
-  CHECK(same(out[1], sand::Box{600, 400, 640, 480, 1.0}));
+  CHECK(sand::test::same_box(out[0], sand::Box{0, 0, 100, 90, 0.5}));
+  CHECK(sand::test::same_box(out[1], sand::Box{600, 400, 640, 480, 1.0}));
 }
 
 TEST_CASE("boxes: JSON file round trip and validation naming the file and the entry") {
@@ -254,8 +250,8 @@ TEST_CASE("results: JSON round trip") {
   CHECK(a.estimate.converged);
   CHECK(a.estimate.iterations == 37);
   CHECK(a.estimate.best_weight == 1.75);
-  CHECK(same(a.estimate.refined_box, b.estimate.refined_box));
-  CHECK(same(a.estimate.box, b.estimate.box));  // the box the estimate's particle carries
+  CHECK(sand::test::same_box(a.estimate.refined_box, b.estimate.refined_box));
+  CHECK(sand::test::same_box(a.estimate.box, b.estimate.box));  // the box the estimate's particle carries
   CHECK(a.estimate.box_index == 3);
   for (int c = 0; c < 4; ++c)
     for (int r = 0; r < 4; ++r) CHECK(a.estimate.T_cam_obj[c][r] == doctest::Approx(b.estimate.T_cam_obj[c][r]).epsilon(1e-6));

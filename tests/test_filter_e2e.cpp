@@ -38,17 +38,23 @@ Synthetic synthesize(const Mesh& mesh, const glm::mat4& T, const Intrinsics& K, 
   return s;
 }
 
-bool same_box(const Box& a, const Box& b) {
-  return a.xmin == b.xmin && a.ymin == b.ymin && a.xmax == b.xmax && a.ymax == b.ymax && a.c == b.c;
-}
+// The driller (LM-O 8) at a fixed asymmetric pose 0.75 m away, seen by the YCB-Video camera.
+struct DrillerScene {
+  Intrinsics K{{1066.778, 1067.487, 312.9869, 241.3109}, 640, 480};
+  Mesh driller = load_mesh(test::assets() / "lmo-models/models/obj_000008.ply");
+  glm::mat4 T = pose();
+  static glm::mat4 pose() {
+    glm::mat4 T = glm::mat4_cast(glm::normalize(glm::quat(0.8f, 0.3f, -0.4f, 0.2f)));
+    T[3] = glm::vec4(0.03f, -0.02f, 0.75f, 1.0f);
+    return T;
+  }
+};
 
 }  // namespace
 
 TEST_CASE("filter end to end: a synthetic frame of a real asymmetric model, ADD under 5 mm") {
-  const Intrinsics K{{1066.778, 1067.487, 312.9869, 241.3109}, 640, 480};
-  const Mesh driller = load_mesh(test::assets() / "lmo-models/models/obj_000008.ply");
-  glm::mat4 T = glm::mat4_cast(glm::normalize(glm::quat(0.8f, 0.3f, -0.4f, 0.2f)));
-  T[3] = glm::vec4(0.03f, -0.02f, 0.75f, 1.0f);
+  const DrillerScene d;
+  const auto& [K, driller, T] = d;
   const Synthetic s = synthesize(driller, T, K, 7);
   FilterParams p;
   p.seed = 3;
@@ -73,10 +79,8 @@ TEST_CASE("filter end to end: the estimate reports the box its particle carries"
   // first so that object 1's boxes do not start at 0 in the flattened list. Whichever box wins,
   // the reported index must be the one whose (pose, box) weight is the estimate's best weight:
   // the estimate's pose is rescored with each of object 1's boxes by the same GPU pass.
-  const Intrinsics K{{1066.778, 1067.487, 312.9869, 241.3109}, 640, 480};
-  const Mesh driller = load_mesh(test::assets() / "lmo-models/models/obj_000008.ply");
-  glm::mat4 T = glm::mat4_cast(glm::normalize(glm::quat(0.8f, 0.3f, -0.4f, 0.2f)));
-  T[3] = glm::vec4(0.03f, -0.02f, 0.75f, 1.0f);
+  const DrillerScene d;
+  const auto& [K, driller, T] = d;
   const Synthetic s = synthesize(driller, T, K, 11);
   const Box background{5, 5, 60, 60, 0.5};
   REQUIRE(s.box.xmin > background.xmax);
@@ -90,7 +94,7 @@ TEST_CASE("filter end to end: the estimate reports the box its particle carries"
   REQUIRE(est.size() == 2);
   CHECK(est[0].box_index == 0);
   REQUIRE(est[1].box_index < 2);
-  CHECK(same_box(est[1].box, q[1].boxes[est[1].box_index]));
+  CHECK(test::same_box(est[1].box, q[1].boxes[est[1].box_index]));
   std::vector<gpu::Particle> parts = pf.particles();
   for (uint32_t j = 0; j < 2; ++j) parts[p.particles + j] = make_particle(est[1].T_cam_obj, 1 + j, 1);  // global boxes 1, 2
   pf.set_particles(parts);

@@ -76,6 +76,10 @@ std::filesystem::path dataset_copy(const std::string& tag) {
   return dir;
 }
 
+bool same_box(const Box& a, const Box& b) {
+  return a.xmin == b.xmin && a.ymin == b.ymin && a.xmax == b.xmax && a.ymax == b.ymax && a.c == b.c;
+}
+
 Box mask_box(const cv::Mat& mask, double c) {
   if (mask.empty()) throw std::runtime_error("mask_box of an empty mask");
   int x0 = mask.cols, y0 = mask.rows, x1 = -1, y1 = -1;

@@ -44,6 +44,9 @@ ObjectResult present_result(int obj_id, const glm::mat4& T_cam_obj, double best_
 // A closed box mesh centred at the origin with the given half extents (metres), 12 triangles.
 Mesh box_mesh(glm::vec3 half);
 
+// Every field equal, confidence included (exact: for boxes copied or read back, not recomputed).
+bool same_box(const Box& a, const Box& b);
+
 // Bounding rectangle of a mask: pixel (i, j) inside when xmin <= i < xmax, ymin <= j < ymax.
 Box mask_box(const cv::Mat& mask, double c = 1.0);
 
