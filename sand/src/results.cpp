@@ -140,6 +140,11 @@ struct Reader {
     }
     return out;
   }
+  Box box(const json& obj, const char* key, const std::string& where) const {
+    const json& b = at(obj, key, where);
+    const std::string w = where + " " + key;
+    return Box{num(b, "xmin", w), num(b, "ymin", w), num(b, "xmax", w), num(b, "ymax", w), num(b, "c", w)};
+  }
   ObjectResult object(const json& j, const std::string& where) const;
   FrameResult frame(const json& j, const std::string& where) const;
 };
@@ -162,13 +167,9 @@ ObjectResult Reader::object(const json& j, const std::string& where) const {
     for (int c = 0; c < 3; ++c) e.T_cam_obj[c][r] = static_cast<float>(R[static_cast<size_t>(r * 3 + c)]);
     e.T_cam_obj[3][r] = static_cast<float>(t[static_cast<size_t>(r)]);
   }
-  const json& b = at(j, "refined_box", where);
-  const std::string bw = where + " refined_box";
-  e.refined_box = Box{num(b, "xmin", bw), num(b, "ymin", bw), num(b, "xmax", bw), num(b, "ymax", bw), num(b, "c", bw)};
+  e.refined_box = box(j, "refined_box", where);
   if (j.contains("box")) {  // optional: files written before it was recorded lack it
-    const json& x = at(j, "box", where);
-    const std::string xw = where + " box";
-    e.box = Box{num(x, "xmin", xw), num(x, "ymin", xw), num(x, "xmax", xw), num(x, "ymax", xw), num(x, "c", xw)};
+    e.box = box(j, "box", where);
     e.box_index = static_cast<uint32_t>(num(j, "box_index", where));
   }
   if (j.contains("error_mm")) {
