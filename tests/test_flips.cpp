@@ -12,6 +12,7 @@
 #include <nlohmann/json.hpp>
 
 #include "sand/bop.hpp"
+#include "sand/engine/color_renderer.hpp"
 #include "sand/engine/error.hpp"
 #include "sand/flips.hpp"
 #include "sand/results.hpp"
@@ -196,4 +197,112 @@ TEST_CASE("sand verify: the flips put a half-turned mug back and record the deci
       CHECK_FALSE(j["frames"][0]["objects"][0].contains("flip"));
     }
   }
+}
+
+namespace {
+
+// A frame of one model alone, rendered with shading at a known pose (the real frames' camera):
+// the observed colour and depth are exact, so what the texture says can be measured apart from
+// sensor noise. The pose shows the can's large printed face obliquely, lit from the upper left.
+struct RenderedFrame {
+  BopDataset ds{ycbv()};
+  Intrinsics K = ds.load_frame(0, 1).K;
+  Mesh mesh;
+  glm::mat4 gt{1.0f};
+  DepthImage depth;
+  cv::Mat bgr;
+  ObservedFrame observed;
+  explicit RenderedFrame(int obj_id) : mesh(load_mesh(ds.model_path(obj_id))) {
+    gt = glm::translate(glm::mat4(1.0f), glm::vec3(0.02f, 0.01f, 0.6f)) *
+         glm::rotate(glm::mat4(1.0f), 0.5f, glm::normalize(glm::vec3(1.0f, 0.4f, 0.2f)));
+    Lighting light;
+    light.ambient = glm::vec3(0.35f);
+    light.lights.push_back({Light::Type::directional, glm::normalize(glm::vec3(0.5f, 0.6f, 1.0f)), glm::vec3(0.8f)});
+    const SceneObject so{0, gt};
+    const ColorImage img = cpu_render_color(std::span<const Mesh>(&mesh, 1), K, std::span(&so, 1), light);
+    depth.width = img.width;
+    depth.height = img.height;
+    depth.depth = img.depth;
+    bgr = cv::Mat(img.height, img.width, CV_8UC3);
+    for (size_t p = 0; p < img.depth.size(); ++p)
+      for (int c = 0; c < 3; ++c) bgr.data[3 * p + c] = img.rgb[3 * p + 2 - c];
+    observed = observe(depth, bgr, K, true, "test");
+  }
+  // The pose moved sideways by `px` pixels at its depth: a filter estimate a few millimetres off.
+  glm::mat4 shifted(const glm::mat4& T, double px) const {
+    glm::mat4 out = T;
+    out[3].x += static_cast<float>(px * T[3].z / K.cam.fx);
+    return out;
+  }
+};
+
+}  // namespace
+
+TEST_CASE("evidence: the texture correlation finds the printed can's pattern a few pixels off, not its half turns'") {
+  const RenderedFrame f(9);  // 010_potted_meat_can, textured
+  EvidenceParams p;
+  p.texture_window = 9;
+  p.texture_shift = 3;
+  const PoseEvidence at = measure_pose(f.observed, f.mesh, f.gt, p);
+  REQUIRE(at.colour_pixels > 1000);
+  const double r_gt = at.texture_correlation(100, 0.05);
+  MESSAGE("texture correlation at the true pose " << r_gt);
+  CHECK(r_gt > 0.6);
+  // Two pixels off: found again by the shift search, much weaker without it.
+  const glm::mat4 off = f.shifted(f.gt, 2.0);
+  const double r_off = measure_pose(f.observed, f.mesh, off, p).texture_correlation(100, 0.05);
+  EvidenceParams no_shift = p;
+  no_shift.texture_shift = 0;
+  const double r_off0 = measure_pose(f.observed, f.mesh, off, no_shift).texture_correlation(100, 0.05);
+  MESSAGE("two pixels off: " << r_off << " with the shift search, " << r_off0 << " without");
+  CHECK(r_off > 0.7);
+  CHECK(r_off0 < r_off - 0.2);
+  // The half turns show the pattern elsewhere.
+  const auto flipped = flip_candidates(principal_axes(f.mesh), f.gt);
+  for (size_t k = 1; k < 4; ++k) {
+    CAPTURE(k);
+    const PoseEvidence e = measure_pose(f.observed, f.mesh, flipped[k], p);
+    const double r = e.texture_correlation(100, 0.05);
+    MESSAGE("half turn " << k << ": " << r << " (colour agreement " << e.colour_agreement(100) << ")");
+    CHECK(r < r_gt - 0.3);
+  }
+  // Not measured: texture_window 0, too few pixels, no pattern in the albedo.
+  CHECK(measure_pose(f.observed, f.mesh, f.gt, EvidenceParams{}).texture_correlation(100, 0.05) == -2);
+  CHECK(at.texture_correlation(at.colour_pixels + 1, 0.05) == -2);
+  CHECK(at.texture_correlation(100, 10.0) == -2);
+  const RealFrame real(1);
+  const PoseEvidence gelatin = measure_pose(real.observed, real.meshes.at(8), real.gt(8), p);  // untextured
+  CHECK(gelatin.texture_correlation(100, 0.05) == -2);
+}
+
+TEST_CASE("flips: the texture puts the printed can back from each half turn, a few pixels off, by a wider margin") {
+  // On this clean render depth and hue already restore the can (its faces differ in hue), so the
+  // test measures what the texture adds: the margin of the right candidate over the next best.
+  const RenderedFrame f(9);
+  const auto flipped = flip_candidates(principal_axes(f.mesh), f.gt);
+  FlipParams off;
+  off.texture = false;
+  const auto margin = [](const FlipDecision& d, size_t k) {
+    double next = 0;
+    for (size_t j = 0; j < 4; ++j)
+      if (j != k) next = std::max(next, d.score[j]);
+    return d.score[k] / next;
+  };
+  for (size_t k = 1; k < 4; ++k) {
+    CAPTURE(k);
+    const glm::mat4 start = f.shifted(flipped[k], 1.5);
+    const FlipDecision d = disambiguate_flips(f.observed, f.mesh, principal_axes(f.mesh), start, FlipParams{});
+    const FlipDecision without = disambiguate_flips(f.observed, f.mesh, principal_axes(f.mesh), start, off);
+    MESSAGE("from half turn " << k << ": chosen " << d.chosen << " (without texture " << without.chosen << "), margin "
+                              << margin(d, k) << " (without " << margin(without, k) << "), texture "
+                              << d.texture_correlation[0] << " " << d.texture_correlation[1] << " "
+                              << d.texture_correlation[2] << " " << d.texture_correlation[3]);
+    CHECK(d.texture_used);
+    CHECK_FALSE(without.texture_used);
+    REQUIRE(d.chosen == static_cast<int>(k));
+    CHECK(pose_diff(d.candidates[k], f.shifted(f.gt, 1.5)) < 1e-4);
+    CHECK(margin(d, k) > 2 * margin(without, k));
+  }
+  // At the (shifted) true pose the estimate is kept.
+  CHECK(disambiguate_flips(f.observed, f.mesh, principal_axes(f.mesh), f.shifted(f.gt, 1.5), FlipParams{}).chosen == 0);
 }

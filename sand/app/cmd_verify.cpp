@@ -61,9 +61,14 @@ void run_verify(const VerifyArgs& a) {
       }
       if (r.estimate.present && a.flips.enabled) {
         const FlipDecision d = disambiguate_flips(observed, *meshes[id], axes[id], r.estimate.T_cam_obj, a.flips);
-        if (!a.quiet)
-          std::printf("flips of %d: scores %.0f %.0f %.0f %.0f%s -> candidate %d\n", id, d.score[0], d.score[1],
-                      d.score[2], d.score[3], d.colour_used ? " (with colour)" : "", d.chosen);
+        if (!a.quiet) {
+          std::printf("flips of %d: scores", id);
+          for (double sc : d.score) std::printf(" %.0f", sc);
+          std::printf(", texture");
+          for (double tc : d.texture_correlation) tc >= -1 ? std::printf(" %.2f", tc) : std::printf(" -");
+          std::printf("%s%s -> candidate %d\n", d.colour_used ? " (with colour)" : "", d.texture_used ? " (with texture)" : "",
+                      d.chosen);
+        }
         if (apply_flip(d, r.estimate)) {
           ++flipped;
           nlohmann::json& jo = doc["frames"][f]["objects"][i];
@@ -142,10 +147,17 @@ void add_flip_options(CLI::App& cmd, FlipParams& p) {
   const char* g = "Flip disambiguation (after the filter, before the verification)";
   cmd.add_option("--flips", p.enabled, "Re-choose each present estimate among itself and its half turns about the model's principal axes, by inliers x support x colour agreement (true/false)")->capture_default_str()->group(g);
   cmd.add_option("--flip-min-gain", p.min_gain, "A flip replaces the estimate only if its score exceeds the estimate's by more than this fraction")->capture_default_str()->check(CLI::NonNegativeNumber)->group(g);
+  cmd.add_option("--flip-texture", p.texture, "Also score each candidate by how well its albedo's pattern (ln-luminance minus its local mean) correlates with the image's, where the model has one (true/false)")->capture_default_str()->group(g);
+  cmd.add_option("--flip-texture-window", p.texture_window, "Texture score: pixels of the neighbourhood whose mean (the shading) is removed before the correlation")->capture_default_str()->check(CLI::PositiveNumber)->group(g);
+  cmd.add_option("--flip-texture-shift", p.texture_shift, "Texture score: the largest shift (pixels, in x and y) of the image against the rendered albedo tried, for poses a few pixels off")->capture_default_str()->check(CLI::NonNegativeNumber)->group(g);
+  cmd.add_option("--flip-min-texture-std", p.min_texture_std, "Texture score: the albedo's pattern must vary by at least this standard deviation (ln-luminance) over the compared pixels, else not measured")->capture_default_str()->check(CLI::NonNegativeNumber)->group(g);
+  cmd.add_option("--flip-texture-floor", p.texture_floor, "Texture score: each candidate's score is multiplied by this + max(0, correlation); not measured counts as 0")->capture_default_str()->check(CLI::NonNegativeNumber)->group(g);
 }
 
 void flip_params_from(const VerifyParams& verify, FlipParams& flips) {
-  flips.evidence = {verify.epsilon, verify.colour_angle_deg, verify.dark};
+  flips.evidence.epsilon = verify.epsilon;
+  flips.evidence.colour_angle_deg = verify.colour_angle_deg;
+  flips.evidence.dark = verify.dark;
   flips.min_colour_pixels = verify.min_colour_pixels;
 }
 

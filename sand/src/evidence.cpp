@@ -4,6 +4,8 @@
 #include <cmath>
 #include <string>
 
+#include <opencv2/imgproc.hpp>
+
 #include "sand/engine/color_renderer.hpp"
 #include "sand/engine/error.hpp"
 
@@ -14,6 +16,76 @@ namespace {
 // Brightness as the largest channel: luminance would call a saturated red dark (the foam brick's
 // red has a luminance of 0.2 x its red channel).
 double brightness(const glm::vec3& c) { return std::max({c.r, c.g, c.b}); }
+
+// ln of linear Rec. 709 luminance, offset so that black stays finite.
+double log_luminance(const glm::vec3& c) { return std::log(0.2126 * c.r + 0.7152 * c.g + 0.0722 * c.b + 1e-3); }
+
+// The texture correlation (PoseEvidence::texture_r): the albedo's ln-luminance on the compared
+// pixels minus its mean over the compared pixels of the texture_window neighbourhood, against
+// the observed ln-luminance minus its local mean over all pixels of the same neighbourhood; the
+// local means remove the shading (smooth over a face). The pattern of a pose a few millimetres off
+// sits a few pixels off (at the exact pose the pattern correlates by 0.6-0.9 on the synthetic
+// benchmark, at the filter's estimates by about 0.1), so the correlation is the largest over
+// shifts of the observation by up to texture_shift pixels in x and y.
+void texture_correlation_of(PoseEvidence& e, const ObservedFrame& frame, const glm::ivec4& box,
+                            const std::vector<uint32_t>& compared, const std::vector<float>& ly,
+                            const EvidenceParams& params) {
+  const int width = frame.K.width, S = std::max(0, params.texture_shift);
+  const cv::Rect region = cv::Rect(box.x - S, box.y - S, box.z - box.x + 2 * S, box.w - box.y + 2 * S) &
+                          cv::Rect(0, 0, frame.K.width, frame.K.height);
+  cv::Mat O(region.size(), CV_32F), Y(region.size(), CV_32F, cv::Scalar(0)), M(region.size(), CV_32F, cv::Scalar(0));
+  for (int y = 0; y < region.height; ++y)
+    for (int x = 0; x < region.width; ++x)
+      O.at<float>(y, x) = static_cast<float>(log_luminance(frame.linear[static_cast<size_t>(y + region.y) * width + x + region.x]));
+  const auto at = [&](uint32_t p) {
+    return cv::Point(static_cast<int>(p % static_cast<uint32_t>(width)) - region.x,
+                     static_cast<int>(p / static_cast<uint32_t>(width)) - region.y);
+  };
+  for (uint32_t p : compared) {
+    Y.at<float>(at(p)) = ly[p];
+    M.at<float>(at(p)) = 1.0f;
+  }
+  const cv::Size k(params.texture_window, params.texture_window);
+  cv::Mat BO, BY, BM;
+  cv::boxFilter(O, BO, CV_32F, k, cv::Point(-1, -1), true, cv::BORDER_REFLECT);
+  cv::boxFilter(Y, BY, CV_32F, k, cv::Point(-1, -1), false, cv::BORDER_CONSTANT);
+  cv::boxFilter(M, BM, CV_32F, k, cv::Point(-1, -1), false, cv::BORDER_CONSTANT);
+  const cv::Mat HO = O - BO;
+  std::vector<cv::Point> q(compared.size());
+  std::vector<double> hy(compared.size());
+  double sy = 0, syy = 0;
+  for (size_t i = 0; i < compared.size(); ++i) {
+    q[i] = at(compared[i]);
+    hy[i] = Y.at<float>(q[i]) - BY.at<float>(q[i]) / BM.at<float>(q[i]);  // BM >= 1: the pixel itself
+    sy += hy[i];
+    syy += hy[i] * hy[i];
+  }
+  const double n = static_cast<double>(compared.size());
+  const double vy = syy / n - (sy / n) * (sy / n);
+  e.texture_albedo_std = std::sqrt(std::max(0.0, vy));
+  if (!(vy > 0)) return;
+  double best = -2;
+  for (int dy = -S; dy <= S; ++dy)
+    for (int dx = -S; dx <= S; ++dx) {
+      double m = 0, sx = 0, sxx = 0, sxy = 0, syk = 0, syyk = 0;
+      for (size_t i = 0; i < q.size(); ++i) {
+        const int x = q[i].x + dx, y = q[i].y + dy;
+        if (x < 0 || y < 0 || x >= region.width || y >= region.height) continue;
+        const double o = HO.at<float>(y, x);
+        m += 1;
+        sx += o;
+        sxx += o * o;
+        sxy += o * hy[i];
+        syk += hy[i];
+        syyk += hy[i] * hy[i];
+      }
+      if (m < 2) continue;
+      const double vx = sxx / m - (sx / m) * (sx / m), v = syyk / m - (syk / m) * (syk / m);
+      if (!(vx > 0) || !(v > 0)) continue;
+      best = std::max(best, (sxy / m - (sx / m) * (syk / m)) / std::sqrt(vx * v));
+    }
+  e.texture_r = best < -1 ? -2 : std::clamp(best, -1.0, 1.0);
+}
 
 }  // namespace
 
@@ -54,6 +126,11 @@ double PoseEvidence::colour_agreement(unsigned min_pixels) const {
   return static_cast<double>(colour_agree) / colour_pixels;
 }
 
+double PoseEvidence::texture_correlation(unsigned min_pixels, double min_texture_std) const {
+  if (colour_pixels < 2 || colour_pixels < min_pixels || texture_r < -1 || !(texture_albedo_std >= min_texture_std)) return -2;
+  return texture_r;
+}
+
 bool has_colours(const Mesh& mesh) {
   const glm::vec4 f = mesh.base_color_factor;
   return mesh.base_color_texture.has_value() || !mesh.colors.empty() || f.r != f.g || f.g != f.b;
@@ -79,6 +156,9 @@ PoseEvidence measure_pose(const ObservedFrame& frame, const Mesh& mesh, const gl
   const bool colour = frame.has_colour() && has_colours(mesh);
   PoseEvidence e;
   glm::ivec4 box(img.width, img.height, -1, -1);
+  std::vector<uint32_t> compared;  // pixels whose colours were compared
+  std::vector<float> ly;           // their albedo's ln-luminance
+  if (colour) ly.assign(img.depth.size(), 0.0f);
   for (size_t p = 0; p < img.depth.size(); ++p) {
     const float dr = img.depth[p];
     if (dr <= 0) continue;
@@ -107,8 +187,11 @@ PoseEvidence measure_pose(const ObservedFrame& frame, const Mesh& mesh, const gl
     if (brightness(obs) < params.dark || brightness(model) < params.dark / 10 || frame.clipped[p]) continue;
     ++e.colour_pixels;
     if (colour_angle_deg(obs, model) < params.colour_angle_deg) ++e.colour_agree;
+    compared.push_back(static_cast<uint32_t>(p));
+    ly[p] = static_cast<float>(log_luminance(model));
   }
   if (e.footprint) e.bbox = box;
+  if (params.texture_window > 0 && compared.size() >= 2) texture_correlation_of(e, frame, box, compared, ly, params);
   return e;
 }
 

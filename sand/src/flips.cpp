@@ -65,15 +65,23 @@ FlipDecision disambiguate_flips(const ObservedFrame& frame, const Mesh& mesh, co
                                 const glm::mat4& T_cam_obj, const FlipParams& params) {
   FlipDecision d;
   d.candidates = flip_candidates(axes, T_cam_obj);
+  EvidenceParams evidence = params.evidence;
+  evidence.texture_window = params.texture ? params.texture_window : 0;
+  evidence.texture_shift = params.texture_shift;
   d.colour_used = true;
   for (size_t k = 0; k < d.candidates.size(); ++k) {
-    d.evidence[k] = measure_pose(frame, mesh, d.candidates[k], params.evidence);
+    d.evidence[k] = measure_pose(frame, mesh, d.candidates[k], evidence);
     d.colour_agreement[k] = d.evidence[k].colour_agreement(params.min_colour_pixels);
+    d.texture_correlation[k] = d.evidence[k].texture_correlation(params.min_colour_pixels, params.min_texture_std);
     d.colour_used = d.colour_used && d.colour_agreement[k] >= 0;
+    d.texture_used = d.texture_used || d.texture_correlation[k] >= -1;
   }
   for (size_t k = 0; k < d.candidates.size(); ++k) {
     const PoseEvidence& e = d.evidence[k];
-    d.score[k] = e.inliers * e.support() * (d.colour_used ? d.colour_agreement[k] : 1.0);
+    // A candidate whose compared pixels show no pattern counts as uncorrelated (0).
+    const double r = d.texture_correlation[k] >= -1 ? std::max(0.0, d.texture_correlation[k]) : 0.0;
+    d.score[k] = e.inliers * e.support() * (d.colour_used ? d.colour_agreement[k] : 1.0) *
+                 (d.texture_used ? params.texture_floor + r : 1.0);
   }
   if (!params.enabled) return d;
   size_t best = 1;

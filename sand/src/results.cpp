@@ -64,11 +64,17 @@ json flip_obj(const FlipDecision& d) {
   json c = json::array();
   for (size_t k = 0; k < d.candidates.size(); ++k)
     c.push_back({{"score", d.score[k]}, {"inliers", d.evidence[k].inliers}, {"violations", d.evidence[k].violations},
-                 {"support", d.evidence[k].support()}, {"colour_agreement", d.colour_agreement[k]}});
-  return {{"chosen", d.chosen}, {"colour_used", d.colour_used}, {"candidates", c}};
+                 {"support", d.evidence[k].support()}, {"colour_agreement", d.colour_agreement[k]},
+                 {"texture_correlation", d.texture_correlation[k]}, {"R", rotation_row_major(d.candidates[k])},
+                 {"t_m", translation(d.candidates[k], 1.0)}});
+  return {{"chosen", d.chosen}, {"colour_used", d.colour_used}, {"texture_used", d.texture_used}, {"candidates", c}};
 }
 
-json flip_params_obj(const FlipParams& p) { return {{"enabled", p.enabled}, {"min_gain", p.min_gain}}; }
+json flip_params_obj(const FlipParams& p) {
+  return {{"enabled", p.enabled},         {"min_gain", p.min_gain},           {"texture", p.texture},
+          {"texture_window", p.texture_window}, {"texture_shift", p.texture_shift}, {"min_texture_std", p.min_texture_std},
+          {"texture_floor", p.texture_floor}};
+}
 
 json pose_obj(const ObjectEstimate& e) {
   return {{"R", rotation_row_major(e.T_cam_obj)}, {"t_m", translation(e.T_cam_obj, 1.0)},

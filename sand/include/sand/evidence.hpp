@@ -42,6 +42,8 @@ struct EvidenceParams {
   double epsilon = 0.01;           // metres: depth inlier distance (the filter's epsilon)
   double colour_angle_deg = 20.0;  // degrees between observed and model linear RGB
   double dark = 0.02;              // observed largest linear channel under which colour is not compared
+  int texture_window = 0;          // pixels: neighbourhood whose mean the texture correlation removes (0: not measured)
+  int texture_shift = 3;           // pixels: largest shift of the observation the texture correlation tries
 };
 
 struct PoseEvidence {
@@ -51,12 +53,22 @@ struct PoseEvidence {
   unsigned violations = 0;         // observed depth more than epsilon behind
   unsigned colour_pixels = 0;      // inliers whose colours were compared
   unsigned colour_agree = 0;       // of those, within the angle
+  // The texture correlation (measure_pose; -2 = not measured): the Pearson correlation of the
+  // observed and albedo ln-luminance (linear Rec. 709 luminance + 1e-3) over the compared pixels,
+  // each minus its local mean (texture_window), the largest over shifts of up to texture_shift
+  // px: whether the texture's pattern sits where the image shows it (shading scales the
+  // observation, which the logarithm makes an offset and the local mean removes).
+  double texture_r = -2;
+  double texture_albedo_std = 0;   // of the albedo's local-mean-removed ln-luminance: has it a pattern?
   glm::ivec4 bbox{0, 0, 0, 0};     // footprint's pixel rectangle: xmin, ymin, xmax, ymax (exclusive); 0s if empty
   std::vector<uint32_t> inlier_pixels;  // indices into the image (only when asked for)
   // inliers / (inliers + violations): how much of what is seen of the footprint the scene confirms.
   double support() const;
   // colour_agree / colour_pixels when at least min_pixels were compared, else -1 (not measured).
   double colour_agreement(unsigned min_pixels) const;
+  // texture_r when at least min_pixels were compared and the albedo's pattern varies over them
+  // (texture_albedo_std >= min_texture_std), else -2 (not measured).
+  double texture_correlation(unsigned min_pixels, double min_texture_std) const;
 };
 
 // True when the model has a hue to compare (texture, vertex colours or a non-grey factor).
