@@ -568,7 +568,7 @@ void add_filter_options(CLI::App& cmd, FilterParams& p) {
   cmd.add_option("--sharpness-start", p.sharpness_start, "Tempering: sharpness at iteration 0, rising linearly to --sharpness over --sharpness-ramp iterations")->capture_default_str()->check(CLI::Range(1, 16))->group(g);
   cmd.add_option("--sharpness-ramp", p.sharpness_ramp, "Tempering: iterations from --sharpness-start to --sharpness (0 = no ramp)")->capture_default_str()->group(g);
   cmd.add_option("--tau", p.tau, "Convergence: stop when an object's mean weight exceeds tau (W is at most alpha + beta + gamma). Default with --boxes detector: 2.3, else 1.5")->capture_default_str()->group(g);
-  cmd.add_option("--presence", p.presence_threshold, "Best weight under this: the object is reported absent")->capture_default_str()->group(g);
+  cmd.add_option("--presence", p.presence_threshold, "Best weight under this: the object is reported absent. Default with --boxes detector: 2 (see sand/filter.hpp), else 0.6")->capture_default_str()->group(g);
   cmd.add_option("--tile", p.tile_size, "Tile side T (samples) of each particle's window")->capture_default_str()->group(g);
   cmd.add_option("--lod-triangles", p.lod_triangles, "Triangle budget of the rendered level of detail")->capture_default_str()->group(g);
   cmd.add_option("--z-near", p.z_near, "Near clipping plane (metres)")->capture_default_str()->group(g);
@@ -623,11 +623,12 @@ void register_estimate(CLI::App& app) {
   cmd->add_flag("--score-gt", a->score_gt, "Also score the ground-truth pose (needs --dataset) with the same weight as the estimate and print both: tells a search failure (W(gt) > W(est)) from a weight that prefers a wrong pose");
   add_device_flags(*cmd, a->device);
   cmd->callback([a, cmd] {
-    // Detector boxes have graded confidences: unless given, gamma and tau take the values chosen
+    // Detector boxes have graded confidences: unless given, gamma, tau and the presence threshold take the values chosen
     // for them (sand/filter.hpp, k_graded_gamma); ground-truth and file boxes keep the defaults.
     if (a->boxes == "detector") {
       if (cmd->get_option("--gamma")->count() == 0) a->params.gamma = k_graded_gamma;
       if (cmd->get_option("--tau")->count() == 0) a->params.tau = k_graded_tau;
+      if (cmd->get_option("--presence")->count() == 0) a->params.presence_threshold = k_graded_presence;
     }
     a->noise.seed = a->params.seed;
     a->verify.epsilon = a->params.epsilon;  // the verification's inliers are the filter's

@@ -70,7 +70,7 @@ struct FilterParams {
   uint32_t sharpness_ramp = 40;
   uint32_t sharpness_at(uint32_t k) const;
   double tau = 1.5;                 // convergence: mean weight of an object's particles above tau
-  double presence_threshold = 0.6;  // best weight below this: the object is reported absent
+  double presence_threshold = 0.6;  // best weight below this: the object is reported absent (see k_graded_presence)
   uint32_t tile_size = 64;          // T: tile side in samples
   size_t lod_triangles = 1000;      // triangle budget of the rendered level of detail
   float z_near = 0.05f, z_far = 20.0f;  // metres
@@ -93,6 +93,13 @@ struct FilterParams {
 // coarse poses (17.5 % under 1 cm against 30 %).
 inline constexpr double k_graded_gamma = 1.0;
 inline constexpr double k_graded_tau = 2.3;
+// The presence threshold for graded boxes: at gamma 1 a poor fit in a box of c near 1 already
+// weighs about 1.5-2, so 0.6 never fires. Chosen on the same 8 validation scenes with every class
+// the detector proposes (84 objects, 40 present claims): 2.0 and 2.1 keep all 31 true claims and
+// drop 5 and 7 of the 9 false ones, 2.2 loses 2 true ones; 2.0 leaves that margin. On the
+// benchmark (30 scenes, not used to choose it) presence precision rose from 0.675 to 0.780 at the
+// same recall (0.789) and accuracy.
+inline constexpr double k_graded_presence = 2.0;
 
 // What to look for: one object with its model and its boxes.
 struct ObjectQuery {
