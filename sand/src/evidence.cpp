@@ -156,9 +156,10 @@ PoseEvidence measure_pose(const ObservedFrame& frame, const Mesh& mesh, const gl
   const bool colour = frame.has_colour() && has_colours(mesh);
   PoseEvidence e;
   glm::ivec4 box(img.width, img.height, -1, -1);
-  std::vector<uint32_t> compared;  // pixels whose colours were compared
-  std::vector<float> ly;           // their albedo's ln-luminance
-  if (colour) ly.assign(img.depth.size(), 0.0f);
+  const bool texture = colour && params.texture_window > 0;
+  std::vector<uint32_t> compared;  // with texture: the pixels whose colours were compared
+  std::vector<float> ly;           // and their albedo's ln-luminance
+  if (texture) ly.assign(img.depth.size(), 0.0f);
   for (size_t p = 0; p < img.depth.size(); ++p) {
     const float dr = img.depth[p];
     if (dr <= 0) continue;
@@ -187,11 +188,12 @@ PoseEvidence measure_pose(const ObservedFrame& frame, const Mesh& mesh, const gl
     if (brightness(obs) < params.dark || brightness(model) < params.dark / 10 || frame.clipped[p]) continue;
     ++e.colour_pixels;
     if (colour_angle_deg(obs, model) < params.colour_angle_deg) ++e.colour_agree;
+    if (!texture) continue;
     compared.push_back(static_cast<uint32_t>(p));
     ly[p] = static_cast<float>(log_luminance(model));
   }
   if (e.footprint) e.bbox = box;
-  if (params.texture_window > 0 && compared.size() >= 2) texture_correlation_of(e, frame, box, compared, ly, params);
+  if (texture && compared.size() >= 2) texture_correlation_of(e, frame, box, compared, ly, params);
   return e;
 }
 
