@@ -37,8 +37,9 @@
 // (no scene crops) on all 30 scenes, with the presence verification after it, from 0.090 to 0.102
 // (166 instances). The texture factor (window 9, shift 3, floor 0.1, min std 0.05; chosen on
 // those benchmark results with `sand verify`, so partly selected on them): ground-truth boxes,
-// scenes 0-9, 34 -> 37 of 59 instances under 2 cm; the detector pipeline, 30 scenes, 73 -> 77 of
-// 166; the 8 validation scenes (`make-scenes --seed 3`) 13 -> 13 of 40 (two wrong potted-meat
+// scenes 0-9, filtered at gamma 1, 34 -> 37 of 59 instances under 2 cm (a fresh run at the
+// gt-box defaults, gamma 0.1, gave 36 of 59 counting every estimate, as without the texture); the
+// detector pipeline, 30 scenes, 73 -> 77 of 166 (a fresh run at the defaults: the same 77); the 8 validation scenes (`make-scenes --seed 3`) 13 -> 13 of 40 (two wrong potted-meat
 // estimates turned into other wrong ones); the real frames' estimates unchanged. No estimate
 // under 2 cm was turned away in any of these.
 // It cannot help where the model has no texture and a box-like shape (the YCB gelatin box and
