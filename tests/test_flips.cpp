@@ -10,6 +10,7 @@
 
 #include <glm/gtc/matrix_transform.hpp>
 #include <nlohmann/json.hpp>
+#include <opencv2/imgproc.hpp>
 
 #include "sand/bop.hpp"
 #include "sand/engine/color_renderer.hpp"
@@ -223,9 +224,7 @@ struct RenderedFrame {
     depth.width = img.width;
     depth.height = img.height;
     depth.depth = img.depth;
-    bgr = cv::Mat(img.height, img.width, CV_8UC3);
-    for (size_t p = 0; p < img.depth.size(); ++p)
-      for (int c = 0; c < 3; ++c) bgr.data[3 * p + c] = img.rgb[3 * p + 2 - c];
+    cv::cvtColor(cv::Mat(img.height, img.width, CV_8UC3, const_cast<uint8_t*>(img.rgb.data())), bgr, cv::COLOR_RGB2BGR);
     observed = observe(depth, bgr, K, true, "test");
   }
   // The pose moved sideways by `px` pixels at its depth: a filter estimate a few millimetres off.

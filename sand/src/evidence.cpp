@@ -127,7 +127,7 @@ double PoseEvidence::colour_agreement(unsigned min_pixels) const {
 }
 
 double PoseEvidence::texture_correlation(unsigned min_pixels, double min_texture_std) const {
-  if (colour_pixels < 2 || colour_pixels < min_pixels || texture_r < -1 || !(texture_albedo_std >= min_texture_std)) return -2;
+  if (texture_r < -1 || colour_pixels < min_pixels || !(texture_albedo_std >= min_texture_std)) return -2;
   return texture_r;
 }
 

@@ -66,8 +66,7 @@ FlipDecision disambiguate_flips(const ObservedFrame& frame, const Mesh& mesh, co
   FlipDecision d;
   d.candidates = flip_candidates(axes, T_cam_obj);
   EvidenceParams evidence = params.evidence;
-  evidence.texture_window = params.texture ? params.texture_window : 0;
-  evidence.texture_shift = params.texture_shift;
+  if (!params.texture) evidence.texture_window = 0;
   d.colour_used = true;
   for (size_t k = 0; k < d.candidates.size(); ++k) {
     d.evidence[k] = measure_pose(frame, mesh, d.candidates[k], evidence);
@@ -78,8 +77,8 @@ FlipDecision disambiguate_flips(const ObservedFrame& frame, const Mesh& mesh, co
   }
   for (size_t k = 0; k < d.candidates.size(); ++k) {
     const PoseEvidence& e = d.evidence[k];
-    // A candidate whose compared pixels show no pattern counts as uncorrelated (0).
-    const double r = d.texture_correlation[k] >= -1 ? std::max(0.0, d.texture_correlation[k]) : 0.0;
+    // A candidate whose compared pixels show no pattern (-2) counts as uncorrelated (0).
+    const double r = std::max(0.0, d.texture_correlation[k]);
     d.score[k] = e.inliers * e.support() * (d.colour_used ? d.colour_agreement[k] : 1.0) *
                  (d.texture_used ? params.texture_floor + r : 1.0);
   }

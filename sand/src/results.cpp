@@ -72,7 +72,7 @@ json flip_obj(const FlipDecision& d) {
 
 json flip_params_obj(const FlipParams& p) {
   return {{"enabled", p.enabled},         {"min_gain", p.min_gain},           {"texture", p.texture},
-          {"texture_window", p.texture_window}, {"texture_shift", p.texture_shift}, {"min_texture_std", p.min_texture_std},
+          {"texture_window", p.evidence.texture_window}, {"texture_shift", p.evidence.texture_shift}, {"min_texture_std", p.min_texture_std},
           {"texture_floor", p.texture_floor}};
 }
 

@@ -59,11 +59,11 @@ struct FlipParams {
   double min_gain = 0.1;          // a flip must score more than (1 + min_gain) x the estimate
   unsigned min_colour_pixels = 100;  // colour compared on fewer pixels: not measured
   bool texture = true;            // score also by the texture correlation (see above)
-  int texture_window = 9;         // pixels: the local mean the texture correlation removes
-  int texture_shift = 3;          // pixels: the largest shift of the image against the albedo tried
   double min_texture_std = 0.05;  // the albedo's pattern (local-mean-removed ln-luminance) must vary by this
   double texture_floor = 0.1;     // texture factor = texture_floor + max(0, correlation)
-  EvidenceParams evidence;        // texture_window and texture_shift are set from the fields above
+  // The measurements; the texture correlation's window (9 px) and shift (3 px) are its own
+  // (texture false measures none).
+  EvidenceParams evidence{.texture_window = 9, .texture_shift = 3};
 };
 
 // Surface centroid (metres, model frame) and principal axes (unit columns, by decreasing
