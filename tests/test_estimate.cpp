@@ -135,6 +135,31 @@ TEST_CASE("boxes: clipping to the image drops boxes entirely outside") {
   CHECK(sand::test::same_box(out[1], sand::Box{600, 400, 640, 480, 1.0}));
 }
 
+TEST_CASE("boxes: the fraction inside a region, and the boxes outside regions") {
+  const sand::Box region{100, 100, 200, 200, 1.0};
+  CHECK(sand::fraction_inside({120, 120, 180, 180, 1.0}, region) == doctest::Approx(1.0));
+  CHECK(sand::fraction_inside({150, 100, 250, 200, 1.0}, region) == doctest::Approx(0.5));
+  CHECK(sand::fraction_inside({0, 0, 400, 400, 1.0}, region) == doctest::Approx(1.0 / 16));
+  CHECK(sand::fraction_inside({200, 100, 300, 200, 1.0}, region) == 0.0);  // touching is not inside
+  CHECK(sand::fraction_inside({150, 150, 150, 160, 1.0}, region) == 0.0);  // no area
+  const std::vector<sand::Box> boxes = {{120, 120, 180, 180, 0.9}, {140, 100, 240, 200, 0.8}, {0, 0, 400, 400, 0.7},
+                                        {300, 300, 350, 350, 0.6}, {10, 10, 60, 60, 0.5}};
+  // 0.6 of the second box is inside the first region: left out at 0.5, kept at 0.6.
+  auto left = sand::boxes_outside(boxes, {region}, 0.5);
+  REQUIRE(left.size() == 3);
+  CHECK(left[0].c == 0.7);
+  CHECK(left[1].c == 0.6);
+  CHECK(left[2].c == 0.5);
+  CHECK(sand::boxes_outside(boxes, {region}, 0.6).size() == 4);
+  // Every region counts on its own.
+  left = sand::boxes_outside(boxes, {region, sand::Box{0, 0, 70, 70, 1.0}}, 0.5);
+  REQUIRE(left.size() == 2);
+  CHECK(left[0].c == 0.7);
+  CHECK(left[1].c == 0.6);
+  CHECK(sand::boxes_outside(boxes, {}, 0.0).size() == boxes.size());
+  CHECK(error_of([&] { sand::boxes_outside(boxes, {region}, 1.5); }).find("max_inside") != std::string::npos);
+}
+
 TEST_CASE("boxes: JSON file round trip and validation naming the file and the entry") {
   const fs::path dir = sand::test::temp_dir("boxes");
   const fs::path file = dir / "boxes.json";
@@ -384,6 +409,48 @@ TEST_CASE("estimate cli: a box entirely outside the image makes the object absen
   REQUIRE(back.size() == 1);
   REQUIRE(back[0].objects.size() == 1);
   CHECK_FALSE(back[0].objects[0].estimate.present);
+}
+
+TEST_CASE("estimate cli: --retries searches a rejected object again outside its rejected estimate") {
+  // The foam brick (red) of real frame 1 with two boxes: one on the grey desk left of the gelatin
+  // box with c = 1, which draws every particle, and its ground-truth box with c = 0, which draws
+  // none. The first estimate lies on the desk and the colour check rejects it; the retry searches
+  // the boxes outside that estimate's footprint and box, which leaves the ground-truth box.
+  const fs::path dir = sand::test::temp_dir("retry");
+  write_file(dir / "b.json", R"({"21": [{"xmin": 30, "ymin": 160, "xmax": 170, "ymax": 300, "c": 1.0},)"
+                             R"( {"xmin": 379, "ymin": 216, "xmax": 540, "ymax": 404, "c": 0.0}]})");
+  const std::string run = "estimate --quiet --dataset " + ycbv() + " --frame 1 --boxes " + (dir / "b.json").string() +
+                          " --particles 200 --iterations 60 --tile 32 --out-json ";
+  std::string out;
+  REQUIRE(run_sand(run + (dir / "r0.json").string() + " --retries 0", out) == 0);
+  INFO(out);
+  const nlohmann::json r0 = sand::read_json_file(dir / "r0.json")["frames"][0]["objects"][0];
+  CHECK_FALSE(r0["present"].get<bool>());
+  CHECK(r0["reason"].get<std::string>().find("verify: colour") == 0);
+  CHECK_FALSE(r0.contains("retry"));
+  CHECK(r0["error_mm"].get<double>() > 100);  // on the desk
+  CHECK(out.find("0 retry(ies), 0 kept") != std::string::npos);
+
+  REQUIRE(run_sand(run + (dir / "r1.json").string(), out) == 0);  // the default: one round
+  INFO(out);
+  const nlohmann::json r1 = sand::read_json_file(dir / "r1.json")["frames"][0]["objects"][0];
+  CHECK(r1["present"].get<bool>());
+  CHECK(r1["error_mm"].get<double>() < 10);  // ADD-S (the brick is symmetric)
+  REQUIRE(r1.contains("retry"));
+  CHECK(r1["retry"]["rounds"] == 1);
+  CHECK(r1["retry"]["round"] == 1);
+  CHECK(r1["retry"]["boxes"] == nlohmann::json::array({1}));
+  CHECK(r1["retry"]["rejected"][0].get<std::string>() == r0["reason"].get<std::string>());
+  CHECK(out.find("1 retry(ies), 1 kept") != std::string::npos);
+  // The box of the first estimate alone: nothing is left to search, so no retry runs.
+  write_file(dir / "one.json", R"({"21": [{"xmin": 30, "ymin": 160, "xmax": 170, "ymax": 300, "c": 1.0}]})");
+  REQUIRE(run_sand("estimate --quiet --dataset " + ycbv() + " --frame 1 --boxes " + (dir / "one.json").string() +
+                       " --particles 200 --iterations 60 --tile 32", out) == 0);
+  CHECK(out.find("0 retry(ies), 0 kept") != std::string::npos);
+  CHECK(run_sand(run + (dir / "x.json").string() + " --retries 9", out) != 0);  // a command-line error
+  CHECK(out.find("--retries: Value 9 not in range 0 to 8") != std::string::npos);
+  CHECK(run_sand(run + (dir / "x.json").string() + " --retry-max-inside 2", out) != 0);
+  CHECK(out.find("--retry-max-inside: Value 2 not in range") != std::string::npos);
 }
 
 TEST_CASE("estimate cli: --help shows the filter defaults with units") {

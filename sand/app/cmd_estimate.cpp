@@ -49,6 +49,8 @@ struct EstimateArgs {
   FilterParams params;
   VerifyParams verify;  // epsilon is taken from params
   FlipParams flips;     // evidence parameters taken from verify
+  int retries = 1;                // rounds of re-search for objects whose estimate the verification rejected
+  double retry_max_inside = 0.5;  // a retry leaves out boxes more of whose area than this lies in a rejected footprint
   std::string out_csv, out_json, overlay, out_boxes;
   bool quiet = false;
   bool score_gt = false;
@@ -359,40 +361,22 @@ void print_gt_scores(ParticleFilter& filter, const Observation& obs, const Input
 }
 
 struct Timing {
-  double setup_s = 0, estimate_s = 0;
+  double setup_s = 0, estimate_s = 0, flips_s = 0, verify_s = 0;
 };
 
-std::vector<ObjectEstimate> run_filter(const EstimateArgs& a, const Input& in, const Plan& p, Timing& t,
-                                       std::string& device) {
-  std::vector<ObjectEstimate> out;
-  if (p.queries.empty()) return out;
-  const Context ctx(context_options(a.device));
-  device = ctx.chosen().name;
-  const auto t0 = Clock::now();
-  ParticleFilter filter(ctx, p.meshes, a.params);
-  const auto t1 = Clock::now();
-  const Observation obs{&in.frame.depth, in.frame.K};
-  out = filter.estimate(obs, p.queries, progress_line(a.quiet));
-  const auto t2 = Clock::now();
-  if (!a.quiet) std::fprintf(stderr, "\n");
-  if (a.score_gt) print_gt_scores(filter, obs, in, p, out);
-  t.setup_s = std::chrono::duration<double>(t1 - t0).count();
-  t.estimate_s = std::chrono::duration<double>(t2 - t1).count();
-  if (ctx.validation_enabled() && ctx.validation_errors() > 0)
-    throw Error(std::to_string(ctx.validation_errors()) + " Vulkan validation error(s)");
-  return out;
-}
+double seconds_since(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
 
-// The flip disambiguation (sand/flips.hpp) of the filter's present estimates, on the full models:
-// an estimate may be replaced by one of its half turns (its refined box becomes that pose's
-// full-model footprint). Per query, the decision (empty when it did not run).
+// The flip disambiguation (sand/flips.hpp) of the present estimates, on the full models: an
+// estimate may be replaced by one of its half turns (its refined box becomes that pose's
+// full-model footprint). Per query, the decision (empty when it did not run). With `only`, just
+// the queries it marks.
 std::vector<std::optional<FlipDecision>> flips(const EstimateArgs& a, const Input& in, const Plan& p,
-                                               std::vector<ObjectEstimate>& est) {
+                                               std::vector<ObjectEstimate>& est, const std::vector<bool>* only = nullptr) {
   std::vector<std::optional<FlipDecision>> out(est.size());
   if (!a.flips.enabled) return out;
   const ObservedFrame frame = observe(in.frame.depth, in.frame.rgb, in.frame.K, true, "flips");
   for (size_t q = 0; q < est.size(); ++q) {
-    if (!est[q].present) continue;
+    if (!est[q].present || (only && !(*only)[q])) continue;
     const Mesh& mesh = p.meshes[p.queries[q].mesh];
     out[q] = disambiguate_flips(frame, mesh, principal_axes(mesh), est[q].T_cam_obj, a.flips);
     apply_flip(*out[q], est[q]);
@@ -400,8 +384,8 @@ std::vector<std::optional<FlipDecision>> flips(const EstimateArgs& a, const Inpu
   return out;
 }
 
-// The presence verification (sand/verify.hpp) of the filter's present estimates, on the full
-// models; an estimate that fails it becomes absent with the reason. Empty when both checks are off.
+// The presence verification (sand/verify.hpp) of the present estimates, on the full models; an
+// estimate that fails it becomes absent with the reason. Empty when both checks are off.
 std::vector<Verification> verify(const EstimateArgs& a, const Input& in, const Plan& p, std::vector<ObjectEstimate>& est) {
   if (est.empty() || (!a.verify.colour && !a.verify.exclusive)) return {};
   std::vector<VerifyItem> items;
@@ -414,6 +398,117 @@ std::vector<Verification> verify(const EstimateArgs& a, const Input& in, const P
       est[q].reason = v[q].reason;
     }
   return v;
+}
+
+// What stage 2 made of the plan's queries (in query order).
+struct Stage2 {
+  std::vector<ObjectEstimate> est;                  // after the filter, the flips and the verification
+  std::vector<std::optional<FlipDecision>> flip;
+  std::vector<Verification> ver;
+  std::vector<std::optional<RetryRecord>> retry;
+  size_t retried = 0, kept = 0;                     // retries run, and of those kept
+  Timing t;
+  std::string device;
+};
+
+// Stage 2: the filter, the flips, the verification, then up to `--retries` rounds in which every
+// object whose estimate the verification rejected is searched again by the same filter (same
+// seed) on its boxes outside the rejected estimates' footprints (sand/boxes.hpp boxes_outside):
+// the particles of a rejected estimate went to a place that a wrong pose explains (another
+// object's surface, the table) and took the object's other boxes with them. A box is left out
+// when more than --retry-max-inside of its area lies inside a rejected estimate's footprint or
+// inside the box that estimate's particle carried. A retried estimate is
+// kept only if the verification, run on all estimates with it in place, lets it pass; otherwise
+// the object keeps its rejected estimate and the retry's footprint joins the excluded ones. An
+// object none of whose boxes the footprints exclude, or all of them, is not retried.
+// What a rejected estimate rules out for the next search: its footprint and the box it came from.
+void exclude(std::vector<Box>& regions, const ObjectEstimate& e) {
+  if (e.iterations == 0) return;
+  regions.push_back(e.refined_box);
+  regions.push_back(e.box);
+}
+
+Stage2 run_stage2(const EstimateArgs& a, const Input& in, const Plan& p) {
+  Stage2 s;
+  if (p.queries.empty()) return s;
+  const Context ctx(context_options(a.device));
+  s.device = ctx.chosen().name;
+  auto t0 = Clock::now();
+  ParticleFilter filter(ctx, p.meshes, a.params);
+  s.t.setup_s = seconds_since(t0);
+  const Observation obs{&in.frame.depth, in.frame.K};
+  t0 = Clock::now();
+  std::vector<ObjectEstimate> pre = filter.estimate(obs, p.queries, progress_line(a.quiet));  // before verification
+  s.t.estimate_s = seconds_since(t0);
+  if (!a.quiet) std::fprintf(stderr, "\n");
+  if (a.score_gt) print_gt_scores(filter, obs, in, p, pre);
+  t0 = Clock::now();
+  s.flip = flips(a, in, p, pre);
+  s.t.flips_s = seconds_since(t0);
+  t0 = Clock::now();
+  s.est = pre;
+  s.ver = verify(a, in, p, s.est);
+  s.t.verify_s = seconds_since(t0);
+  const size_t n = p.queries.size();
+  s.retry.resize(n);
+  std::vector<std::vector<Box>> regions(n);  // per query: footprints of its rejected estimates
+  std::vector<bool> region_of_current(n, false);
+  for (int round = 1; round <= a.retries && !s.ver.empty(); ++round) {
+    std::vector<size_t> which;
+    std::vector<ObjectQuery> rq;
+    for (size_t q = 0; q < n; ++q) {
+      if (!s.ver[q].checked || s.ver[q].present) continue;
+      if (!region_of_current[q]) exclude(regions[q], s.est[q]);
+      region_of_current[q] = true;
+      std::vector<Box> left = boxes_outside(p.queries[q].boxes, regions[q], a.retry_max_inside);
+      if (left.empty() || left.size() == p.queries[q].boxes.size()) continue;
+      if (s.retry[q] && s.retry[q]->boxes.back() == left.size()) continue;  // the same boxes: the same search
+      if (!s.retry[q]) s.retry[q] = RetryRecord{};
+      s.retry[q]->rounds += 1;
+      s.retry[q]->boxes.push_back(left.size());
+      which.push_back(q);
+      rq.push_back({p.queries[q].obj_id, p.queries[q].mesh, std::move(left)});
+    }
+    if (which.empty()) break;
+    if (!a.quiet) std::fprintf(stderr, "retry %d: %zu rejected object(s) searched again outside their rejected footprints\n", round, which.size());
+    t0 = Clock::now();
+    const std::vector<ObjectEstimate> again = filter.estimate(obs, rq, progress_line(a.quiet));
+    s.t.estimate_s += seconds_since(t0);
+    if (!a.quiet) std::fprintf(stderr, "\n");
+    std::vector<ObjectEstimate> trial_pre = pre;
+    std::vector<bool> only(n, false);
+    for (size_t k = 0; k < which.size(); ++k) {
+      trial_pre[which[k]] = again[k];
+      only[which[k]] = true;
+    }
+    t0 = Clock::now();
+    std::vector<std::optional<FlipDecision>> trial_flip = flips(a, in, p, trial_pre, &only);
+    s.t.flips_s += seconds_since(t0);
+    t0 = Clock::now();
+    std::vector<ObjectEstimate> trial = trial_pre;
+    const std::vector<Verification> tver = verify(a, in, p, trial);
+    for (size_t q : which) {
+      RetryRecord& r = *s.retry[q];
+      ++s.retried;
+      if (trial[q].present) {
+        r.rejected.push_back(s.est[q].reason);
+        r.round = round;
+        pre[q] = trial_pre[q];
+        s.flip[q] = trial_flip[q];
+        region_of_current[q] = false;
+        ++s.kept;
+      } else {
+        r.rejected.push_back(trial[q].reason);
+        exclude(regions[q], trial[q]);
+      }
+    }
+    s.est = pre;
+    s.ver = verify(a, in, p, s.est);
+    s.t.verify_s += seconds_since(t0);
+  }
+  if (ctx.validation_enabled() && ctx.validation_errors() > 0)
+    throw Error(std::to_string(ctx.validation_errors()) + " Vulkan validation error(s)");
+  return s;
 }
 
 // ADD (ADD-S for symmetric objects) against the nearest ground-truth instance of the object.
@@ -481,32 +576,29 @@ FrameResult estimate_frame(const EstimateArgs& a) {
   double stage1_s = 0;
   const BoxMap boxes = input_boxes(a, in, stage1_s);
   const Plan plan = make_plan(a, in, boxes);
-  Timing t;
-  std::string device;
-  std::vector<ObjectEstimate> est = run_filter(a, in, plan, t, device);
-  const auto v0 = Clock::now();
-  const std::vector<std::optional<FlipDecision>> flip = flips(a, in, plan, est);
-  const auto v1 = Clock::now();
-  const std::vector<Verification> ver = verify(a, in, plan, est);
-  const double flips_s = std::chrono::duration<double>(v1 - v0).count();
-  const double verify_s = std::chrono::duration<double>(Clock::now() - v1).count();
-  FrameResult f{in.frame.scene, in.frame.im_id, stage1_s + t.estimate_s + flips_s + verify_s, {}};
+  const Stage2 st = run_stage2(a, in, plan);
+  const Timing& t = st.t;
+  FrameResult f{in.frame.scene, in.frame.im_id, stage1_s + t.estimate_s + t.flips_s + t.verify_s, {}};
   for (int id : plan.ids) {
     ObjectResult r;
-    r.estimate = plan.query_of.count(id) ? est.at(plan.query_of.at(id)) : plan.skipped.at(id);
-    if (plan.query_of.count(id) && !ver.empty() && ver.at(plan.query_of.at(id)).checked) r.verify = ver.at(plan.query_of.at(id));
-    if (plan.query_of.count(id)) r.flip = flip.at(plan.query_of.at(id));
+    const auto q = plan.query_of.find(id);
+    r.estimate = q != plan.query_of.end() ? st.est.at(q->second) : plan.skipped.at(id);
+    if (q != plan.query_of.end()) {
+      if (!st.ver.empty() && st.ver.at(q->second).checked) r.verify = st.ver.at(q->second);
+      r.flip = st.flip.at(q->second);
+      r.retry = st.retry.at(q->second);
+    }
     r.name = in.name(id);
     evaluate(r, in);
     f.objects.push_back(r);
   }
   print_table(f, in);
   size_t flipped = 0;
-  for (const auto& d : flip) flipped += d && d->chosen > 0;
+  for (const auto& d : st.flip) flipped += d && d->chosen > 0;
   std::printf("stage 2: %.3f s for %zu object(s) x %u particles (setup %.3f s: LOD and pipelines)%s%s; flips %.3f s "
-              "(%zu estimate(s) replaced by a half turn); verification %.3f s\n",
-              t.estimate_s, plan.queries.size(), a.params.particles, t.setup_s, device.empty() ? "" : ", device ",
-              device.c_str(), flips_s, flipped, verify_s);
+              "(%zu estimate(s) replaced by a half turn); verification %.3f s; %zu retry(ies), %zu kept\n",
+              t.estimate_s, plan.queries.size(), a.params.particles, t.setup_s, st.device.empty() ? "" : ", device ",
+              st.device.c_str(), t.flips_s, flipped, t.verify_s, st.retried, st.kept);
   write_outputs(a, in, plan, f, boxes);
   return f;
 }
@@ -613,6 +705,9 @@ void register_estimate(CLI::App& app) {
   add_filter_options(*cmd, a->params);
   add_flip_options(*cmd, a->flips);
   add_verify_options(*cmd, a->verify);
+  const char* rt = "Retries (after the verification)";
+  cmd->add_option("--retries", a->retries, "Rounds in which each object whose estimate the verification rejected is searched again, by the same filter and seed, on its boxes outside the rejected estimates' footprints (refined boxes) and their own boxes; the new estimate is kept only if it passes the verification (0 = no retries)")->capture_default_str()->check(CLI::Range(0, 8))->group(rt);
+  cmd->add_option("--retry-max-inside", a->retry_max_inside, "A retry leaves out the boxes more of whose area than this fraction lies inside a rejected estimate's footprint or inside the box its particle carried (0..1)")->capture_default_str()->check(CLI::Range(0.0, 1.0))->group(rt);
   cmd->add_option("--seed", a->params.seed, "Random seed of the filter and of the box noise")->capture_default_str();
   cmd->add_option("--out-csv", a->out_csv, "BOP results CSV (present objects only; t in mm; time = seconds of stage 1 (with --boxes detector) plus stage 2)");
   cmd->add_option("--out-json", a->out_json, "JSON with every object's pose (t in m and mm), weights, reason, refined box");

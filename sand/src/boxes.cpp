@@ -182,6 +182,23 @@ std::vector<Box> clip_boxes(const std::vector<Box>& boxes, int width, int height
   return out;
 }
 
+double fraction_inside(const Box& b, const Box& region) {
+  const double area = (b.xmax - b.xmin) * (b.ymax - b.ymin);
+  if (!(area > 0)) return 0.0;
+  const double w = std::min(b.xmax, region.xmax) - std::max(b.xmin, region.xmin);
+  const double h = std::min(b.ymax, region.ymax) - std::max(b.ymin, region.ymin);
+  return w > 0 && h > 0 ? w * h / area : 0.0;
+}
+
+std::vector<Box> boxes_outside(const std::vector<Box>& boxes, const std::vector<Box>& regions, double max_inside) {
+  if (!(max_inside >= 0 && max_inside <= 1)) throw Error("boxes_outside: max_inside must be in [0, 1]");
+  std::vector<Box> out;
+  for (const Box& b : boxes)
+    if (std::none_of(regions.begin(), regions.end(), [&](const Box& r) { return fraction_inside(b, r) > max_inside; }))
+      out.push_back(b);
+  return out;
+}
+
 BoxMap read_boxes_json(const fs::path& file, const std::set<int>& known_ids) {
   const json doc = parse_json_file(file);
   if (!doc.is_object()) throw Error(file.string() + ": must be an object {\"<obj_id>\": [boxes], ...}");

@@ -103,6 +103,8 @@ json object_json(const ObjectResult& o) {
   }
   if (o.verify) j["verify"] = verification_obj(*o.verify);
   if (o.flip) j["flip"] = flip_obj(*o.flip);
+  if (o.retry) j["retry"] = {{"rounds", o.retry->rounds}, {"round", o.retry->round}, {"rejected", o.retry->rejected},
+                             {"boxes", o.retry->boxes}};
   return j;
 }
 

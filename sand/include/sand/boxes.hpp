@@ -52,6 +52,13 @@ BoxMap perturb_boxes(const BoxMap& boxes, const BoxNoise& noise, int width, int 
 // (a box entirely outside the image says nothing about the image).
 std::vector<Box> clip_boxes(const std::vector<Box>& boxes, int width, int height);
 
+// The fraction of box b's area that lies inside `region` (0 when b has no area).
+double fraction_inside(const Box& b, const Box& region);
+// The boxes (in order) of which no more than `max_inside` of the area lies inside any one of
+// `regions`: what is left to search once the regions hold rejected estimates (sand estimate
+// --retries). Throws sand::Error for max_inside outside [0, 1].
+std::vector<Box> boxes_outside(const std::vector<Box>& boxes, const std::vector<Box>& regions, double max_inside);
+
 // Box files: {"<obj_id>": [{"xmin": .., "ymin": .., "xmax": .., "ymax": .., "c": ..}, ...], ...}.
 // "c" may be omitted (1). Checks: finite numbers, xmin < xmax, ymin < ymax, 0 <= c <= 1, keys
 // decimal ids, and when `known_ids` is not empty every id in it. An empty list is allowed (the

@@ -20,6 +20,15 @@
 
 namespace sand {
 
+// Retries after a rejected estimate (sand estimate --retries): the filter runs again on the
+// object's boxes that lie outside the footprints of its rejected estimates.
+struct RetryRecord {
+  int rounds = 0;                     // retries run for this object
+  int round = 0;                      // the run whose estimate is reported (0 = the first)
+  std::vector<std::string> rejected;  // per run that was not kept, why its estimate was rejected
+  std::vector<size_t> boxes;          // per retry, the boxes it searched
+};
+
 struct ObjectResult {
   ObjectEstimate estimate;
   std::string name;               // model name if known (models_info "name"), else ""
@@ -28,6 +37,7 @@ struct ObjectResult {
   std::optional<double> adds_m;   // ADD-S whatever the symmetry (shows pose ambiguities), metres
   std::optional<Verification> verify;  // the presence verification, when it ran on this estimate
   std::optional<FlipDecision> flip;    // the flip disambiguation, when it ran on this estimate
+  std::optional<RetryRecord> retry;    // when a retry ran for this object
 };
 
 struct FrameResult {
@@ -50,7 +60,8 @@ void write_bop_csv(const std::filesystem::path& file, std::span<const FrameResul
 //    occluded, violations, colour_pixels, colour_agreement (-1 = not measured), shared, shared_with} when it ran,
 //    and "flip" {chosen (0 = the filter's estimate kept, 1-3 = the half turn about principal axis
 //    0-2), colour_used, candidates [4 x {score, inliers, violations, support, colour_agreement}]}
-//    when the flip disambiguation ran}]}]}.
+//    when the flip disambiguation ran, and "retry" {rounds, round (0 = the first run's estimate is
+//    reported), rejected [reasons of the runs not kept], boxes [boxes per retry]} when a retry ran}]}]}.
 // With `verify`, a top-level "verify_params" block records the verification's parameters; with
 // `flips`, a "flip_params" block {enabled, min_gain} those of the flip disambiguation.
 std::string results_json(std::span<const FrameResult> frames, const FilterParams* params = nullptr,
