@@ -440,6 +440,7 @@ TEST_CASE("estimate cli: --retries searches a rejected object again outside its 
   CHECK(r1["retry"]["rounds"] == 1);
   CHECK(r1["retry"]["round"] == 1);
   CHECK(r1["retry"]["boxes"] == nlohmann::json::array({1}));
+  CHECK(r1["box_index"] == 1);  // in the object's own box list (the retry searched only that box)
   CHECK(r1["retry"]["rejected"][0].get<std::string>() == r0["reason"].get<std::string>());
   CHECK(out.find("1 retry(ies), 1 kept") != std::string::npos);
   // The box of the first estimate alone: nothing is left to search, so no retry runs.

@@ -411,6 +411,13 @@ struct Stage2 {
   std::string device;
 };
 
+// What a rejected estimate rules out for the next search: its footprint and the box it came from.
+void exclude(std::vector<Box>& regions, const ObjectEstimate& e) {
+  if (e.iterations == 0) return;
+  regions.push_back(e.refined_box);
+  regions.push_back(e.box);
+}
+
 // Stage 2: the filter, the flips, the verification, then up to `--retries` rounds in which every
 // object whose estimate the verification rejected is searched again by the same filter (same
 // seed) on its boxes outside the rejected estimates' footprints (sand/boxes.hpp boxes_outside):
@@ -421,13 +428,6 @@ struct Stage2 {
 // kept only if the verification, run on all estimates with it in place, lets it pass; otherwise
 // the object keeps its rejected estimate and the retry's footprint joins the excluded ones. An
 // object none of whose boxes the footprints exclude, or all of them, is not retried.
-// What a rejected estimate rules out for the next search: its footprint and the box it came from.
-void exclude(std::vector<Box>& regions, const ObjectEstimate& e) {
-  if (e.iterations == 0) return;
-  regions.push_back(e.refined_box);
-  regions.push_back(e.box);
-}
-
 Stage2 run_stage2(const EstimateArgs& a, const Input& in, const Plan& p) {
   Stage2 s;
   if (p.queries.empty()) return s;
@@ -454,20 +454,23 @@ Stage2 run_stage2(const EstimateArgs& a, const Input& in, const Plan& p) {
   std::vector<std::vector<Box>> regions(n);  // per query: footprints of its rejected estimates
   std::vector<bool> region_of_current(n, false);
   for (int round = 1; round <= a.retries && !s.ver.empty(); ++round) {
-    std::vector<size_t> which;
-    std::vector<ObjectQuery> rq;
+    std::vector<size_t> which;               // the queries searched again
+    std::vector<ObjectQuery> rq;             // with their boxes left
+    std::vector<std::vector<size_t>> kept_index;  // those boxes' indices in the query's list
     for (size_t q = 0; q < n; ++q) {
       if (!s.ver[q].checked || s.ver[q].present) continue;
       if (!region_of_current[q]) exclude(regions[q], s.est[q]);
       region_of_current[q] = true;
-      std::vector<Box> left = boxes_outside(p.queries[q].boxes, regions[q], a.retry_max_inside);
+      std::vector<size_t> left = indices_outside(p.queries[q].boxes, regions[q], a.retry_max_inside);
       if (left.empty() || left.size() == p.queries[q].boxes.size()) continue;
       if (s.retry[q] && s.retry[q]->boxes.back() == left.size()) continue;  // the same boxes: the same search
       if (!s.retry[q]) s.retry[q] = RetryRecord{};
       s.retry[q]->rounds += 1;
       s.retry[q]->boxes.push_back(left.size());
       which.push_back(q);
-      rq.push_back({p.queries[q].obj_id, p.queries[q].mesh, std::move(left)});
+      rq.push_back({p.queries[q].obj_id, p.queries[q].mesh, {}});
+      for (size_t j : left) rq.back().boxes.push_back(p.queries[q].boxes[j]);
+      kept_index.push_back(std::move(left));
     }
     if (which.empty()) break;
     if (!a.quiet) std::fprintf(stderr, "retry %d: %zu rejected object(s) searched again outside their rejected footprints\n", round, which.size());
@@ -480,13 +483,14 @@ Stage2 run_stage2(const EstimateArgs& a, const Input& in, const Plan& p) {
     for (size_t k = 0; k < which.size(); ++k) {
       trial_pre[which[k]] = again[k];
       only[which[k]] = true;
+      if (again[k].iterations > 0) trial_pre[which[k]].box_index = static_cast<uint32_t>(kept_index[k][again[k].box_index]);  // in the object's own list
     }
     t0 = Clock::now();
     std::vector<std::optional<FlipDecision>> trial_flip = flips(a, in, p, trial_pre, &only);
     s.t.flips_s += seconds_since(t0);
     t0 = Clock::now();
     std::vector<ObjectEstimate> trial = trial_pre;
-    const std::vector<Verification> tver = verify(a, in, p, trial);
+    verify(a, in, p, trial);  // marks the trial's rejected estimates absent
     for (size_t q : which) {
       RetryRecord& r = *s.retry[q];
       ++s.retried;

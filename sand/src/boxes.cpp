@@ -190,12 +190,18 @@ double fraction_inside(const Box& b, const Box& region) {
   return w > 0 && h > 0 ? w * h / area : 0.0;
 }
 
-std::vector<Box> boxes_outside(const std::vector<Box>& boxes, const std::vector<Box>& regions, double max_inside) {
+std::vector<size_t> indices_outside(const std::vector<Box>& boxes, const std::vector<Box>& regions, double max_inside) {
   if (!(max_inside >= 0 && max_inside <= 1)) throw Error("boxes_outside: max_inside must be in [0, 1]");
+  std::vector<size_t> out;
+  for (size_t j = 0; j < boxes.size(); ++j)
+    if (std::none_of(regions.begin(), regions.end(), [&](const Box& r) { return fraction_inside(boxes[j], r) > max_inside; }))
+      out.push_back(j);
+  return out;
+}
+
+std::vector<Box> boxes_outside(const std::vector<Box>& boxes, const std::vector<Box>& regions, double max_inside) {
   std::vector<Box> out;
-  for (const Box& b : boxes)
-    if (std::none_of(regions.begin(), regions.end(), [&](const Box& r) { return fraction_inside(b, r) > max_inside; }))
-      out.push_back(b);
+  for (size_t j : indices_outside(boxes, regions, max_inside)) out.push_back(boxes[j]);
   return out;
 }
 

@@ -58,6 +58,8 @@ double fraction_inside(const Box& b, const Box& region);
 // `regions`: what is left to search once the regions hold rejected estimates (sand estimate
 // --retries). Throws sand::Error for max_inside outside [0, 1].
 std::vector<Box> boxes_outside(const std::vector<Box>& boxes, const std::vector<Box>& regions, double max_inside);
+// The same as indices into `boxes`.
+std::vector<size_t> indices_outside(const std::vector<Box>& boxes, const std::vector<Box>& regions, double max_inside);
 
 // Box files: {"<obj_id>": [{"xmin": .., "ymin": .., "xmax": .., "ymax": .., "c": ..}, ...], ...}.
 // "c" may be omitted (1). Checks: finite numbers, xmin < xmax, ymin < ymax, 0 <= c <= 1, keys
