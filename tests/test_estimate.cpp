@@ -145,19 +145,19 @@ TEST_CASE("boxes: the fraction inside a region, and the boxes outside regions") 
   const std::vector<sand::Box> boxes = {{120, 120, 180, 180, 0.9}, {140, 100, 240, 200, 0.8}, {0, 0, 400, 400, 0.7},
                                         {300, 300, 350, 350, 0.6}, {10, 10, 60, 60, 0.5}};
   // 0.6 of the second box is inside the first region: left out at 0.5, kept at 0.6.
-  auto left = sand::boxes_outside(boxes, {region}, 0.5);
+  auto left = sand::indices_outside(boxes, {region}, 0.5);
   REQUIRE(left.size() == 3);
-  CHECK(left[0].c == 0.7);
-  CHECK(left[1].c == 0.6);
-  CHECK(left[2].c == 0.5);
-  CHECK(sand::boxes_outside(boxes, {region}, 0.6).size() == 4);
+  CHECK(boxes[left[0]].c == 0.7);
+  CHECK(boxes[left[1]].c == 0.6);
+  CHECK(boxes[left[2]].c == 0.5);
+  CHECK(sand::indices_outside(boxes, {region}, 0.6).size() == 4);
   // Every region counts on its own.
-  left = sand::boxes_outside(boxes, {region, sand::Box{0, 0, 70, 70, 1.0}}, 0.5);
+  left = sand::indices_outside(boxes, {region, sand::Box{0, 0, 70, 70, 1.0}}, 0.5);
   REQUIRE(left.size() == 2);
-  CHECK(left[0].c == 0.7);
-  CHECK(left[1].c == 0.6);
-  CHECK(sand::boxes_outside(boxes, {}, 0.0).size() == boxes.size());
-  CHECK(error_of([&] { sand::boxes_outside(boxes, {region}, 1.5); }).find("max_inside") != std::string::npos);
+  CHECK(boxes[left[0]].c == 0.7);
+  CHECK(boxes[left[1]].c == 0.6);
+  CHECK(sand::indices_outside(boxes, {}, 0.0).size() == boxes.size());
+  CHECK(error_of([&] { sand::indices_outside(boxes, {region}, 1.5); }).find("max_inside") != std::string::npos);
 }
 
 TEST_CASE("boxes: JSON file round trip and validation naming the file and the entry") {

@@ -368,17 +368,16 @@ double seconds_since(Clock::time_point t0) { return std::chrono::duration<double
 
 // The flip disambiguation (sand/flips.hpp) of the present estimates, on the full models: an
 // estimate may be replaced by one of its half turns (its refined box becomes that pose's
-// full-model footprint). Per query, the decision (empty when it did not run). With `only`, just
-// the queries it marks.
-std::vector<std::optional<FlipDecision>> flips(const EstimateArgs& a, const Input& in, const Plan& p,
+// full-model footprint). Per query, the decision (empty when it did not run: `frame` is empty
+// when the flips are off). With `only`, just the queries it marks.
+std::vector<std::optional<FlipDecision>> flips(const EstimateArgs& a, const std::optional<ObservedFrame>& frame, const Plan& p,
                                                std::vector<ObjectEstimate>& est, const std::vector<bool>* only = nullptr) {
   std::vector<std::optional<FlipDecision>> out(est.size());
-  if (!a.flips.enabled) return out;
-  const ObservedFrame frame = observe(in.frame.depth, in.frame.rgb, in.frame.K, true, "flips");
+  if (!frame) return out;
   for (size_t q = 0; q < est.size(); ++q) {
     if (!est[q].present || (only && !(*only)[q])) continue;
     const Mesh& mesh = p.meshes[p.queries[q].mesh];
-    out[q] = disambiguate_flips(frame, mesh, principal_axes(mesh), est[q].T_cam_obj, a.flips);
+    out[q] = disambiguate_flips(*frame, mesh, principal_axes(mesh), est[q].T_cam_obj, a.flips);
     apply_flip(*out[q], est[q]);
   }
   return out;
@@ -420,7 +419,7 @@ void exclude(std::vector<Box>& regions, const ObjectEstimate& e) {
 
 // Stage 2: the filter, the flips, the verification, then up to `--retries` rounds in which every
 // object whose estimate the verification rejected is searched again by the same filter (same
-// seed) on its boxes outside the rejected estimates' footprints (sand/boxes.hpp boxes_outside):
+// seed) on its boxes outside the rejected estimates' footprints (sand/boxes.hpp indices_outside):
 // the particles of a rejected estimate went to a place that a wrong pose explains (another
 // object's surface, the table) and took the object's other boxes with them. A box is left out
 // when more than --retry-max-inside of its area lies inside a rejected estimate's footprint or
@@ -443,7 +442,9 @@ Stage2 run_stage2(const EstimateArgs& a, const Input& in, const Plan& p) {
   if (!a.quiet) std::fprintf(stderr, "\n");
   if (a.score_gt) print_gt_scores(filter, obs, in, p, pre);
   t0 = Clock::now();
-  s.flip = flips(a, in, p, pre);
+  std::optional<ObservedFrame> observed;  // what the flips measure against, made once
+  if (a.flips.enabled) observed = observe(in.frame.depth, in.frame.rgb, in.frame.K, true, "flips");
+  s.flip = flips(a, observed, p, pre);
   s.t.flips_s = seconds_since(t0);
   t0 = Clock::now();
   s.est = pre;
@@ -451,16 +452,16 @@ Stage2 run_stage2(const EstimateArgs& a, const Input& in, const Plan& p) {
   s.t.verify_s = seconds_since(t0);
   const size_t n = p.queries.size();
   s.retry.resize(n);
-  std::vector<std::vector<Box>> regions(n);  // per query: footprints of its rejected estimates
-  std::vector<bool> region_of_current(n, false);
+  // Per query: the footprints and boxes of its rejected estimates. A rejected estimate that stays
+  // is added again each round; the repeat excludes nothing more.
+  std::vector<std::vector<Box>> regions(n);
   for (int round = 1; round <= a.retries && !s.ver.empty(); ++round) {
     std::vector<size_t> which;               // the queries searched again
     std::vector<ObjectQuery> rq;             // with their boxes left
     std::vector<std::vector<size_t>> kept_index;  // those boxes' indices in the query's list
     for (size_t q = 0; q < n; ++q) {
       if (!s.ver[q].checked || s.ver[q].present) continue;
-      if (!region_of_current[q]) exclude(regions[q], s.est[q]);
-      region_of_current[q] = true;
+      exclude(regions[q], s.est[q]);
       std::vector<size_t> left = indices_outside(p.queries[q].boxes, regions[q], a.retry_max_inside);
       if (left.empty() || left.size() == p.queries[q].boxes.size()) continue;
       if (s.retry[q] && s.retry[q]->boxes.back() == left.size()) continue;  // the same boxes: the same search
@@ -486,11 +487,12 @@ Stage2 run_stage2(const EstimateArgs& a, const Input& in, const Plan& p) {
       if (again[k].iterations > 0) trial_pre[which[k]].box_index = static_cast<uint32_t>(kept_index[k][again[k].box_index]);  // in the object's own list
     }
     t0 = Clock::now();
-    std::vector<std::optional<FlipDecision>> trial_flip = flips(a, in, p, trial_pre, &only);
+    std::vector<std::optional<FlipDecision>> trial_flip = flips(a, observed, p, trial_pre, &only);
     s.t.flips_s += seconds_since(t0);
     t0 = Clock::now();
     std::vector<ObjectEstimate> trial = trial_pre;
     verify(a, in, p, trial);  // marks the trial's rejected estimates absent
+    bool adopted = false;
     for (size_t q : which) {
       RetryRecord& r = *s.retry[q];
       ++s.retried;
@@ -499,15 +501,17 @@ Stage2 run_stage2(const EstimateArgs& a, const Input& in, const Plan& p) {
         r.round = round;
         pre[q] = trial_pre[q];
         s.flip[q] = trial_flip[q];
-        region_of_current[q] = false;
         ++s.kept;
+        adopted = true;
       } else {
         r.rejected.push_back(trial[q].reason);
         exclude(regions[q], trial[q]);
       }
     }
-    s.est = pre;
-    s.ver = verify(a, in, p, s.est);
+    if (adopted) {  // otherwise pre, and so the verification, is unchanged
+      s.est = pre;
+      s.ver = verify(a, in, p, s.est);
+    }
     s.t.verify_s += seconds_since(t0);
   }
   if (ctx.validation_enabled() && ctx.validation_errors() > 0)

@@ -182,26 +182,23 @@ std::vector<Box> clip_boxes(const std::vector<Box>& boxes, int width, int height
   return out;
 }
 
+double box_intersection(const Box& a, const Box& b) {
+  const double w = std::min(a.xmax, b.xmax) - std::max(a.xmin, b.xmin);
+  const double h = std::min(a.ymax, b.ymax) - std::max(a.ymin, b.ymin);
+  return w > 0 && h > 0 ? w * h : 0.0;
+}
+
 double fraction_inside(const Box& b, const Box& region) {
   const double area = (b.xmax - b.xmin) * (b.ymax - b.ymin);
-  if (!(area > 0)) return 0.0;
-  const double w = std::min(b.xmax, region.xmax) - std::max(b.xmin, region.xmin);
-  const double h = std::min(b.ymax, region.ymax) - std::max(b.ymin, region.ymin);
-  return w > 0 && h > 0 ? w * h / area : 0.0;
+  return area > 0 ? box_intersection(b, region) / area : 0.0;
 }
 
 std::vector<size_t> indices_outside(const std::vector<Box>& boxes, const std::vector<Box>& regions, double max_inside) {
-  if (!(max_inside >= 0 && max_inside <= 1)) throw Error("boxes_outside: max_inside must be in [0, 1]");
+  if (!(max_inside >= 0 && max_inside <= 1)) throw Error("indices_outside: max_inside must be in [0, 1]");
   std::vector<size_t> out;
   for (size_t j = 0; j < boxes.size(); ++j)
     if (std::none_of(regions.begin(), regions.end(), [&](const Box& r) { return fraction_inside(boxes[j], r) > max_inside; }))
       out.push_back(j);
-  return out;
-}
-
-std::vector<Box> boxes_outside(const std::vector<Box>& boxes, const std::vector<Box>& regions, double max_inside) {
-  std::vector<Box> out;
-  for (size_t j : indices_outside(boxes, regions, max_inside)) out.push_back(boxes[j]);
   return out;
 }
 

@@ -11,6 +11,7 @@
 #include <sstream>
 #include <tuple>
 
+#include "sand/boxes.hpp"
 #include "sand/engine/error.hpp"
 #include "sand/results.hpp"
 
@@ -445,9 +446,7 @@ double curve_auc(std::span<const std::optional<double>> errors, double max_m) {
 }
 
 double box_iou(const Box& a, const Box& b) {
-  const double w = std::min(a.xmax, b.xmax) - std::max(a.xmin, b.xmin);
-  const double h = std::min(a.ymax, b.ymax) - std::max(a.ymin, b.ymin);
-  const double inter = w > 0 && h > 0 ? w * h : 0.0;
+  const double inter = box_intersection(a, b);
   const double uni = (a.xmax - a.xmin) * (a.ymax - a.ymin) + (b.xmax - b.xmin) * (b.ymax - b.ymin) - inter;
   return uni > 0 ? inter / uni : 0.0;
 }
