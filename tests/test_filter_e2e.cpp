@@ -148,3 +148,56 @@ TEST_CASE("filter: impossible weight coefficients and confidences are clear erro
   const std::vector<ObjectQuery> q{{1, 0, {Box{100, 80, 180, 160, 1.5}}}};
   CHECK_THROWS_WITH_AS(pf.estimate({&depth, K}, q), doctest::Contains("c in [0, 1]"), Error);
 }
+
+TEST_CASE("filter end to end: islands are independent populations and the best island is the estimate") {
+  // Two islands of 32 particles must be exactly the object queried twice with 32 particles
+  // each (the same seed and object indices), and the estimate the one with the higher best
+  // weight. Object 0 comes first so that the islands of object 1 are not queries 0 and 1.
+  const DrillerScene d;
+  const auto& [K, driller, T] = d;
+  const Synthetic s = synthesize(driller, T, K, 13);
+  const Box background{5, 5, 60, 60, 0.5};
+  const Observation obs{&s.depth, K};
+  FilterParams p;
+  p.seed = 10;
+  p.particles = 64;
+  p.max_iterations = 12;
+  p.islands = 2;
+  ParticleFilter with_islands(test::gpu(), std::span<const Mesh>(&driller, 1), p);
+  const std::vector<ObjectQuery> q{{7, 0, {background}}, {8, 0, {background, s.box}}};
+  const auto est = with_islands.estimate(obs, q);
+  REQUIRE(est.size() == 2);
+  FilterParams one = p;
+  one.islands = 1;
+  one.particles = 32;
+  ParticleFilter separate(test::gpu(), std::span<const Mesh>(&driller, 1), one);
+  const std::vector<ObjectQuery> expanded{q[0], q[0], q[1], q[1]};
+  const auto each = separate.estimate(obs, expanded);
+  REQUIRE(each.size() == 4);
+  for (size_t o = 0; o < 2; ++o) {
+    const ObjectEstimate& a = each[2 * o];
+    const ObjectEstimate& b = each[2 * o + 1];
+    MESSAGE("object ", o, ": island best weights ", a.best_weight, " and ", b.best_weight, ", chosen island ", est[o].island);
+    CHECK(a.best_weight != b.best_weight);  // independent: different initial particles
+    const size_t i = b.best_weight > a.best_weight ? 1 : 0;
+    const ObjectEstimate& want = each[2 * o + i];
+    CHECK(est[o].island == i);
+    CHECK(est[o].best_weight == want.best_weight);
+    CHECK(est[o].iterations == want.iterations);
+    CHECK(est[o].box_index == want.box_index);
+    bool same_pose = true;
+    for (int c = 0; c < 4; ++c)
+      for (int r = 0; r < 4; ++r) same_pose = same_pose && est[o].T_cam_obj[c][r] == want.T_cam_obj[c][r];
+    CHECK(same_pose);
+  }
+  // Seed 10 makes object 0 keep island 0 and object 1 take island 1, so both choices are tested.
+  CHECK(est[0].island != est[1].island);
+  // The filter still takes its full particle count for a later call (load, step-wise access).
+  with_islands.load(obs, q);
+  CHECK(with_islands.particles().size() == 2 * p.particles);
+  p.islands = 0;
+  CHECK_THROWS_WITH_AS(ParticleFilter(test::gpu(), std::span<const Mesh>(&driller, 1), p), doctest::Contains("islands"), Error);
+  p.islands = 65;
+  CHECK_THROWS_WITH_AS(ParticleFilter(test::gpu(), std::span<const Mesh>(&driller, 1), p), doctest::Contains("islands"), Error);
+  CHECK(test::gpu().validation_errors() == 0);
+}

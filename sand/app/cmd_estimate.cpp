@@ -658,6 +658,7 @@ void run_estimate(const EstimateArgs& a) {
 void add_filter_options(CLI::App& cmd, FilterParams& p) {
   const char* g = "Filter parameters";
   cmd.add_option("--particles", p.particles, "Particles per object (paper: 625)")->capture_default_str()->group(g);
+  cmd.add_option("--islands", p.islands, "Split each object's particles into this many independent populations (each initialised, resampled and converging on its own); the object's estimate is the island with the highest best weight. 1 = one population, as in the paper")->capture_default_str()->check(CLI::Range(1u, 64u))->group(g);
   cmd.add_option("--iterations", p.max_iterations, "Iteration limit (paper: 200)")->capture_default_str()->group(g);
   cmd.add_option("--min-iterations", p.min_iterations, "Convergence is not tested before this many iterations")->capture_default_str()->group(g);
   cmd.add_option("--alpha", p.alpha, "Weight of N_in_box / N_b: how much of the box the pose explains")->capture_default_str()->group(g);

@@ -234,6 +234,8 @@ void ParticleFilter::Impl::record_and_run(bool resample, uint32_t iteration, boo
 ParticleFilter::ParticleFilter(const Context& ctx, std::span<const Mesh> meshes, const FilterParams& params)
     : impl_(std::make_unique<Impl>()) {
   if (params.particles == 0) throw Error("the filter needs at least one particle per object (--particles)");
+  if (params.islands == 0 || params.islands > params.particles)
+    throw Error("islands must be between 1 and the particle count (--islands)");
   if (params.tile_size == 0 || params.tile_size > 1024) throw Error("tile size must be between 1 and 1024");
   if (!(params.epsilon > 0)) throw Error("epsilon must be positive (metres)");
   if (params.sharpness < 1 || params.sharpness > 16) throw Error("sharpness must be an integer from 1 to 16");
@@ -371,6 +373,38 @@ Box footprint_box(const Mesh& mesh, const glm::mat4& T, const Intrinsics& K, con
 
 std::vector<ObjectEstimate> ParticleFilter::estimate(const Observation& obs, std::span<const ObjectQuery> queries,
                                                      const ProgressFn& progress) {
+  Impl& m = *impl_;
+  const uint32_t n = m.params.islands;
+  if (n <= 1) return estimate_once(obs, queries, progress);
+  // Island i of object o is query o * n + i, with ceil(particles / n) particles.
+  std::vector<ObjectQuery> expanded;
+  expanded.reserve(queries.size() * n);
+  for (const ObjectQuery& q : queries)
+    for (uint32_t i = 0; i < n; ++i) expanded.push_back(q);
+  const uint32_t particles = m.params.particles;
+  m.params.particles = (particles + n - 1) / n;
+  std::vector<ObjectEstimate> all;
+  try {
+    all = estimate_once(obs, expanded, progress);
+  } catch (...) {
+    m.params.particles = particles;
+    throw;
+  }
+  m.params.particles = particles;
+  std::vector<ObjectEstimate> out(queries.size());
+  for (size_t o = 0; o < queries.size(); ++o) {
+    size_t best = o * n;
+    for (size_t i = 1; i < n; ++i)
+      if (all[o * n + i].iterations > 0 && (all[best].iterations == 0 || all[o * n + i].best_weight > all[best].best_weight))
+        best = o * n + i;
+    out[o] = all[best];
+    out[o].island = static_cast<uint32_t>(best - o * n);
+  }
+  return out;
+}
+
+std::vector<ObjectEstimate> ParticleFilter::estimate_once(const Observation& obs, std::span<const ObjectQuery> queries,
+                                                          const ProgressFn& progress) {
   Impl& m = *impl_;
   load(obs, queries);
   const uint32_t n_obj = static_cast<uint32_t>(queries.size());

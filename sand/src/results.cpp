@@ -96,6 +96,7 @@ json object_json(const ObjectResult& o) {
   if (e.iterations > 0) {
     j["box_index"] = e.box_index;
     j["box"] = box_json(e.box);
+    j["island"] = e.island;
   }
   if (o.error_m) {
     j["error_mm"] = *o.error_m * 1000.0;
@@ -117,7 +118,8 @@ json params_json(const FilterParams& p) {
           {"sigma_t_min_m", p.noise.sigma_t_min}, {"sigma_r0_deg", p.noise.sigma_r0_deg},
           {"sigma_r_min_deg", p.noise.sigma_r_min_deg}, {"decay", p.noise.decay}, {"seed", p.seed},
           {"sharpness", p.sharpness}, {"sharpness_start", p.sharpness_start}, {"sharpness_ramp", p.sharpness_ramp},
-          {"init_depth_quantile_min", p.init_depth_quantile_min}, {"init_depth_quantile_max", p.init_depth_quantile_max}};
+          {"init_depth_quantile_min", p.init_depth_quantile_min}, {"init_depth_quantile_max", p.init_depth_quantile_max},
+          {"islands", p.islands}};
 }
 
 // Reading back: every access names the file and the entry on failure.
@@ -180,6 +182,7 @@ ObjectResult Reader::object(const json& j, const std::string& where) const {
     e.box = box(j, "box", where);
     e.box_index = static_cast<uint32_t>(num(j, "box_index", where));
   }
+  if (j.contains("island")) e.island = static_cast<uint32_t>(num(j, "island", where));
   if (j.contains("error_mm")) {
     o.error_m = num(j, "error_mm", where) / 1000.0;
     const json& m = at(j, "metric", where);

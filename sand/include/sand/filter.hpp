@@ -83,6 +83,15 @@ struct FilterParams {
   double init_depth_offset = 0.5;   // ... plus this x model radius (the visible surface is in front)
   NoiseSchedule noise;
   uint64_t seed = 1;
+  // Islands: each object's particles are split into this many independent sub-populations of
+  // ceil(particles / islands) particles, each initialised from the object's boxes, resampled
+  // and tested for convergence on its own (as if the object were queried this many times); the
+  // object's estimate is the island whose best weight is the highest. The same number of
+  // hypotheses is scored per iteration. Why: with a detector's boxes (up to 100 per class,
+  // spread over the object and elsewhere) one population locks onto whichever roughly fitting
+  // mode it finds first, and which one that is varies from run to run, while the weight
+  // prefers the true pose (see the issue notes).
+  uint32_t islands = 1;
 };
 
 // gamma and tau for boxes of graded confidence (a detector's; `sand estimate --boxes detector`
@@ -121,6 +130,7 @@ struct ObjectEstimate {
   // query's box list, and the box. Meaningful when iterations > 0.
   uint32_t box_index = 0;
   Box box;
+  uint32_t island = 0;        // which island the estimate came from (FilterParams::islands)
 };
 
 struct Progress {
@@ -151,7 +161,10 @@ class ParticleFilter {
 
   // The whole filter: initialise from the boxes, iterate to convergence or the limit, estimate.
   // Objects whose boxes hold no valid depth come back absent with the reason, without running.
-  // Throws sand::Error for a depth image of the wrong size, an unknown mesh, or no boxes.
+  // With params.islands > 1 each object runs as that many independent islands (see
+  // FilterParams::islands) and its estimate is the best island's; iterations and converged are
+  // that island's. Throws sand::Error for a depth image of the wrong size, an unknown mesh, or
+  // no boxes.
   std::vector<ObjectEstimate> estimate(const Observation& obs, std::span<const ObjectQuery> objects,
                                        const ProgressFn& progress = {});
 
@@ -182,6 +195,8 @@ class ParticleFilter {
   struct Impl;
 
  private:
+  std::vector<ObjectEstimate> estimate_once(const Observation& obs, std::span<const ObjectQuery> objects,
+                                            const ProgressFn& progress);
   std::unique_ptr<Impl> impl_;
 };
 
