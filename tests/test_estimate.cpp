@@ -683,7 +683,7 @@ TEST_CASE("estimate cli: --boxes detector (the default) runs stage 1 on the fram
                     "object 77 is not a class of the detector");
 }
 
-TEST_CASE("estimate cli: gamma, tau, the presence threshold and the islands default by box source, and given values win") {
+TEST_CASE("estimate cli: gamma, tau and the presence threshold default by box source, and given values win") {
   const fs::path dir = sand::test::temp_dir("estgamma");
   const std::string small = " --quiet --dataset " + ycbv() + " --scene 0 --frame 1 --objects 21 --particles 8 --iterations 2 --tile 32";
   std::string out;
@@ -697,12 +697,9 @@ TEST_CASE("estimate cli: gamma, tau, the presence threshold and the islands defa
   CHECK(gt["gamma"] == lib.gamma);  // equal confidences: the library defaults
   CHECK(gt["tau"] == lib.tau);
   CHECK(gt["presence_threshold"] == lib.presence_threshold);
-  CHECK(gt["islands"] == lib.islands);
-  CHECK(lib.islands != sand::k_graded_islands);
   CHECK(lib.gamma != sand::k_graded_gamma);
   CHECK(lib.presence_threshold != sand::k_graded_presence);
-  const auto given = params_of(" --boxes detector --gamma 0.3 --tau 1.9 --presence 1.1 --islands 4");
-  CHECK(given["islands"] == 4);
+  const auto given = params_of(" --boxes detector --gamma 0.3 --tau 1.9 --presence 1.1");
   CHECK(given["gamma"] == 0.3);
   CHECK(given["tau"] == 1.9);
   CHECK(given["presence_threshold"] == 1.1);
@@ -710,5 +707,4 @@ TEST_CASE("estimate cli: gamma, tau, the presence threshold and the islands defa
   CHECK(one["gamma"] == 0.4);
   CHECK(one["tau"] == sand::k_graded_tau);
   CHECK(one["presence_threshold"] == sand::k_graded_presence);
-  CHECK(one["islands"] == sand::k_graded_islands);
 }

@@ -109,12 +109,6 @@ inline constexpr double k_graded_tau = 2.3;
 // benchmark (30 scenes, not used to choose it) presence precision rose from 0.675 to 0.780 at the
 // same recall (0.789) and accuracy.
 inline constexpr double k_graded_presence = 2.0;
-// Islands for graded boxes (FilterParams::islands). Chosen on the same 8 validation scenes,
-// every class the detector proposes, the other defaults (one retry): under 2 cm 35.0 % with one
-// population of 625 against 50.0 % with two islands of 313 (14 -> 20 of 40; AUC 0.426 -> 0.510;
-// presence precision / recall 0.868 / 0.825 -> 0.842 / 0.800), in about the same time (23 min
-// for the 8 frames). Ground-truth and file boxes keep 1: not measured there.
-inline constexpr uint32_t k_graded_islands = 2;
 
 // What to look for: one object with its model and its boxes.
 struct ObjectQuery {
