@@ -90,7 +90,10 @@ struct FilterParams {
   // hypotheses is scored per iteration. Why: with a detector's boxes (up to 100 per class,
   // spread over the object and elsewhere) one population locks onto whichever roughly fitting
   // mode it finds first, and which one that is varies from run to run, while the weight
-  // prefers the true pose (see the issue notes).
+  // prefers the true pose (see the issue notes). Measured with detector boxes (the other
+  // defaults): 2 islands put 50.0 % of the 8 validation scenes' objects under 2 cm against
+  // 35.0 % (14 -> 20 of 40), but 47.5 % of benchmark scenes 0-9's against 50.8 % (30 -> 28 of
+  // 59), in about the same time: a gain that did not carry over, so the default stays 1.
   uint32_t islands = 1;
 };
 
