@@ -393,10 +393,11 @@ std::vector<ObjectEstimate> ParticleFilter::estimate(const Observation& obs, std
   m.params.particles = particles;
   std::vector<ObjectEstimate> out(queries.size());
   for (size_t o = 0; o < queries.size(); ++o) {
+    // An object's islands share its boxes, so either all of them ran or none did (best weight 0,
+    // the same reason): then island 0 stands for the object.
     size_t best = o * n;
     for (size_t i = 1; i < n; ++i)
-      if (all[o * n + i].iterations > 0 && (all[best].iterations == 0 || all[o * n + i].best_weight > all[best].best_weight))
-        best = o * n + i;
+      if (all[o * n + i].best_weight > all[best].best_weight) best = o * n + i;
     out[o] = all[best];
     out[o].island = static_cast<uint32_t>(best - o * n);
   }
