@@ -207,6 +207,8 @@ sand::FrameResult sample_result() {
   present.estimate.refined_box = {10, 20, 110, 220, 1.75};
   present.estimate.box_index = 3;
   present.estimate.box = {12, 18, 100, 230, 0.8};
+  present.estimate.island = 1;
+  present.estimate.restart = 2;
   present.error_m = 0.0123;
   present.metric = "ADD";
   sand::ObjectResult absent;
@@ -255,6 +257,7 @@ TEST_CASE("results: JSON round trip") {
   sand::FilterParams params;
   params.sharpness_ramp = 17;  // every parameter the run used is recorded (the tempering ones were missing)
   params.sharpness_start = 2;
+  params.restarts = 3;
   sand::write_results_json(file, std::span(&f, 1), &params);
   CHECK(read_file(file).find("\"t_mm\"") != std::string::npos);
   const nlohmann::json pj = sand::read_json_file(file)["params"];
@@ -262,6 +265,7 @@ TEST_CASE("results: JSON round trip") {
   CHECK(pj["sharpness_start"] == 2);
   CHECK(pj["sharpness"] == params.sharpness);
   CHECK(pj["init_depth_quantile_min"] == params.init_depth_quantile_min);
+  CHECK(pj["restarts"] == 3);
   const auto back = sand::read_results_json(file);
   REQUIRE(back.size() == 1);
   CHECK(back[0].scene_id == 3);
@@ -278,6 +282,8 @@ TEST_CASE("results: JSON round trip") {
   CHECK(sand::test::same_box(a.estimate.refined_box, b.estimate.refined_box));
   CHECK(sand::test::same_box(a.estimate.box, b.estimate.box));  // the box the estimate's particle carries
   CHECK(a.estimate.box_index == 3);
+  CHECK(a.estimate.island == 1);
+  CHECK(a.estimate.restart == 2);  // which search the estimate came from
   for (int c = 0; c < 4; ++c)
     for (int r = 0; r < 4; ++r) CHECK(a.estimate.T_cam_obj[c][r] == doctest::Approx(b.estimate.T_cam_obj[c][r]).epsilon(1e-6));
   REQUIRE(a.error_m);
@@ -683,7 +689,7 @@ TEST_CASE("estimate cli: --boxes detector (the default) runs stage 1 on the fram
                     "object 77 is not a class of the detector");
 }
 
-TEST_CASE("estimate cli: gamma, tau and the presence threshold default by box source, and given values win") {
+TEST_CASE("estimate cli: gamma, tau, the presence threshold and restarts default by box source, and given values win") {
   const fs::path dir = sand::test::temp_dir("estgamma");
   const std::string small = " --quiet --dataset " + ycbv() + " --scene 0 --frame 1 --objects 21 --particles 8 --iterations 2 --tile 32";
   std::string out;
@@ -697,9 +703,12 @@ TEST_CASE("estimate cli: gamma, tau and the presence threshold default by box so
   CHECK(gt["gamma"] == lib.gamma);  // equal confidences: the library defaults
   CHECK(gt["tau"] == lib.tau);
   CHECK(gt["presence_threshold"] == lib.presence_threshold);
+  CHECK(gt["restarts"] == lib.restarts);
+  CHECK(lib.restarts != sand::k_graded_restarts);
   CHECK(lib.gamma != sand::k_graded_gamma);
   CHECK(lib.presence_threshold != sand::k_graded_presence);
-  const auto given = params_of(" --boxes detector --gamma 0.3 --tau 1.9 --presence 1.1");
+  const auto given = params_of(" --boxes detector --gamma 0.3 --tau 1.9 --presence 1.1 --restarts 0");
+  CHECK(given["restarts"] == 0);
   CHECK(given["gamma"] == 0.3);
   CHECK(given["tau"] == 1.9);
   CHECK(given["presence_threshold"] == 1.1);
@@ -707,4 +716,5 @@ TEST_CASE("estimate cli: gamma, tau and the presence threshold default by box so
   CHECK(one["gamma"] == 0.4);
   CHECK(one["tau"] == sand::k_graded_tau);
   CHECK(one["presence_threshold"] == sand::k_graded_presence);
+  CHECK(one["restarts"] == sand::k_graded_restarts);
 }

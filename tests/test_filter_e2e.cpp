@@ -201,3 +201,60 @@ TEST_CASE("filter end to end: islands are independent populations and the best i
   CHECK_THROWS_WITH_AS(ParticleFilter(test::gpu(), std::span<const Mesh>(&driller, 1), p), doctest::Contains("islands"), Error);
   CHECK(test::gpu().validation_errors() == 0);
 }
+
+TEST_CASE("filter end to end: restarts search the present objects again and keep the higher weight") {
+  // With one restart the estimate must be exactly the better of the first search and a search
+  // of the present objects alone with restart_seed(seed, 1); an object that is absent (here: no
+  // valid depth in its box) is not searched again. Objects 0 and 1 are the same driller on the
+  // same box at different particle indices, so they draw different particles.
+  const DrillerScene d;
+  const auto& [K, driller, T] = d;
+  Synthetic s = synthesize(driller, T, K, 13);
+  for (int y = 0; y < 40; ++y)
+    for (int x = 0; x < 40; ++x) s.depth.depth[static_cast<size_t>(y) * K.width + x] = 0.0f;  // a hole
+  const Box hole{2, 2, 38, 38, 0.9};
+  const Observation obs{&s.depth, K};
+  FilterParams p;
+  p.seed = 10;
+  p.particles = 32;
+  p.max_iterations = 12;
+  p.presence_threshold = 0.3;  // 12 iterations of 32 particles fit roughly: this test is about the restart, not presence
+  const std::vector<ObjectQuery> q{{8, 0, {s.box}}, {18, 0, {s.box}}, {9, 0, {hole}}};
+  ParticleFilter plain(test::gpu(), std::span<const Mesh>(&driller, 1), p);
+  const auto first = plain.estimate(obs, q);
+  REQUIRE(first.size() == 3);
+  for (const ObjectEstimate& e : first) MESSAGE("first search: best weight ", e.best_weight, " present ", e.present, " ", e.reason);
+  REQUIRE(first[0].present);
+  REQUIRE(first[1].present);
+  REQUIRE_FALSE(first[2].present);
+  FilterParams again = p;
+  again.seed = restart_seed(p.seed, 1);
+  CHECK(again.seed != p.seed);
+  ParticleFilter reseeded(test::gpu(), std::span<const Mesh>(&driller, 1), again);
+  const auto second = reseeded.estimate(obs, std::span(q).first(2));
+  REQUIRE(second.size() == 2);
+  p.restarts = 1;
+  ParticleFilter restarting(test::gpu(), std::span<const Mesh>(&driller, 1), p);
+  const auto est = restarting.estimate(obs, q);
+  REQUIRE(est.size() == 3);
+  for (size_t o = 0; o < 2; ++o) {
+    MESSAGE("object ", o, ": best weight ", first[o].best_weight, " first, ", second[o].best_weight, " restarted");
+    CHECK(first[o].best_weight != second[o].best_weight);  // independent searches
+    const bool restarted = second[o].best_weight > first[o].best_weight;
+    const ObjectEstimate& want = restarted ? second[o] : first[o];
+    CHECK(est[o].restart == (restarted ? 1u : 0u));
+    CHECK(est[o].best_weight == want.best_weight);
+    CHECK(est[o].iterations == want.iterations);
+    bool same_pose = true;
+    for (int c = 0; c < 4; ++c)
+      for (int r = 0; r < 4; ++r) same_pose = same_pose && est[o].T_cam_obj[c][r] == want.T_cam_obj[c][r];
+    CHECK(same_pose);
+  }
+  // The seed makes one object keep its first search and the other take the restart.
+  CHECK(est[0].restart != est[1].restart);
+  CHECK_FALSE(est[2].present);
+  CHECK(est[2].restart == 0);
+  CHECK(est[2].reason == first[2].reason);
+  CHECK(restarting.params().seed == p.seed);  // put back after the restart
+  CHECK(test::gpu().validation_errors() == 0);
+}

@@ -371,8 +371,54 @@ Box footprint_box(const Mesh& mesh, const glm::mat4& T, const Intrinsics& K, con
 }
 }  // namespace
 
+namespace {
+// Puts the filter's parameters back as they were when the scope ends (the islands and restarts
+// change the particle count and the seed for a search).
+struct ParamsRestore {
+  FilterParams& params;
+  const FilterParams saved;
+  explicit ParamsRestore(FilterParams& p) : params(p), saved(p) {}
+  ~ParamsRestore() { params = saved; }
+  ParamsRestore(const ParamsRestore&) = delete;
+  ParamsRestore& operator=(const ParamsRestore&) = delete;
+};
+}  // namespace
+
+uint64_t restart_seed(uint64_t seed, uint32_t restart) {
+  return seed + 0x9E3779B97F4A7C15ull * restart;  // the golden-ratio step: restarts' Philox keys differ in both words
+}
+
 std::vector<ObjectEstimate> ParticleFilter::estimate(const Observation& obs, std::span<const ObjectQuery> queries,
                                                      const ProgressFn& progress) {
+  Impl& m = *impl_;
+  std::vector<ObjectEstimate> out = estimate_islands(obs, queries, progress);
+  const uint64_t seed = m.params.seed;
+  for (uint32_t r = 1; r <= m.params.restarts; ++r) {
+    std::vector<size_t> which;  // the objects searched again: those present so far
+    std::vector<ObjectQuery> again;
+    for (size_t o = 0; o < queries.size(); ++o)
+      if (out[o].present) {
+        which.push_back(o);
+        again.push_back(queries[o]);
+      }
+    if (which.empty()) break;
+    std::vector<ObjectEstimate> found;
+    {
+      ParamsRestore restore(m.params);
+      m.params.seed = restart_seed(seed, r);
+      found = estimate_islands(obs, again, progress);
+    }
+    for (size_t k = 0; k < which.size(); ++k)
+      if (found[k].best_weight > out[which[k]].best_weight) {
+        out[which[k]] = found[k];
+        out[which[k]].restart = r;
+      }
+  }
+  return out;
+}
+
+std::vector<ObjectEstimate> ParticleFilter::estimate_islands(const Observation& obs, std::span<const ObjectQuery> queries,
+                                                             const ProgressFn& progress) {
   Impl& m = *impl_;
   const uint32_t n = m.params.islands;
   if (n <= 1) return estimate_once(obs, queries, progress);
@@ -381,16 +427,12 @@ std::vector<ObjectEstimate> ParticleFilter::estimate(const Observation& obs, std
   expanded.reserve(queries.size() * n);
   for (const ObjectQuery& q : queries)
     for (uint32_t i = 0; i < n; ++i) expanded.push_back(q);
-  const uint32_t particles = m.params.particles;
-  m.params.particles = (particles + n - 1) / n;
   std::vector<ObjectEstimate> all;
-  try {
+  {
+    ParamsRestore restore(m.params);
+    m.params.particles = (m.params.particles + n - 1) / n;
     all = estimate_once(obs, expanded, progress);
-  } catch (...) {
-    m.params.particles = particles;
-    throw;
   }
-  m.params.particles = particles;
   std::vector<ObjectEstimate> out(queries.size());
   for (size_t o = 0; o < queries.size(); ++o) {
     // An object's islands share its boxes, so either all of them ran or none did (best weight 0,

@@ -97,6 +97,7 @@ json object_json(const ObjectResult& o) {
     j["box_index"] = e.box_index;
     j["box"] = box_json(e.box);
     j["island"] = e.island;
+    j["restart"] = e.restart;
   }
   if (o.error_m) {
     j["error_mm"] = *o.error_m * 1000.0;
@@ -119,7 +120,7 @@ json params_json(const FilterParams& p) {
           {"sigma_r_min_deg", p.noise.sigma_r_min_deg}, {"decay", p.noise.decay}, {"seed", p.seed},
           {"sharpness", p.sharpness}, {"sharpness_start", p.sharpness_start}, {"sharpness_ramp", p.sharpness_ramp},
           {"init_depth_quantile_min", p.init_depth_quantile_min}, {"init_depth_quantile_max", p.init_depth_quantile_max},
-          {"islands", p.islands}};
+          {"islands", p.islands}, {"restarts", p.restarts}};
 }
 
 // Reading back: every access names the file and the entry on failure.
@@ -183,6 +184,7 @@ ObjectResult Reader::object(const json& j, const std::string& where) const {
     e.box_index = static_cast<uint32_t>(num(j, "box_index", where));
   }
   if (j.contains("island")) e.island = static_cast<uint32_t>(num(j, "island", where));
+  if (j.contains("restart")) e.restart = static_cast<uint32_t>(num(j, "restart", where));
   if (j.contains("error_mm")) {
     o.error_m = num(j, "error_mm", where) / 1000.0;
     const json& m = at(j, "metric", where);

@@ -56,7 +56,7 @@ void write_bop_csv(const std::filesystem::path& file, std::span<const FrameResul
 // JSON: {"params": {...} (if given), "frames": [{"scene_id", "im_id", "time_s", "objects": [
 //   {"obj_id", "name", "present", "reason", "best_weight", "mean_weight", "iterations",
 //    "converged", "R" (9, row-major), "t_m" (3), "t_mm" (3), "refined_box" {xmin, ymin, xmax,
-//    ymax, c}, "error_mm" + "metric" when ground truth exists, and "verify" {footprint, inliers,
+//    ymax, c}, "box_index", "box", "island" and "restart" when the filter ran, "error_mm" + "metric" when ground truth exists, and "verify" {footprint, inliers,
 //    occluded, violations, colour_pixels, colour_agreement (-1 = not measured), shared, shared_with} when it ran,
 //    and "flip" {chosen (0 = the filter's estimate kept, 1-3 = the half turn about principal axis
 //    0-2), colour_used, candidates [4 x {score, inliers, violations, support, colour_agreement}]}
