@@ -50,6 +50,17 @@ struct DrillerScene {
   }
 };
 
+// The estimate is the one `want` describes, bit for bit: weight, iterations, box and pose.
+void check_same_search(const ObjectEstimate& got, const ObjectEstimate& want) {
+  CHECK(got.best_weight == want.best_weight);
+  CHECK(got.iterations == want.iterations);
+  CHECK(got.box_index == want.box_index);
+  bool same_pose = true;
+  for (int c = 0; c < 4; ++c)
+    for (int r = 0; r < 4; ++r) same_pose = same_pose && got.T_cam_obj[c][r] == want.T_cam_obj[c][r];
+  CHECK(same_pose);
+}
+
 }  // namespace
 
 TEST_CASE("filter end to end: a synthetic frame of a real asymmetric model, ADD under 5 mm") {
@@ -182,13 +193,7 @@ TEST_CASE("filter end to end: islands are independent populations and the best i
     const size_t i = b.best_weight > a.best_weight ? 1 : 0;
     const ObjectEstimate& want = each[2 * o + i];
     CHECK(est[o].island == i);
-    CHECK(est[o].best_weight == want.best_weight);
-    CHECK(est[o].iterations == want.iterations);
-    CHECK(est[o].box_index == want.box_index);
-    bool same_pose = true;
-    for (int c = 0; c < 4; ++c)
-      for (int r = 0; r < 4; ++r) same_pose = same_pose && est[o].T_cam_obj[c][r] == want.T_cam_obj[c][r];
-    CHECK(same_pose);
+    check_same_search(est[o], want);
   }
   // Seed 10 makes object 0 keep island 0 and object 1 take island 1, so both choices are tested.
   CHECK(est[0].island != est[1].island);
@@ -243,12 +248,7 @@ TEST_CASE("filter end to end: restarts search the present objects again and keep
     const bool restarted = second[o].best_weight > first[o].best_weight;
     const ObjectEstimate& want = restarted ? second[o] : first[o];
     CHECK(est[o].restart == (restarted ? 1u : 0u));
-    CHECK(est[o].best_weight == want.best_weight);
-    CHECK(est[o].iterations == want.iterations);
-    bool same_pose = true;
-    for (int c = 0; c < 4; ++c)
-      for (int r = 0; r < 4; ++r) same_pose = same_pose && est[o].T_cam_obj[c][r] == want.T_cam_obj[c][r];
-    CHECK(same_pose);
+    check_same_search(est[o], want);
   }
   // The seed makes one object keep its first search and the other take the restart.
   CHECK(est[0].restart != est[1].restart);
