@@ -9,6 +9,7 @@ add_library(sand_core STATIC
   src/evidence.cpp
   src/verify.cpp
   src/flips.cpp
+  src/near_symmetry.cpp
   src/filter_reference.cpp
   src/synth/object_set.cpp
   src/synth/placement.cpp
