@@ -547,12 +547,21 @@ TEST_CASE("estimate cli: a small run writes CSV, JSON, boxes and overlay, and th
   CHECK(overlay.cols == 640);
   CHECK(overlay.rows == 480);
   const auto rows = pose_columns(read_file(dir / "a.csv"));
-  CHECK(rows.size() == 3);  // --presence 0: every object present
   const auto json = sand::read_results_json(dir / "a.json");
   REQUIRE(json.size() == 1);
   CHECK(json[0].im_id == 1);
   CHECK(json[0].objects.size() == 3);
-  for (const auto& o : json[0].objects) CHECK(o.error_m);
+  // --presence 0: every object present after the filter; the verification after it may still
+  // reject one of these 3-iteration estimates (with the turns, the mug's is taken for the
+  // brick's). The CSV has a row for each object present in the JSON, and the rest say why not.
+  size_t present = 0;
+  for (const auto& o : json[0].objects) {
+    CHECK(o.error_m);
+    present += o.estimate.present;
+    if (!o.estimate.present) CHECK(o.estimate.reason.rfind("verify: ", 0) == 0);
+  }
+  CHECK(present >= 2);
+  CHECK(rows.size() == present);
 
   // The same frame and boxes through explicit files give the same poses (same seed, same device).
   std::string out2;
@@ -666,7 +675,7 @@ TEST_CASE("estimate cli: --boxes detector (the default) runs stage 1 on the fram
   for (const auto& o : j["frames"][0]["objects"]) {
     CAPTURE(o["obj_id"]);
     CHECK(o.contains("flip"));  // --presence 0: every estimate reached the flip disambiguation
-    CHECK(o["flip"]["candidates"].size() == 4);
+    CHECK(o["flip"]["candidates"].size() == 4 + o["flip"]["turns"].get<size_t>());  // half turns + turns
     checked += o.contains("verify");
     rejected += o["present"] == false;
     const bool rejected_by_verify = o["reason"].get<std::string>().rfind("verify: ", 0) == 0;

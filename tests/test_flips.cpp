@@ -5,6 +5,7 @@
 // `sand verify` applying it to a results file.
 #include <doctest/doctest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <map>
 
@@ -191,7 +192,10 @@ TEST_CASE("sand verify: the flips put a half-turned mug back and record the deci
     if (on) {
       CHECK(pose_diff(back[0].objects[0].estimate.T_cam_obj, r.gt(14)) < 1e-4);
       CHECK(j["frames"][0]["objects"][0]["flip"]["chosen"] == 2);
-      CHECK(j["frames"][0]["objects"][0]["flip"]["candidates"].size() == 4);
+      // The half turns and the mug's turns about its body axis (sand/near_symmetry.hpp).
+      const auto& flip = j["frames"][0]["objects"][0]["flip"];
+      CHECK(flip["turns"].get<size_t>() >= 20);
+      CHECK(flip["candidates"].size() == 4 + flip["turns"].get<size_t>());
       CHECK(j["flip_params"]["min_gain"] == 0.1);
     } else {
       CHECK(pose_diff(back[0].objects[0].estimate.T_cam_obj, turned) < 1e-6);
@@ -304,4 +308,38 @@ TEST_CASE("flips: the texture puts the printed can back from each half turn, a f
   }
   // At the (shifted) true pose the estimate is kept.
   CHECK(disambiguate_flips(f.observed, f.mesh, principal_axes(f.mesh), f.shifted(f.gt, 1.5), FlipParams{}).chosen == 0);
+}
+
+TEST_CASE("flips: the turns put the mug back from a turn about its body axis that no half turn reaches") {
+  // The mug rendered alone (its handle in view); the estimate is the true pose turned back by
+  // one of the mug's near-symmetries, so that its handle is elsewhere: the benchmark's failure
+  // (ADD-S 3 mm, ADD 5-8 cm), which the half turns about the principal axes cannot undo.
+  const RenderedFrame f(14);
+  const std::vector<glm::vec3> pts = model_points(f.ds, 14);
+  const std::vector<NearSymmetry> turns = near_symmetries(f.mesh);
+  REQUIRE(turns.size() >= 20);
+  for (const double angle : {90.0, -120.0}) {
+    CAPTURE(angle);
+    const auto it = std::find_if(turns.begin(), turns.end(), [&](const NearSymmetry& n) { return std::abs(n.angle_deg - angle) < 1e-9; });
+    REQUIRE(it != turns.end());
+    const glm::mat4 start = f.shifted(f.gt * glm::inverse(it->M), 1.5);
+    REQUIRE(add_error(pts, start, f.gt) > 0.04);
+    const FlipDecision d = disambiguate_flips(f.observed, f.mesh, principal_axes(f.mesh), start, FlipParams{}, turns);
+    CHECK(d.turns == turns.size());
+    CHECK(d.candidates.size() == 4 + turns.size());
+    REQUIRE(d.chosen >= 4);
+    CHECK(add_error(pts, d.candidates[size_t(d.chosen)], f.gt) < 0.01);
+    CHECK(d.score[size_t(d.chosen)] > 1.1 * d.score[0]);
+    // Without the turns (none given, or switched off) the half turns cannot reach it.
+    FlipParams off;
+    off.turns = false;
+    for (const FlipDecision& w : {disambiguate_flips(f.observed, f.mesh, principal_axes(f.mesh), start, FlipParams{}),
+                                  disambiguate_flips(f.observed, f.mesh, principal_axes(f.mesh), start, off, turns)}) {
+      CHECK(w.turns == 0);
+      CHECK(w.candidates.size() == 4);
+      CHECK(add_error(pts, w.candidates[size_t(w.chosen)], f.gt) > 0.02);
+    }
+  }
+  // At the true pose (a few pixels off) the estimate is kept.
+  CHECK(disambiguate_flips(f.observed, f.mesh, principal_axes(f.mesh), f.shifted(f.gt, 1.5), FlipParams{}, turns).chosen == 0);
 }

@@ -8,6 +8,8 @@
 #include <unistd.h>
 #include <filesystem>
 #include <fstream>
+#include <map>
+#include <memory>
 #include <optional>
 #include <regex>
 #include <set>
@@ -49,6 +51,10 @@ struct EstimateArgs {
   FilterParams params;
   VerifyParams verify;  // epsilon is taken from params
   FlipParams flips;     // evidence parameters taken from verify
+  // Each model's near-symmetries (the flips' turns), found once per model file and shared by the
+  // frames of --all-frames (and the retries).
+  std::shared_ptr<std::map<std::string, std::vector<NearSymmetry>>> turns_cache =
+      std::make_shared<std::map<std::string, std::vector<NearSymmetry>>>();
   int retries = 1;                // rounds of re-search for objects whose estimate the verification rejected
   double retry_max_inside = 0.5;  // a retry leaves out boxes more of whose area than this lies in a rejected footprint
   std::string out_csv, out_json, overlay, out_boxes;
@@ -248,6 +254,7 @@ struct Plan {
   std::vector<int> ids;
   std::vector<ObjectQuery> queries;
   std::vector<Mesh> meshes;                 // per query
+  std::vector<std::string> mesh_files;      // per mesh, the file it was loaded from
   std::map<int, ObjectEstimate> skipped;    // absent before the filter, with the reason
   std::map<int, size_t> query_of;
 };
@@ -271,7 +278,8 @@ Plan make_plan(const EstimateArgs& a, const Input& in, const BoxMap& boxes) {
     }
     p.query_of[id] = p.queries.size();
     p.queries.push_back(ObjectQuery{id, static_cast<uint32_t>(p.meshes.size()), clipped});
-    p.meshes.push_back(load_mesh(in.model_path(id)));
+    p.mesh_files.push_back(in.model_path(id).string());
+    p.meshes.push_back(load_mesh(p.mesh_files.back()));
   }
   return p;
 }
@@ -377,7 +385,15 @@ std::vector<std::optional<FlipDecision>> flips(const EstimateArgs& a, const std:
   for (size_t q = 0; q < est.size(); ++q) {
     if (!est[q].present || (only && !(*only)[q])) continue;
     const Mesh& mesh = p.meshes[p.queries[q].mesh];
-    out[q] = disambiguate_flips(*frame, mesh, principal_axes(mesh), est[q].T_cam_obj, a.flips);
+    static const std::vector<NearSymmetry> none;
+    const std::vector<NearSymmetry>* turns = &none;
+    if (a.flips.turns) {
+      const std::string& file = p.mesh_files[p.queries[q].mesh];
+      auto it = a.turns_cache->find(file);
+      if (it == a.turns_cache->end()) it = a.turns_cache->emplace(file, near_symmetries(mesh, a.flips.symmetry)).first;
+      turns = &it->second;
+    }
+    out[q] = disambiguate_flips(*frame, mesh, principal_axes(mesh), est[q].T_cam_obj, a.flips, *turns);
     apply_flip(*out[q], est[q]);
   }
   return out;
@@ -604,7 +620,7 @@ FrameResult estimate_frame(const EstimateArgs& a) {
   size_t flipped = 0;
   for (const auto& d : st.flip) flipped += d && d->chosen > 0;
   std::printf("stage 2: %.3f s for %zu object(s) x %u particles (setup %.3f s: LOD and pipelines)%s%s; flips %.3f s "
-              "(%zu estimate(s) replaced by a half turn); verification %.3f s; %zu retry(ies), %zu kept\n",
+              "(%zu estimate(s) replaced by a half turn or turn); verification %.3f s; %zu retry(ies), %zu kept\n",
               t.estimate_s, plan.queries.size(), a.params.particles, t.setup_s, st.device.empty() ? "" : ", device ",
               st.device.c_str(), t.flips_s, flipped, t.verify_s, st.retried, st.kept);
   write_outputs(a, in, plan, f, boxes);

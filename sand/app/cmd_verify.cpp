@@ -4,6 +4,7 @@
 // after the filter; this command lets the checks' parameters be studied on
 // results already computed, and prints, where the dataset has ground truth, how the decisions split
 // between objects that are in the frame and objects that are not.
+#include <algorithm>
 #include <cstdio>
 #include <filesystem>
 #include <map>
@@ -44,6 +45,7 @@ void run_verify(const VerifyArgs& a) {
   nlohmann::json doc = read_json_file(a.results);
   std::map<int, std::unique_ptr<Mesh>> meshes;
   std::map<int, PrincipalAxes> axes;
+  std::map<int, std::vector<NearSymmetry>> turns;
   size_t flipped = 0;
   Tally t;
   size_t before = 0, after = 0;
@@ -58,14 +60,19 @@ void run_verify(const VerifyArgs& a) {
       if (r.estimate.present && !meshes.count(id)) {
         meshes[id] = std::make_unique<Mesh>(load_mesh(ds.model_path(id)));
         axes[id] = principal_axes(*meshes[id]);
+        if (a.flips.turns) turns[id] = near_symmetries(*meshes[id], a.flips.symmetry);
       }
       if (r.estimate.present && a.flips.enabled) {
-        const FlipDecision d = disambiguate_flips(observed, *meshes[id], axes[id], r.estimate.T_cam_obj, a.flips);
+        const FlipDecision d = disambiguate_flips(observed, *meshes[id], axes[id], r.estimate.T_cam_obj, a.flips, turns[id]);
         if (!a.quiet) {
           std::printf("flips of %d: scores", id);
-          for (double sc : d.score) std::printf(" %.0f", sc);
+          for (size_t k = 0; k < 4; ++k) std::printf(" %.0f", d.score[k]);
+          if (d.turns > 0) {
+            const auto best = std::max_element(d.score.begin() + 4, d.score.end());
+            std::printf(", %zu turn(s), best %.0f (candidate %td)", d.turns, *best, best - d.score.begin());
+          }
           std::printf(", texture");
-          for (double tc : d.texture_correlation) tc >= -1 ? std::printf(" %.2f", tc) : std::printf(" -");
+          for (size_t k = 0; k < 4; ++k) d.texture_correlation[k] >= -1 ? std::printf(" %.2f", d.texture_correlation[k]) : std::printf(" -");
           std::printf("%s%s -> candidate %d\n", d.colour_used ? " (with colour)" : "", d.texture_used ? " (with texture)" : "",
                       d.chosen);
         }
@@ -145,12 +152,15 @@ void add_verify_options(CLI::App& cmd, VerifyParams& p) {
 
 void add_flip_options(CLI::App& cmd, FlipParams& p) {
   const char* g = "Flip disambiguation (after the filter, before the verification)";
-  cmd.add_option("--flips", p.enabled, "Re-choose each present estimate among itself and its half turns about the model's principal axes, by inliers x support x colour agreement (true/false)")->capture_default_str()->group(g);
+  cmd.add_option("--flips", p.enabled, "Re-choose each present estimate among itself, its half turns about the model's principal axes and (--flip-turns) its turns by the model's near-symmetries, by inliers x support x colour agreement x texture factor (true/false)")->capture_default_str()->group(g);
   cmd.add_option("--flip-min-gain", p.min_gain, "A flip replaces the estimate only if its score exceeds the estimate's by more than this fraction")->capture_default_str()->check(CLI::NonNegativeNumber)->group(g);
   cmd.add_option("--flip-texture", p.texture, "Also score each candidate by how well its albedo's pattern (ln-luminance minus its local mean) correlates with the image's, where the model has one (true/false)")->capture_default_str()->group(g);
   cmd.add_option("--flip-texture-window", p.evidence.texture_window, "Texture score: pixels of the neighbourhood whose mean (the shading) is removed before the correlation")->capture_default_str()->check(CLI::PositiveNumber)->group(g);
   cmd.add_option("--flip-texture-shift", p.evidence.texture_shift, "Texture score: the largest shift (pixels, in x and y) of the image against the rendered albedo tried, for poses a few pixels off")->capture_default_str()->check(CLI::NonNegativeNumber)->group(g);
   cmd.add_option("--flip-min-texture-std", p.min_texture_std, "Texture score: the albedo's pattern must vary by at least this standard deviation (ln-luminance) over the compared pixels, else not measured")->capture_default_str()->check(CLI::NonNegativeNumber)->group(g);
+  cmd.add_option("--flip-turns", p.turns, "Also try the estimate turned by each of the model's near-symmetries: motions (found from the mesh) that map its surface to within --turn-max-excess of itself while moving it by over 2 cm on average, e.g. a mug's turns about its body axis (true/false)")->capture_default_str()->group(g);
+  cmd.add_option("--turn-max-excess", p.symmetry.max_excess, "Near-symmetries: the largest mean surface distance (metres) of the moved model from itself, over the grid's own error")->capture_default_str()->check(CLI::NonNegativeNumber)->group(g);
+  cmd.add_option("--turn-step", p.symmetry.step_deg, "Near-symmetries: angle step (degrees) of the rotations tried, and the least angle between two kept")->capture_default_str()->check(CLI::Range(1.0, 90.0))->group(g);
   cmd.add_option("--flip-texture-floor", p.texture_floor, "Texture score: each candidate's score is multiplied by this + max(0, correlation); not measured counts as 0")->capture_default_str()->check(CLI::NonNegativeNumber)->group(g);
 }
 

@@ -62,20 +62,30 @@ std::array<glm::mat4, 4> flip_candidates(const PrincipalAxes& axes, const glm::m
 }
 
 FlipDecision disambiguate_flips(const ObservedFrame& frame, const Mesh& mesh, const PrincipalAxes& axes,
-                                const glm::mat4& T_cam_obj, const FlipParams& params) {
+                                const glm::mat4& T_cam_obj, const FlipParams& params,
+                                const std::vector<NearSymmetry>& turns) {
   FlipDecision d;
-  d.candidates = flip_candidates(axes, T_cam_obj);
+  const std::array<glm::mat4, 4> flipped = flip_candidates(axes, T_cam_obj);
+  d.candidates.assign(flipped.begin(), flipped.end());
+  if (params.turns)
+    for (const NearSymmetry& s : turns) d.candidates.push_back(T_cam_obj * s.M);
+  d.turns = d.candidates.size() - flipped.size();
+  const size_t n = d.candidates.size();
+  d.evidence.resize(n);
+  d.score.assign(n, 0.0);
+  d.colour_agreement.assign(n, -1.0);
+  d.texture_correlation.assign(n, -2.0);
   EvidenceParams evidence = params.evidence;
   if (!params.texture) evidence.texture_window = 0;
   d.colour_used = true;
-  for (size_t k = 0; k < d.candidates.size(); ++k) {
+  for (size_t k = 0; k < n; ++k) {
     d.evidence[k] = measure_pose(frame, mesh, d.candidates[k], evidence);
     d.colour_agreement[k] = d.evidence[k].colour_agreement(params.min_colour_pixels);
     d.texture_correlation[k] = d.evidence[k].texture_correlation(params.min_colour_pixels, params.min_texture_std);
     d.colour_used = d.colour_used && d.colour_agreement[k] >= 0;
     d.texture_used = d.texture_used || d.texture_correlation[k] >= -1;
   }
-  for (size_t k = 0; k < d.candidates.size(); ++k) {
+  for (size_t k = 0; k < n; ++k) {
     const PoseEvidence& e = d.evidence[k];
     // A candidate whose compared pixels show no pattern (-2) counts as uncorrelated (0).
     const double r = std::max(0.0, d.texture_correlation[k]);
@@ -84,7 +94,7 @@ FlipDecision disambiguate_flips(const ObservedFrame& frame, const Mesh& mesh, co
   }
   if (!params.enabled) return d;
   size_t best = 1;
-  for (size_t k = 2; k < d.candidates.size(); ++k)
+  for (size_t k = 2; k < n; ++k)
     if (d.score[k] > d.score[best]) best = k;
   if (d.score[best] > (1.0 + params.min_gain) * d.score[0]) d.chosen = static_cast<int>(best);
   return d;

@@ -67,13 +67,15 @@ json flip_obj(const FlipDecision& d) {
                  {"support", d.evidence[k].support()}, {"colour_agreement", d.colour_agreement[k]},
                  {"texture_correlation", d.texture_correlation[k]}, {"R", rotation_row_major(d.candidates[k])},
                  {"t_m", translation(d.candidates[k], 1.0)}});
-  return {{"chosen", d.chosen}, {"colour_used", d.colour_used}, {"texture_used", d.texture_used}, {"candidates", c}};
+  return {{"chosen", d.chosen}, {"colour_used", d.colour_used}, {"texture_used", d.texture_used}, {"turns", d.turns},
+          {"candidates", c}};
 }
 
 json flip_params_obj(const FlipParams& p) {
   return {{"enabled", p.enabled},         {"min_gain", p.min_gain},           {"texture", p.texture},
           {"texture_window", p.evidence.texture_window}, {"texture_shift", p.evidence.texture_shift}, {"min_texture_std", p.min_texture_std},
-          {"texture_floor", p.texture_floor}};
+          {"texture_floor", p.texture_floor}, {"turns", p.turns}, {"turn_max_excess_m", p.symmetry.max_excess},
+          {"turn_step_deg", p.symmetry.step_deg}};
 }
 
 json pose_obj(const ObjectEstimate& e) {

@@ -45,12 +45,21 @@
 // It cannot help where the model has no texture and a box-like shape (the YCB gelatin box and
 // mustard bottle here: the four candidates score within 1% of each other), nor where the model's
 // colour is uniform (most LM-O vertex colours): there the frame does not tell the flips apart.
+//
+// Turns (FlipParams::turns): the candidates also include T * M for the model's near-symmetries M
+// (sand/near_symmetry.hpp: motions that map its surface almost onto itself, e.g. the mug's turns
+// about its body axis by any angle, which no half turn about a principal axis reaches, and the
+// half turns of a can whose pivot is not its surface centroid), scored the same way and chosen
+// under the same rule (the best of all candidates, if by more than min_gain). Measured: see
+// near_symmetry.hpp.
 #include <array>
+#include <vector>
 
 #include <glm/glm.hpp>
 
 #include "sand/evidence.hpp"
 #include "sand/filter.hpp"
+#include "sand/near_symmetry.hpp"
 
 namespace sand {
 
@@ -64,6 +73,8 @@ struct FlipParams {
   // The measurements; the texture correlation's window (9 px) and shift (3 px) are its own
   // (texture false measures none).
   EvidenceParams evidence{.texture_window = 9, .texture_shift = 3};
+  bool turns = true;              // also try the model's near-symmetries (see above)
+  NearSymmetryParams symmetry;    // how they are found
 };
 
 // Surface centroid (metres, model frame) and principal axes (unit columns, by decreasing
@@ -78,21 +89,27 @@ PrincipalAxes principal_axes(const Mesh& mesh);
 // The estimate and its three flips: [0] = T, [1 + a] = T * M_a (see above).
 std::array<glm::mat4, 4> flip_candidates(const PrincipalAxes& axes, const glm::mat4& T_cam_obj);
 
+// Candidates: [0] the estimate, [1 + a] its half turn about principal axis a, [4 + k] the estimate
+// turned by near-symmetry k (T * turns[k].M).
 struct FlipDecision {
   int chosen = 0;                      // index into candidates (0: the estimate kept)
-  std::array<glm::mat4, 4> candidates;
-  std::array<PoseEvidence, 4> evidence;
-  std::array<double, 4> score{};
-  std::array<double, 4> colour_agreement{};     // per candidate, -1 = not measured
-  std::array<double, 4> texture_correlation{};  // per candidate, -2 = not measured
+  std::vector<glm::mat4> candidates;
+  std::vector<PoseEvidence> evidence;
+  std::vector<double> score;
+  std::vector<double> colour_agreement;     // per candidate, -1 = not measured
+  std::vector<double> texture_correlation;  // per candidate, -2 = not measured
   bool colour_used = false;            // colour measured on every candidate
   bool texture_used = false;           // texture asked for and measured on at least one candidate
+  size_t turns = 0;                    // candidates from near-symmetries (the last ones)
 };
 
+// `turns`: the model's near-symmetries (near_symmetries(mesh, params.symmetry)), tried when
+// params.turns; empty: only the half turns.
 FlipDecision disambiguate_flips(const ObservedFrame& frame, const Mesh& mesh, const PrincipalAxes& axes,
-                                const glm::mat4& T_cam_obj, const FlipParams& params = {});
+                                const glm::mat4& T_cam_obj, const FlipParams& params = {},
+                                const std::vector<NearSymmetry>& turns = {});
 
-// Applies the decision to the estimate: the chosen flip's pose and, as its refined box, that
+// Applies the decision to the estimate: the chosen candidate's pose and, as its refined box, that
 // pose's full-model footprint (c kept). Returns whether the estimate changed (chosen > 0).
 bool apply_flip(const FlipDecision& d, ObjectEstimate& e);
 

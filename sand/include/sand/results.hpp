@@ -59,7 +59,9 @@ void write_bop_csv(const std::filesystem::path& file, std::span<const FrameResul
 //    ymax, c}, "box_index", "box", "island" and "restart" when the filter ran, "error_mm" + "metric" when ground truth exists, and "verify" {footprint, inliers,
 //    occluded, violations, colour_pixels, colour_agreement (-1 = not measured), shared, shared_with} when it ran,
 //    and "flip" {chosen (0 = the filter's estimate kept, 1-3 = the half turn about principal axis
-//    0-2), colour_used, candidates [4 x {score, inliers, violations, support, colour_agreement}]}
+//    0-2, 4 + k = near-symmetry k), colour_used, texture_used, turns (near-symmetry candidates),
+//    candidates [(4 + turns) x {score, inliers, violations, support, colour_agreement,
+//    texture_correlation, R, t_m}]}
 //    when the flip disambiguation ran, and "retry" {rounds, round (0 = the first run's estimate is
 //    reported), rejected [reasons of the runs not kept], boxes [boxes per retry]} when a retry ran}]}]}.
 // With `verify`, a top-level "verify_params" block records the verification's parameters; with
