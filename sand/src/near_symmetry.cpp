@@ -48,9 +48,8 @@ struct DistanceGrid {
   int nx = 0, ny = 0, nz = 0;
   std::vector<float> dist;
   std::vector<int32_t> nearest;
-  const std::vector<glm::vec3>* points = nullptr;
 
-  DistanceGrid(const std::vector<glm::vec3>& pts, double cell_m, double trunc_m) : cell(cell_m), trunc(trunc_m), points(&pts) {
+  DistanceGrid(const std::vector<glm::vec3>& pts, double cell_m, double trunc_m) : cell(cell_m), trunc(trunc_m) {
     glm::dvec3 lo(1e30), hi(-1e30);
     for (const glm::vec3& p : pts) {
       lo = glm::min(lo, glm::dvec3(p));
