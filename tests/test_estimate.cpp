@@ -258,6 +258,7 @@ TEST_CASE("results: JSON round trip") {
   params.sharpness_ramp = 17;  // every parameter the run used is recorded (the tempering ones were missing)
   params.sharpness_start = 2;
   params.restarts = 3;
+  params.restart_top_k = 20;
   sand::write_results_json(file, std::span(&f, 1), &params);
   CHECK(read_file(file).find("\"t_mm\"") != std::string::npos);
   const nlohmann::json pj = sand::read_json_file(file)["params"];
@@ -266,6 +267,7 @@ TEST_CASE("results: JSON round trip") {
   CHECK(pj["sharpness"] == params.sharpness);
   CHECK(pj["init_depth_quantile_min"] == params.init_depth_quantile_min);
   CHECK(pj["restarts"] == 3);
+  CHECK(pj["restart_top_k"] == 20);
   const auto back = sand::read_results_json(file);
   REQUIRE(back.size() == 1);
   CHECK(back[0].scene_id == 3);

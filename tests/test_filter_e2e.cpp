@@ -258,3 +258,76 @@ TEST_CASE("filter end to end: restarts search the present objects again and keep
   CHECK(restarting.params().seed == p.seed);  // put back after the restart
   CHECK(test::gpu().validation_errors() == 0);
 }
+
+TEST_CASE("filter end to end: restart_top_k gives a restart only the most confident boxes, and box_index still names the query's box") {
+  // Each object has the true box in the middle of two background boxes of lower confidence. With
+  // restart_top_k = 1 the restart must be exactly a search of the present objects with the true
+  // box alone (seed restart_seed(seed, 1)); where it wins, box_index must name the true box's
+  // place in the object's own list (1), not in the restart's (0).
+  const DrillerScene d;
+  const auto& [K, driller, T] = d;
+  const Synthetic s = synthesize(driller, T, K, 13);
+  const Observation obs{&s.depth, K};
+  Box truth = s.box;
+  truth.c = 0.9;
+  const Box left{10, 300, 90, 380, 0.3}, right{540, 20, 630, 110, 0.3};  // the background plane
+  FilterParams p;
+  p.seed = 10;
+  p.particles = 32;
+  p.max_iterations = 12;
+  p.presence_threshold = 0.3;  // as in the restarts test: this one is about the restart's boxes
+  p.gamma = 1.0;  // the confidences count (as for a detector's boxes): the background boxes fit a flat plane well
+  const std::vector<ObjectQuery> q{{8, 0, {left, truth, right}}, {18, 0, {left, truth, right}}};
+  ParticleFilter plain(test::gpu(), std::span<const Mesh>(&driller, 1), p);
+  const auto first = plain.estimate(obs, q);
+  REQUIRE(first.size() == 2);
+  REQUIRE(first[0].present);
+  REQUIRE(first[1].present);
+  FilterParams again = p;
+  again.seed = restart_seed(p.seed, 1);
+  const std::vector<ObjectQuery> top{{8, 0, {truth}}, {18, 0, {truth}}};
+  ParticleFilter reseeded(test::gpu(), std::span<const Mesh>(&driller, 1), again);
+  const auto second = reseeded.estimate(obs, top);
+  p.restarts = 1;
+  p.restart_top_k = 1;
+  ParticleFilter restarting(test::gpu(), std::span<const Mesh>(&driller, 1), p);
+  const auto est = restarting.estimate(obs, q);
+  REQUIRE(est.size() == 2);
+  int taken = 0;
+  for (size_t o = 0; o < 2; ++o) {
+    MESSAGE("object ", o, ": best weight ", first[o].best_weight, " first (box ", first[o].box_index, "), ",
+            second[o].best_weight, " restarted on the top box");
+    const bool restarted = second[o].best_weight > first[o].best_weight;
+    CHECK(est[o].restart == (restarted ? 1u : 0u));
+    if (!restarted) {
+      check_same_search(est[o], first[o]);
+      continue;
+    }
+    ++taken;
+    CHECK(est[o].best_weight == second[o].best_weight);
+    CHECK(est[o].iterations == second[o].iterations);
+    CHECK(second[o].box_index == 0);
+    CHECK(est[o].box_index == 1);
+    CHECK(est[o].box.xmin == truth.xmin);
+    CHECK(est[o].box.c == truth.c);
+    bool same_pose = true;
+    for (int c = 0; c < 4; ++c)
+      for (int r = 0; r < 4; ++r) same_pose = same_pose && est[o].T_cam_obj[c][r] == second[o].T_cam_obj[c][r];
+    CHECK(same_pose);
+  }
+  CHECK(taken >= 1);  // else this seed does not test the index mapping
+  CHECK(restarting.params().restart_top_k == 1);
+  CHECK(test::gpu().validation_errors() == 0);
+}
+
+TEST_CASE("filter: top_boxes keeps the k most confident boxes in list order, ties to the earlier box") {
+  auto box = [](double c) { return Box{0, 0, 10, 10, c}; };
+  const std::vector<Box> b{box(0.5), box(0.9), box(0.5), box(0.7), box(0.9)};
+  CHECK(top_boxes(b, 2) == std::vector<uint32_t>{1, 4});
+  CHECK(top_boxes(b, 3) == std::vector<uint32_t>{1, 3, 4});
+  CHECK(top_boxes(b, 4) == std::vector<uint32_t>{0, 1, 3, 4});
+  CHECK(top_boxes(b, 0) == std::vector<uint32_t>{0, 1, 2, 3, 4});
+  CHECK(top_boxes(b, 5) == std::vector<uint32_t>{0, 1, 2, 3, 4});
+  CHECK(top_boxes(b, 9) == std::vector<uint32_t>{0, 1, 2, 3, 4});
+  CHECK(top_boxes({}, 3).empty());
+}

@@ -384,6 +384,16 @@ struct ParamsRestore {
 };
 }  // namespace
 
+std::vector<uint32_t> top_boxes(std::span<const Box> boxes, uint32_t k) {
+  std::vector<uint32_t> idx(boxes.size());
+  for (uint32_t j = 0; j < idx.size(); ++j) idx[j] = j;
+  if (k == 0 || k >= idx.size()) return idx;
+  std::stable_sort(idx.begin(), idx.end(), [&](uint32_t a, uint32_t b) { return boxes[a].c > boxes[b].c; });
+  idx.resize(k);
+  std::sort(idx.begin(), idx.end());  // list order kept
+  return idx;
+}
+
 uint64_t restart_seed(uint64_t seed, uint32_t restart) {
   return seed + 0x9E3779B97F4A7C15ull * restart;  // the golden-ratio step: restarts' Philox keys differ in both words
 }
@@ -396,10 +406,15 @@ std::vector<ObjectEstimate> ParticleFilter::estimate(const Observation& obs, std
   for (uint32_t r = 1; r <= m.params.restarts; ++r) {
     std::vector<size_t> which;  // the objects searched again: those present so far
     std::vector<ObjectQuery> again;
+    std::vector<std::vector<uint32_t>> kept;  // per object searched again: its boxes' indices in the query
     for (size_t o = 0; o < queries.size(); ++o)
       if (out[o].present) {
         which.push_back(o);
-        again.push_back(queries[o]);
+        kept.push_back(top_boxes(queries[o].boxes, m.params.restart_top_k));
+        ObjectQuery q = queries[o];
+        q.boxes.clear();
+        for (uint32_t j : kept.back()) q.boxes.push_back(queries[o].boxes[j]);
+        again.push_back(std::move(q));
       }
     if (which.empty()) break;
     std::vector<ObjectEstimate> found;
@@ -412,6 +427,7 @@ std::vector<ObjectEstimate> ParticleFilter::estimate(const Observation& obs, std
       if (found[k].best_weight > out[which[k]].best_weight) {
         out[which[k]] = found[k];
         out[which[k]].restart = r;
+        if (found[k].box_index < kept[k].size()) out[which[k]].box_index = kept[k][found[k].box_index];
       }
   }
   return out;

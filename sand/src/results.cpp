@@ -122,7 +122,7 @@ json params_json(const FilterParams& p) {
           {"sigma_r_min_deg", p.noise.sigma_r_min_deg}, {"decay", p.noise.decay}, {"seed", p.seed},
           {"sharpness", p.sharpness}, {"sharpness_start", p.sharpness_start}, {"sharpness_ramp", p.sharpness_ramp},
           {"init_depth_quantile_min", p.init_depth_quantile_min}, {"init_depth_quantile_max", p.init_depth_quantile_max},
-          {"islands", p.islands}, {"restarts", p.restarts}};
+          {"islands", p.islands}, {"restarts", p.restarts}, {"restart_top_k", p.restart_top_k}};
 }
 
 // Reading back: every access names the file and the entry on failure.

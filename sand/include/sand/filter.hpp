@@ -103,10 +103,23 @@ struct FilterParams {
   // searched again). Why: a full population locks onto one roughly fitting mode, which mode
   // varies with the seed, and the weight mostly prefers the true pose (issue notes).
   uint32_t restarts = 0;
+  // Boxes of a restart: each restart initialises its population from only the object's
+  // restart_top_k most confident boxes (ties: the earlier box), 0 = all of them, as the first
+  // search. Why: a detector passes up to 100 boxes per class, so the first search gives each box
+  // about 6 particles of uniformly random rotation; where it locked onto a wrong box, the true
+  // pose often scored higher in a box near the top of the list (--score-gt on benchmark scene
+  // 16: the cat's true pose weighs 2.64 in the detector's second box against the estimate's 2.27
+  // in its seventh), and a restart that spreads all its particles over the same 100 boxes again
+  // gives that box no more of them. The first search still sees every box.
+  uint32_t restart_top_k = 0;
 };
 
 // The seed of restart r (r >= 1) of a filter seeded with `seed` (FilterParams::restarts).
 uint64_t restart_seed(uint64_t seed, uint32_t restart);
+
+// The indices of the k most confident boxes (ties: the earlier box), in list order; every index
+// when k is 0 or at least the number of boxes (FilterParams::restart_top_k).
+std::vector<uint32_t> top_boxes(std::span<const Box> boxes, uint32_t k);
 
 // gamma and tau for boxes of graded confidence (a detector's; `sand estimate --boxes detector`
 // uses them unless told otherwise). Chosen on 8 validation scenes (make-scenes --seed 3, not the
