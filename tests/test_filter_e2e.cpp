@@ -259,11 +259,13 @@ TEST_CASE("filter end to end: restarts search the present objects again and keep
   CHECK(test::gpu().validation_errors() == 0);
 }
 
-TEST_CASE("filter end to end: restart_top_k gives a restart only the most confident boxes, and box_index still names the query's box") {
-  // Each object has the true box in the middle of two background boxes of lower confidence. With
-  // restart_top_k = 1 the restart must be exactly a search of the present objects with the true
-  // box alone (seed restart_seed(seed, 1)); where it wins, box_index must name the true box's
-  // place in the object's own list (1), not in the restart's (0).
+TEST_CASE("filter end to end: restart_top_k gives the restarts after the first only the most confident boxes, and box_index still names the query's box") {
+  // Each object has the true box between two background boxes of lower confidence. With two
+  // restarts and restart_top_k = 1, restart 1 must be exactly a search of the present objects
+  // with all three boxes (seed restart_seed(seed, 1)) and restart 2 one with the true box alone
+  // (seed restart_seed(seed, 2)); the estimate is the first of the highest best weight. Where
+  // restart 2 wins, box_index must name the true box's place in the object's own list (1), not
+  // in the restart's (0).
   const DrillerScene d;
   const auto& [K, driller, T] = d;
   const Synthetic s = synthesize(driller, T, K, 13);
@@ -275,7 +277,7 @@ TEST_CASE("filter end to end: restart_top_k gives a restart only the most confid
   p.seed = 10;
   p.particles = 32;
   p.max_iterations = 12;
-  p.presence_threshold = 0.3;  // as in the restarts test: this one is about the restart's boxes
+  p.presence_threshold = 0.3;  // as in the restarts test: this one is about the restarts' boxes
   p.gamma = 1.0;  // the confidences count (as for a detector's boxes): the background boxes fit a flat plane well
   const std::vector<ObjectQuery> q{{8, 0, {left, truth, right}}, {18, 0, {left, truth, right}}};
   ParticleFilter plain(test::gpu(), std::span<const Mesh>(&driller, 1), p);
@@ -285,37 +287,43 @@ TEST_CASE("filter end to end: restart_top_k gives a restart only the most confid
   REQUIRE(first[1].present);
   FilterParams again = p;
   again.seed = restart_seed(p.seed, 1);
-  const std::vector<ObjectQuery> top{{8, 0, {truth}}, {18, 0, {truth}}};
   ParticleFilter reseeded(test::gpu(), std::span<const Mesh>(&driller, 1), again);
-  const auto second = reseeded.estimate(obs, top);
-  p.restarts = 1;
+  const auto second = reseeded.estimate(obs, q);
+  again.seed = restart_seed(p.seed, 2);
+  const std::vector<ObjectQuery> top{{8, 0, {truth}}, {18, 0, {truth}}};
+  ParticleFilter focused(test::gpu(), std::span<const Mesh>(&driller, 1), again);
+  const auto third = focused.estimate(obs, top);
+  p.restarts = 2;
   p.restart_top_k = 1;
   ParticleFilter restarting(test::gpu(), std::span<const Mesh>(&driller, 1), p);
   const auto est = restarting.estimate(obs, q);
   REQUIRE(est.size() == 2);
-  int taken = 0;
+  int focused_won = 0;
   for (size_t o = 0; o < 2; ++o) {
     MESSAGE("object ", o, ": best weight ", first[o].best_weight, " first (box ", first[o].box_index, "), ",
-            second[o].best_weight, " restarted on the top box");
-    const bool restarted = second[o].best_weight > first[o].best_weight;
-    CHECK(est[o].restart == (restarted ? 1u : 0u));
-    if (!restarted) {
-      check_same_search(est[o], first[o]);
-      continue;
-    }
-    ++taken;
-    CHECK(est[o].best_weight == second[o].best_weight);
-    CHECK(est[o].iterations == second[o].iterations);
-    CHECK(second[o].box_index == 0);
+            second[o].best_weight, " restart 1 (box ", second[o].box_index, "), ", third[o].best_weight,
+            " restart 2 on the top box");
+    uint32_t want = 0;
+    double w = first[o].best_weight;
+    if (second[o].best_weight > w) { want = 1; w = second[o].best_weight; }
+    if (third[o].best_weight > w) want = 2;
+    CHECK(est[o].restart == want);
+    if (want == 0) check_same_search(est[o], first[o]);
+    if (want == 1) check_same_search(est[o], second[o]);
+    if (want != 2) continue;
+    ++focused_won;
+    CHECK(est[o].best_weight == third[o].best_weight);
+    CHECK(est[o].iterations == third[o].iterations);
+    CHECK(third[o].box_index == 0);
     CHECK(est[o].box_index == 1);
     CHECK(est[o].box.xmin == truth.xmin);
     CHECK(est[o].box.c == truth.c);
     bool same_pose = true;
     for (int c = 0; c < 4; ++c)
-      for (int r = 0; r < 4; ++r) same_pose = same_pose && est[o].T_cam_obj[c][r] == second[o].T_cam_obj[c][r];
+      for (int r = 0; r < 4; ++r) same_pose = same_pose && est[o].T_cam_obj[c][r] == third[o].T_cam_obj[c][r];
     CHECK(same_pose);
   }
-  CHECK(taken >= 1);  // else this seed does not test the index mapping
+  CHECK(focused_won >= 1);  // else this seed does not test the index mapping
   CHECK(restarting.params().restart_top_k == 1);
   CHECK(test::gpu().validation_errors() == 0);
 }

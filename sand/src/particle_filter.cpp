@@ -410,7 +410,7 @@ std::vector<ObjectEstimate> ParticleFilter::estimate(const Observation& obs, std
     for (size_t o = 0; o < queries.size(); ++o)
       if (out[o].present) {
         which.push_back(o);
-        kept.push_back(top_boxes(queries[o].boxes, m.params.restart_top_k));
+        kept.push_back(top_boxes(queries[o].boxes, r >= 2 ? m.params.restart_top_k : 0));
         ObjectQuery q = queries[o];
         q.boxes.clear();
         for (uint32_t j : kept.back()) q.boxes.push_back(queries[o].boxes[j]);

@@ -103,14 +103,17 @@ struct FilterParams {
   // searched again). Why: a full population locks onto one roughly fitting mode, which mode
   // varies with the seed, and the weight mostly prefers the true pose (issue notes).
   uint32_t restarts = 0;
-  // Boxes of a restart: each restart initialises its population from only the object's
-  // restart_top_k most confident boxes (ties: the earlier box), 0 = all of them, as the first
-  // search. Why: a detector passes up to 100 boxes per class, so the first search gives each box
-  // about 6 particles of uniformly random rotation; where it locked onto a wrong box, the true
-  // pose often scored higher in a box near the top of the list (--score-gt on benchmark scene
-  // 16: the cat's true pose weighs 2.64 in the detector's second box against the estimate's 2.27
-  // in its seventh), and a restart that spreads all its particles over the same 100 boxes again
-  // gives that box no more of them. The first search still sees every box.
+  // Boxes of the later restarts: restart r >= 2 initialises its population from only the
+  // object's restart_top_k most confident boxes (ties: the earlier box); the first search and
+  // restart 1 see every box. 0 = every restart sees every box. Why: a detector passes up to 100
+  // boxes per class, so a search gives each box about 6 particles of uniformly random rotation;
+  // where it locked onto a wrong box, the true pose often weighs more in a box near the top of the
+  // list (--score-gt on benchmark scene 16: the cat's true pose weighs 2.64 in the detector's
+  // second box against the estimate's 2.27 in its seventh), and a restart over the same 100
+  // boxes gives that box no more particles. The two kinds of search find different modes: on the
+  // 8 validation scenes (make-scenes --seed 3), restart 1 on the top 20 boxes instead of all of
+  // them put 18 of 40 objects under 2 cm against 19, while keeping, per object, the higher best
+  // weight of the two would have put 22 there (see the issue notes).
   uint32_t restart_top_k = 0;
 };
 
