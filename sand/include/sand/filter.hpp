@@ -113,7 +113,9 @@ struct FilterParams {
   // boxes gives that box no more particles. The two kinds of search find different modes: on the
   // 8 validation scenes (make-scenes --seed 3), restart 1 on the top 20 boxes instead of all of
   // them put 18 of 40 objects under 2 cm against 19, while keeping, per object, the higher best
-  // weight of the two would have put 22 there (see the issue notes).
+  // weight of the two would have put 22 there (see the issue notes). Not the default: on
+  // benchmark scenes 0-9, --restarts 2 --restart-top-k 20 put 38 of 59 under 2 cm against 37 (the
+  // gain a mustard half turn that no score can tell) at about 45 % more time per frame.
   uint32_t restart_top_k = 0;
 };
 
