@@ -629,6 +629,25 @@ TEST_CASE("estimate cli: --all-frames runs every frame of a dataset into one CSV
   size_t rows = 0;
   while (std::getline(csv, line)) ++rows;
   CHECK(rows >= 2);  // header + present objects of all frames
+  // The flips' principal axes and turns are found once per model file and shared by the frames: the last frame's
+  // flip decisions in an --all-frames run (at --presence 0 every estimate reaches them) equal those of a run of that
+  // frame alone, so no frame gets another model's axes or turns.
+  const std::string small = " --quiet --dataset " + (dir / "ds").string() + " --boxes gt --particles 8 --iterations 2 --tile 16 --presence 0";
+  REQUIRE(run_sand("estimate --all-frames" + small + " --out-json " + (dir / "all0.json").string(), out) == 0);
+  REQUIRE(run_sand("estimate --scene 1 --frame 1" + small + " --out-json " + (dir / "one0.json").string(), out) == 0);
+  const nlohmann::json all0 = sand::read_json_file(dir / "all0.json")["frames"];
+  const nlohmann::json one0 = sand::read_json_file(dir / "one0.json")["frames"][0];
+  REQUIRE(all0.size() == 4);
+  REQUIRE(all0[3]["scene_id"] == 1);
+  REQUIRE(all0[3]["im_id"] == 1);
+  REQUIRE(all0[3]["objects"].size() == one0["objects"].size());
+  for (size_t i = 0; i < one0["objects"].size(); ++i) {
+    const nlohmann::json& a = all0[3]["objects"][i];
+    const nlohmann::json& b = one0["objects"][i];
+    REQUIRE(a.contains("flip"));
+    CHECK(a["obj_id"] == b["obj_id"]);
+    CHECK(a["flip"] == b["flip"]);
+  }
   // Misuse is a clear error.
   CHECK(run_sand("estimate --quiet --all-frames --depth x.png --camera c.json --models m", out) == 2);
   CHECK(out.find("--all-frames needs --dataset") != std::string::npos);

@@ -55,6 +55,8 @@ struct EstimateArgs {
   // frames of --all-frames (and the retries).
   std::shared_ptr<std::map<std::string, std::vector<NearSymmetry>>> turns_cache =
       std::make_shared<std::map<std::string, std::vector<NearSymmetry>>>();
+  // Each model's principal axes (the flips' half turns), likewise once per model file.
+  std::shared_ptr<std::map<std::string, PrincipalAxes>> axes_cache = std::make_shared<std::map<std::string, PrincipalAxes>>();
   int retries = 1;                // rounds of re-search for objects whose estimate the verification rejected
   double retry_max_inside = 0.5;  // a retry leaves out boxes more of whose area than this lies in a rejected footprint
   std::string out_csv, out_json, overlay, out_boxes;
@@ -385,15 +387,17 @@ std::vector<std::optional<FlipDecision>> flips(const EstimateArgs& a, const std:
   for (size_t q = 0; q < est.size(); ++q) {
     if (!est[q].present || (only && !(*only)[q])) continue;
     const Mesh& mesh = p.meshes[p.queries[q].mesh];
+    const std::string& file = p.mesh_files[p.queries[q].mesh];
     static const std::vector<NearSymmetry> none;
     const std::vector<NearSymmetry>* turns = &none;
     if (a.flips.turns) {
-      const std::string& file = p.mesh_files[p.queries[q].mesh];
       auto it = a.turns_cache->find(file);
       if (it == a.turns_cache->end()) it = a.turns_cache->emplace(file, near_symmetries(mesh, a.flips.symmetry)).first;
       turns = &it->second;
     }
-    out[q] = disambiguate_flips(*frame, mesh, principal_axes(mesh), est[q].T_cam_obj, a.flips, *turns);
+    auto axes = a.axes_cache->find(file);
+    if (axes == a.axes_cache->end()) axes = a.axes_cache->emplace(file, principal_axes(mesh)).first;
+    out[q] = disambiguate_flips(*frame, mesh, axes->second, est[q].T_cam_obj, a.flips, *turns);
     apply_flip(*out[q], est[q]);
   }
   return out;
