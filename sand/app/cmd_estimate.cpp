@@ -51,12 +51,14 @@ struct EstimateArgs {
   FilterParams params;
   VerifyParams verify;  // epsilon is taken from params
   FlipParams flips;     // evidence parameters taken from verify
-  // Each model's near-symmetries (the flips' turns), found once per model file and shared by the
-  // frames of --all-frames (and the retries).
-  std::shared_ptr<std::map<std::string, std::vector<NearSymmetry>>> turns_cache =
-      std::make_shared<std::map<std::string, std::vector<NearSymmetry>>>();
-  // Each model's principal axes (the flips' half turns), likewise once per model file.
-  std::shared_ptr<std::map<std::string, PrincipalAxes>> axes_cache = std::make_shared<std::map<std::string, PrincipalAxes>>();
+  // What the flips need of each model, found once per model file and shared by the frames of
+  // --all-frames (and the retries): its principal axes (the half turns) and, with --flip-turns,
+  // its near-symmetries (the turns).
+  struct ModelFlips {
+    PrincipalAxes axes;
+    std::vector<NearSymmetry> turns;
+  };
+  std::shared_ptr<std::map<std::string, ModelFlips>> flip_models = std::make_shared<std::map<std::string, ModelFlips>>();
   int retries = 1;                // rounds of re-search for objects whose estimate the verification rejected
   double retry_max_inside = 0.5;  // a retry leaves out boxes more of whose area than this lies in a rejected footprint
   std::string out_csv, out_json, overlay, out_boxes;
@@ -388,16 +390,13 @@ std::vector<std::optional<FlipDecision>> flips(const EstimateArgs& a, const std:
     if (!est[q].present || (only && !(*only)[q])) continue;
     const Mesh& mesh = p.meshes[p.queries[q].mesh];
     const std::string& file = p.mesh_files[p.queries[q].mesh];
-    static const std::vector<NearSymmetry> none;
-    const std::vector<NearSymmetry>* turns = &none;
-    if (a.flips.turns) {
-      auto it = a.turns_cache->find(file);
-      if (it == a.turns_cache->end()) it = a.turns_cache->emplace(file, near_symmetries(mesh, a.flips.symmetry)).first;
-      turns = &it->second;
-    }
-    auto axes = a.axes_cache->find(file);
-    if (axes == a.axes_cache->end()) axes = a.axes_cache->emplace(file, principal_axes(mesh)).first;
-    out[q] = disambiguate_flips(*frame, mesh, axes->second, est[q].T_cam_obj, a.flips, *turns);
+    auto it = a.flip_models->find(file);
+    if (it == a.flip_models->end())
+      it = a.flip_models
+               ->emplace(file, EstimateArgs::ModelFlips{principal_axes(mesh),
+                                                        a.flips.turns ? near_symmetries(mesh, a.flips.symmetry) : std::vector<NearSymmetry>{}})
+               .first;
+    out[q] = disambiguate_flips(*frame, mesh, it->second.axes, est[q].T_cam_obj, a.flips, it->second.turns);
     apply_flip(*out[q], est[q]);
   }
   return out;
