@@ -174,6 +174,11 @@ TEST_CASE("sand verify: the flips put a half-turned mug back and record the deci
   const RealFrame r(1);
   const glm::mat4 turned = flip_candidates(principal_axes(r.meshes.at(14)), r.gt(14))[2];
   FrameResult f{0, 1, 1.0, {sand::test::present_result(14, turned, 1.6)}};
+  // The error sand estimate wrote for the turned pose (the mug is not symmetric in models_info).
+  const std::vector<glm::vec3> pts = model_points(r.ds, 14);
+  f.objects[0].error_m = add_error(pts, turned, r.gt(14));
+  f.objects[0].metric = "ADD";
+  REQUIRE(*f.objects[0].error_m > 0.02);
   const auto dir = sand::test::temp_dir("flips_cli");
   sand::write_results_json(dir / "in.json", std::span(&f, 1));
   for (const bool on : {true, false}) {
@@ -192,6 +197,14 @@ TEST_CASE("sand verify: the flips put a half-turned mug back and record the deci
     if (on) {
       CHECK(pose_diff(back[0].objects[0].estimate.T_cam_obj, r.gt(14)) < 1e-4);
       CHECK(j["frames"][0]["objects"][0]["flip"]["chosen"] == 2);
+      // The error is the new pose's, not the turned one's (bug fixed: it was dropped), and the
+      // tally counts the mug under 2 cm.
+      const auto& o = j["frames"][0]["objects"][0];
+      REQUIRE(o.contains("error_mm"));
+      CHECK(o["error_mm"].get<double>() == doctest::Approx(1000.0 * add_error(pts, back[0].objects[0].estimate.T_cam_obj, r.gt(14))));
+      CHECK(o["error_mm"].get<double>() < 0.1);
+      CHECK(o["metric"] == "ADD");
+      CHECK(out.find("(of those under 2 cm: kept 1, rejected 0)") != std::string::npos);
       // The half turns and the mug's turns about its body axis (sand/near_symmetry.hpp).
       const auto& flip = j["frames"][0]["objects"][0]["flip"];
       CHECK(flip["turns"].get<size_t>() >= 20);
@@ -199,6 +212,7 @@ TEST_CASE("sand verify: the flips put a half-turned mug back and record the deci
       CHECK(j["flip_params"]["min_gain"] == 0.1);
     } else {
       CHECK(pose_diff(back[0].objects[0].estimate.T_cam_obj, turned) < 1e-6);
+      CHECK(j["frames"][0]["objects"][0]["error_mm"].get<double>() == doctest::Approx(1000.0 * *f.objects[0].error_m));
       CHECK_FALSE(j["frames"][0]["objects"][0].contains("flip"));
     }
   }

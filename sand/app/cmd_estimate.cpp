@@ -543,16 +543,10 @@ void evaluate(ObjectResult& r, const Input& in) {
   if (!in.dataset || r.estimate.iterations == 0) return;
   const bool sym = in.info.count(r.estimate.obj_id) && in.info.at(r.estimate.obj_id).symmetric;
   std::optional<std::vector<glm::vec3>> points;
-  for (const GtPose& g : in.frame.gt) {
-    if (g.obj_id != r.estimate.obj_id) continue;
-    if (!points) points = model_points(*in.dataset, g.obj_id);
-    const double e = sym ? adds_error(*points, r.estimate.T_cam_obj, g.T_cam_obj)
-                         : add_error(*points, r.estimate.T_cam_obj, g.T_cam_obj);
-    if (!r.error_m || e < *r.error_m) r.error_m = e;
-    r.metric = sym ? "ADD-S" : "ADD";
-    const double s = sym ? e : adds_error(*points, r.estimate.T_cam_obj, g.T_cam_obj);
-    if (!r.adds_m || s < *r.adds_m) r.adds_m = s;
-  }
+  score_against_gt(r, in.frame.gt, sym, [&]() -> const std::vector<glm::vec3>& {
+    if (!points) points = model_points(*in.dataset, r.estimate.obj_id);
+    return *points;
+  });
 }
 
 void print_table(const FrameResult& f, const Input& in) {

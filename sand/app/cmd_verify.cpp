@@ -46,6 +46,8 @@ void run_verify(const VerifyArgs& a) {
   std::map<int, std::unique_ptr<Mesh>> meshes;
   std::map<int, PrincipalAxes> axes;
   std::map<int, std::vector<NearSymmetry>> turns;
+  std::map<int, std::vector<glm::vec3>> points;  // for the errors of flipped estimates
+  const std::map<int, ModelInfo>& models = ds.models();
   size_t flipped = 0;
   Tally t;
   size_t before = 0, after = 0;
@@ -80,8 +82,19 @@ void run_verify(const VerifyArgs& a) {
           ++flipped;
           nlohmann::json& jo = doc["frames"][f]["objects"][i];
           jo.update(nlohmann::json::parse(pose_json(r.estimate)));
-          jo.erase("error_mm");  // of the old pose: sand eval computes the new one
-          jo.erase("metric");
+          // The error of the new pose, as sand estimate writes it (bug fixed: the old pose's was
+          // dropped, so the table and the tally of claims under 2 cm missed every flipped estimate).
+          score_against_gt(r, frame.gt, models.count(id) && models.at(id).symmetric, [&]() -> const std::vector<glm::vec3>& {
+            if (!points.count(id)) points[id] = model_points(ds, id);
+            return points[id];
+          });
+          if (r.error_m) {
+            jo["error_mm"] = *r.error_m * 1000.0;
+            jo["metric"] = r.metric;
+          } else {
+            jo.erase("error_mm");
+            jo.erase("metric");
+          }
         }
         doc["frames"][f]["objects"][i]["flip"] = nlohmann::json::parse(flip_json(d));
       }

@@ -309,4 +309,20 @@ double adds_error(std::span<const glm::vec3> points, const glm::mat4& T_est, con
   return sum / static_cast<double>(points.size());
 }
 
+void score_against_gt(ObjectResult& r, std::span<const GtPose> gt, bool symmetric,
+                      const std::function<const std::vector<glm::vec3>&()>& points) {
+  r.error_m.reset();
+  r.adds_m.reset();
+  r.metric.clear();
+  for (const GtPose& g : gt) {
+    if (g.obj_id != r.estimate.obj_id) continue;
+    const std::vector<glm::vec3>& pts = points();
+    const double s = adds_error(pts, r.estimate.T_cam_obj, g.T_cam_obj);
+    const double e = symmetric ? s : add_error(pts, r.estimate.T_cam_obj, g.T_cam_obj);
+    if (!r.error_m || e < *r.error_m) r.error_m = e;
+    if (!r.adds_m || s < *r.adds_m) r.adds_m = s;
+    r.metric = symmetric ? "ADD-S" : "ADD";
+  }
+}
+
 }  // namespace sand

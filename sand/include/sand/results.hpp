@@ -6,6 +6,7 @@
 // Units: poses T_cam_obj in metres in memory; the CSV writes t in millimetres (BOP), the JSON
 // both. R is written row-major. Write failures throw sand::Error naming the file.
 #include <filesystem>
+#include <functional>
 #include <optional>
 #include <span>
 #include <string>
@@ -94,5 +95,12 @@ std::vector<glm::vec3> model_points(const BopDataset& dataset, int obj_id);
 // sand::Error for no points.
 double add_error(std::span<const glm::vec3> points, const glm::mat4& T_est, const glm::mat4& T_gt);
 double adds_error(std::span<const glm::vec3> points, const glm::mat4& T_est, const glm::mat4& T_gt);
+
+// Sets r's error_m, metric and adds_m against the ground truth `gt` of its frame: ADD (ADD-S where
+// `symmetric`) and ADD-S of r.estimate's pose against each instance of its object, each the
+// smallest over the instances (sand estimate's error_mm). Clears them where gt holds no
+// instance; `points` (the model points, e.g. model_points) is called only where it does.
+void score_against_gt(ObjectResult& r, std::span<const GtPose> gt, bool symmetric,
+                      const std::function<const std::vector<glm::vec3>&()>& points);
 
 }  // namespace sand
