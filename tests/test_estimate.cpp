@@ -734,11 +734,14 @@ TEST_CASE("estimate cli: gamma, tau, the presence threshold and restarts default
   CHECK(gt["tau"] == lib.tau);
   CHECK(gt["presence_threshold"] == lib.presence_threshold);
   CHECK(gt["restarts"] == lib.restarts);
+  CHECK(gt["restart_top_k"] == lib.restart_top_k);
   CHECK(lib.restarts != sand::k_graded_restarts);
+  CHECK(lib.restart_top_k != sand::k_graded_restart_top_k);
   CHECK(lib.gamma != sand::k_graded_gamma);
   CHECK(lib.presence_threshold != sand::k_graded_presence);
-  const auto given = params_of(" --boxes detector --gamma 0.3 --tau 1.9 --presence 1.1 --restarts 0");
+  const auto given = params_of(" --boxes detector --gamma 0.3 --tau 1.9 --presence 1.1 --restarts 0 --restart-top-k 7");
   CHECK(given["restarts"] == 0);
+  CHECK(given["restart_top_k"] == 7);
   CHECK(given["gamma"] == 0.3);
   CHECK(given["tau"] == 1.9);
   CHECK(given["presence_threshold"] == 1.1);
@@ -747,4 +750,5 @@ TEST_CASE("estimate cli: gamma, tau, the presence threshold and restarts default
   CHECK(one["tau"] == sand::k_graded_tau);
   CHECK(one["presence_threshold"] == sand::k_graded_presence);
   CHECK(one["restarts"] == sand::k_graded_restarts);
+  CHECK(one["restart_top_k"] == sand::k_graded_restart_top_k);
 }

@@ -672,8 +672,8 @@ void add_filter_options(CLI::App& cmd, FilterParams& p) {
   const char* g = "Filter parameters";
   cmd.add_option("--particles", p.particles, "Particles per object (paper: 625)")->capture_default_str()->group(g);
   cmd.add_option("--islands", p.islands, "Split each object's particles into this many independent populations (each initialised, resampled and converging on its own); the object's estimate is the island with the highest best weight. 1 = one population, as in the paper")->capture_default_str()->check(CLI::Range(1u, 64u))->group(g);
-  cmd.add_option("--restarts", p.restarts, "After the search, search every object found present this many times more with a fresh population (another seed, all of its boxes) and keep the estimate with the highest best weight; each restart costs another search of the present objects. 0 = one search, as in the paper. Default with --boxes detector: 1 (see sand/filter.hpp), else 0")->capture_default_str()->check(CLI::Range(0u, 8u))->group(g);
-  cmd.add_option("--restart-top-k", p.restart_top_k, "Restarts from the second on initialise their population from only the object's K most confident boxes (the first search and restart 1 see every box; 0 = every restart sees every box)")->capture_default_str()->group(g);
+  cmd.add_option("--restarts", p.restarts, "After the search, search every object found present this many times more with a fresh population (another seed, all of its boxes) and keep the estimate with the highest best weight; each restart costs another search of the present objects. 0 = one search, as in the paper. Default with --boxes detector: 2 (see sand/filter.hpp), else 0")->capture_default_str()->check(CLI::Range(0u, 8u))->group(g);
+  cmd.add_option("--restart-top-k", p.restart_top_k, "Restarts from the second on initialise their population from only the object's K most confident boxes (the first search and restart 1 see every box; 0 = every restart sees every box). Default with --boxes detector: 20 (see sand/filter.hpp), else 0")->capture_default_str()->group(g);
   cmd.add_option("--iterations", p.max_iterations, "Iteration limit (paper: 200)")->capture_default_str()->group(g);
   cmd.add_option("--min-iterations", p.min_iterations, "Convergence is not tested before this many iterations")->capture_default_str()->group(g);
   cmd.add_option("--alpha", p.alpha, "Weight of N_in_box / N_b: how much of the box the pose explains")->capture_default_str()->group(g);
@@ -743,13 +743,14 @@ void register_estimate(CLI::App& app) {
   add_device_flags(*cmd, a->device);
   cmd->callback([a, cmd] {
     // Detector boxes have graded confidences: unless given, gamma, tau and the presence threshold take the values chosen
-    // for them (sand/filter.hpp, k_graded_gamma), and the present objects are searched again (k_graded_restarts);
+    // for them (sand/filter.hpp, k_graded_gamma), and the present objects are searched again (k_graded_restarts, k_graded_restart_top_k);
     // ground-truth and file boxes keep the defaults.
     if (a->boxes == "detector") {
       if (cmd->get_option("--gamma")->count() == 0) a->params.gamma = k_graded_gamma;
       if (cmd->get_option("--tau")->count() == 0) a->params.tau = k_graded_tau;
       if (cmd->get_option("--presence")->count() == 0) a->params.presence_threshold = k_graded_presence;
       if (cmd->get_option("--restarts")->count() == 0) a->params.restarts = k_graded_restarts;
+      if (cmd->get_option("--restart-top-k")->count() == 0) a->params.restart_top_k = k_graded_restart_top_k;
     }
     a->noise.seed = a->params.seed;
     a->verify.epsilon = a->params.epsilon;  // the verification's inliers are the filter's

@@ -113,9 +113,8 @@ struct FilterParams {
   // boxes gives that box no more particles. The two kinds of search find different modes: on the
   // 8 validation scenes (make-scenes --seed 3), restart 1 on the top 20 boxes instead of all of
   // them put 18 of 40 objects under 2 cm against 19, while keeping, per object, the higher best
-  // weight of the two would have put 22 there (see the issue notes). Not the default: on
-  // benchmark scenes 0-9, --restarts 2 --restart-top-k 20 put 38 of 59 under 2 cm against 37 (the
-  // gain a mustard half turn that no score can tell) at about 45 % more time per frame.
+  // weight of the two would have put 22 there (see the issue notes). 0 here (the library's and
+  // other box sources' default); detector boxes use k_graded_restart_top_k.
   uint32_t restart_top_k = 0;
 };
 
@@ -146,8 +145,17 @@ inline constexpr double k_graded_presence = 2.0;
 // 30 (AUC 0.632 against 0.571, presence P/R 0.746 / 0.847 against 0.731 / 0.831), at 255 s per
 // frame against 214 s on 2 cores with lavapipe; the choice came from the per-object disagreements
 // of earlier full runs (validation scenes and scenes 0-9), where the run with the higher best
-// weight was the right one in 8 of 9 cases.
-inline constexpr uint32_t k_graded_restarts = 1;
+// weight was the right one in 8 of 9 cases. The second restart, on the best boxes only
+// (k_graded_restart_top_k), was added after all 30 benchmark scenes had been run with one.
+inline constexpr uint32_t k_graded_restarts = 2;
+// restart_top_k for detector boxes: restart 2 searches the 20 most confident boxes per class
+// (FilterParams::restart_top_k). 20 from stage 1's recall on the validation scenes: a box with
+// IoU > 0.5 among the 20 best for 36 of 40 objects, 38 among the 100 best. With it and two
+// restarts (k_graded_restarts), all 30 benchmark scenes (make-scenes --seed 1, 166 instances)
+// put 101 objects under 2 cm against 97 with one restart (AUC 0.647 against 0.620), 63 of 107
+// against 60 on scenes 10-29, which played no part in choosing it, at 381 s per frame against
+// 288 s on 2 cores with lavapipe (the README has the rest).
+inline constexpr uint32_t k_graded_restart_top_k = 20;
 
 // What to look for: one object with its model and its boxes.
 struct ObjectQuery {
