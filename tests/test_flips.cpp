@@ -324,6 +324,24 @@ TEST_CASE("flips: the texture puts the printed can back from each half turn, a f
   CHECK(disambiguate_flips(f.observed, f.mesh, principal_axes(f.mesh), f.shifted(f.gt, 1.5), FlipParams{}).chosen == 0);
 }
 
+TEST_CASE("flips: model_flips holds the principal axes and, only with turns, the near-symmetries") {
+  const Mesh mug = load_mesh(BopDataset(ycbv()).model_path(14));
+  FlipParams p;
+  const ModelFlips with = model_flips(mug, p);
+  const PrincipalAxes axes = principal_axes(mug);
+  CHECK(with.axes.centroid == axes.centroid);
+  CHECK(with.axes.axes == axes.axes);
+  CHECK(with.axes.variance == axes.variance);
+  const std::vector<NearSymmetry> turns = near_symmetries(mug, p.symmetry);
+  CHECK(turns.size() >= 20);  // the body axis (see below)
+  REQUIRE(with.turns.size() == turns.size());
+  for (size_t k = 0; k < turns.size(); ++k) CHECK(with.turns[k].M == turns[k].M);
+  p.turns = false;
+  const ModelFlips without = model_flips(mug, p);
+  CHECK(without.turns.empty());
+  CHECK(without.axes.axes == axes.axes);
+}
+
 TEST_CASE("flips: the turns put the mug back from a turn about its body axis that no half turn reaches") {
   // The mug rendered alone (its handle in view); the estimate is the true pose turned back by
   // one of the mug's near-symmetries, so that its handle is elsewhere: the benchmark's failure

@@ -51,13 +51,8 @@ struct EstimateArgs {
   FilterParams params;
   VerifyParams verify;  // epsilon is taken from params
   FlipParams flips;     // evidence parameters taken from verify
-  // What the flips need of each model, found once per model file and shared by the frames of
-  // --all-frames (and the retries): its principal axes (the half turns) and, with --flip-turns,
-  // its near-symmetries (the turns).
-  struct ModelFlips {
-    PrincipalAxes axes;
-    std::vector<NearSymmetry> turns;
-  };
+  // What the flips need of each model (sand/flips.hpp, model_flips), found once per model file and
+  // shared by the frames of --all-frames (and the retries).
   std::shared_ptr<std::map<std::string, ModelFlips>> flip_models = std::make_shared<std::map<std::string, ModelFlips>>();
   int retries = 1;                // rounds of re-search for objects whose estimate the verification rejected
   double retry_max_inside = 0.5;  // a retry leaves out boxes more of whose area than this lies in a rejected footprint
@@ -392,10 +387,7 @@ std::vector<std::optional<FlipDecision>> flips(const EstimateArgs& a, const std:
     const std::string& file = p.mesh_files[p.queries[q].mesh];
     auto it = a.flip_models->find(file);
     if (it == a.flip_models->end())
-      it = a.flip_models
-               ->emplace(file, EstimateArgs::ModelFlips{principal_axes(mesh),
-                                                        a.flips.turns ? near_symmetries(mesh, a.flips.symmetry) : std::vector<NearSymmetry>{}})
-               .first;
+      it = a.flip_models->emplace(file, model_flips(mesh, a.flips)).first;
     out[q] = disambiguate_flips(*frame, mesh, it->second.axes, est[q].T_cam_obj, a.flips, it->second.turns);
     apply_flip(*out[q], est[q]);
   }

@@ -44,8 +44,7 @@ void run_verify(const VerifyArgs& a) {
   std::vector<FrameResult> frames = read_results_json(a.results);
   nlohmann::json doc = read_json_file(a.results);
   std::map<int, std::unique_ptr<Mesh>> meshes;
-  std::map<int, PrincipalAxes> axes;
-  std::map<int, std::vector<NearSymmetry>> turns;
+  std::map<int, ModelFlips> flip_models;  // with --flips
   std::map<int, std::vector<glm::vec3>> points;  // for the errors of flipped estimates
   const std::map<int, ModelInfo>& models = ds.models();
   size_t flipped = 0;
@@ -61,11 +60,11 @@ void run_verify(const VerifyArgs& a) {
       const int id = r.estimate.obj_id;
       if (r.estimate.present && !meshes.count(id)) {
         meshes[id] = std::make_unique<Mesh>(load_mesh(ds.model_path(id)));
-        axes[id] = principal_axes(*meshes[id]);
-        if (a.flips.turns) turns[id] = near_symmetries(*meshes[id], a.flips.symmetry);
+        if (a.flips.enabled) flip_models[id] = model_flips(*meshes[id], a.flips);
       }
       if (r.estimate.present && a.flips.enabled) {
-        const FlipDecision d = disambiguate_flips(observed, *meshes[id], axes[id], r.estimate.T_cam_obj, a.flips, turns[id]);
+        const ModelFlips& m = flip_models.at(id);
+        const FlipDecision d = disambiguate_flips(observed, *meshes[id], m.axes, r.estimate.T_cam_obj, a.flips, m.turns);
         if (!a.quiet) {
           std::printf("flips of %d: scores", id);
           for (size_t k = 0; k < 4; ++k) std::printf(" %.0f", d.score[k]);

@@ -46,6 +46,10 @@ PrincipalAxes principal_axes(const Mesh& mesh) {
   return out;
 }
 
+ModelFlips model_flips(const Mesh& mesh, const FlipParams& params) {
+  return {principal_axes(mesh), params.turns ? near_symmetries(mesh, params.symmetry) : std::vector<NearSymmetry>{}};
+}
+
 std::array<glm::mat4, 4> flip_candidates(const PrincipalAxes& axes, const glm::mat4& T_cam_obj) {
   std::array<glm::mat4, 4> out;
   out[0] = T_cam_obj;

@@ -86,6 +86,15 @@ struct PrincipalAxes {
 };
 PrincipalAxes principal_axes(const Mesh& mesh);
 
+// What the flips need of one model, found once and reused for all of its estimates: its
+// principal axes (the half turns) and, where params.turns, its near-symmetries (the turns,
+// near_symmetries(mesh, params.symmetry); else none).
+struct ModelFlips {
+  PrincipalAxes axes;
+  std::vector<NearSymmetry> turns;
+};
+ModelFlips model_flips(const Mesh& mesh, const FlipParams& params);
+
 // The estimate and its three flips: [0] = T, [1 + a] = T * M_a (see above).
 std::array<glm::mat4, 4> flip_candidates(const PrincipalAxes& axes, const glm::mat4& T_cam_obj);
 
