@@ -87,13 +87,9 @@ void run_verify(const VerifyArgs& a) {
             if (!points.count(id)) points[id] = model_points(ds, id);
             return points[id];
           });
-          if (r.error_m) {
-            jo["error_mm"] = *r.error_m * 1000.0;
-            jo["metric"] = r.metric;
-          } else {
-            jo.erase("error_mm");
-            jo.erase("metric");
-          }
+          jo.erase("error_mm");
+          jo.erase("metric");
+          jo.update(nlohmann::json::parse(error_json(r)));
         }
         doc["frames"][f]["objects"][i]["flip"] = nlohmann::json::parse(flip_json(d));
       }

@@ -83,6 +83,11 @@ json pose_obj(const ObjectEstimate& e) {
           {"t_mm", translation(e.T_cam_obj, 1000.0)}, {"refined_box", box_json(e.refined_box)}};
 }
 
+json error_obj(const ObjectResult& o) {
+  if (!o.error_m) return json::object();
+  return {{"error_mm", *o.error_m * 1000.0}, {"metric", o.metric}};
+}
+
 json verify_params_obj(const VerifyParams& p) {
   return {{"colour", p.colour}, {"exclusive", p.exclusive}, {"epsilon_m", p.epsilon},
           {"colour_angle_deg", p.colour_angle_deg}, {"min_colour_agreement", p.min_colour_agreement},
@@ -101,10 +106,7 @@ json object_json(const ObjectResult& o) {
     j["island"] = e.island;
     j["restart"] = e.restart;
   }
-  if (o.error_m) {
-    j["error_mm"] = *o.error_m * 1000.0;
-    j["metric"] = o.metric;
-  }
+  j.update(error_obj(o));
   if (o.verify) j["verify"] = verification_obj(*o.verify);
   if (o.flip) j["flip"] = flip_obj(*o.flip);
   if (o.retry) j["retry"] = {{"rounds", o.retry->rounds}, {"round", o.retry->round}, {"rejected", o.retry->rejected},
@@ -227,6 +229,7 @@ std::string flip_json(const FlipDecision& d) { return flip_obj(d).dump(); }
 std::string flip_params_json(const FlipParams& p) { return flip_params_obj(p).dump(); }
 
 std::string pose_json(const ObjectEstimate& e) { return pose_obj(e).dump(); }
+std::string error_json(const ObjectResult& o) { return error_obj(o).dump(); }
 
 std::string results_json(std::span<const FrameResult> frames, const FilterParams* params, const VerifyParams* verify,
                          const FlipParams* flips) {

@@ -77,6 +77,8 @@ std::string verification_json(const Verification& v);
 // The "flip" block of one object, and its pose entries ("R", "t_m", "t_mm", "refined_box").
 std::string flip_json(const FlipDecision& d);
 std::string pose_json(const ObjectEstimate& e);
+// The error entries of one object ("error_mm", "metric"); {} where it has no error_m.
+std::string error_json(const ObjectResult& o);
 std::string verify_params_json(const VerifyParams& p);
 std::string flip_params_json(const FlipParams& p);
 // Reads what write_results_json wrote (poses from "R" and "t_m"); throws sand::Error naming the
