@@ -2,6 +2,7 @@ add_library(sand_engine STATIC
   src/camera.cpp
   src/mesh_io.cpp
   src/mesh_lod.cpp
+  src/albedo.cpp
   src/cpu_raster.cpp
   src/cpu_color_raster.cpp
   src/color_renderer.cpp

@@ -7,6 +7,7 @@ add_library(sand_core STATIC
   src/eval.cpp
   src/eval_boxes.cpp
   src/evidence.cpp
+  src/observed_colour.cpp
   src/verify.cpp
   src/flips.cpp
   src/near_symmetry.cpp

@@ -2,6 +2,7 @@ sand_add_shaders(TARGET sand_shaders SOURCES
   render_depth.vert
   render_color.vert
   render_color.frag
+  render_ids.frag
   linearize_depth.comp
   make_instances.comp
   score_tiles.comp

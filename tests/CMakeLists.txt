@@ -16,6 +16,7 @@ add_executable(sand_tests
   test_estimate.cpp
   test_eval.cpp
   test_filter_reference.cpp
+  test_sand_weight.cpp
   test_filter_gpu.cpp
   test_filter_e2e.cpp
   test_synth.cpp

@@ -3,7 +3,10 @@
 // tiles, and the GPU's tiles against CPU-rendered ones), per-object reductions, and resampled
 // ancestors and children. Tolerances:
 // - windows 1e-3 px (float arithmetic in a different order, FMA on the GPU);
-// - counts exact (same samples, same depth, `precise` inlier test), weights 1e-6;
+// - counts exact (same samples, same depth, `precise` inlier test; with the sand weight also the
+//   occluded, violation and colour counts, from the GPU's own triangle ids), weights 1e-6;
+// - triangle ids of the GPU's tiles against the CPU rasterizer's where both cover a sample: at
+//   most 2% differ (a sample on the edge between two triangles; a tie in depth);
 // - max / argmax / fixed-point total S exact; the sum of W to the rounding bound of summing N
 //   floats in two orders, (N + log2 N) 2^-24 sum |W|;
 // - ancestors exact (integer arithmetic); children poses 1e-5, which assumes the device's sin,
@@ -21,6 +24,7 @@
 #include "sand/bop.hpp"
 #include "sand/filter.hpp"
 #include "sand/filter_reference.hpp"
+#include "sand/observed_colour.hpp"
 #include "test_support.hpp"
 
 using namespace sand;
@@ -48,6 +52,7 @@ struct Case {
   int frozen = -1;          // object to freeze, -1 for none
   bool zero_weights = false;
   uint32_t tile = 64;
+  bool sand = false;        // the sand weight with the frame's colour
 };
 
 // Particles around the ground truth: 1/4 at it within 2 mm / 1 degree, 1/2 within 2 cm / 15
@@ -76,27 +81,37 @@ struct Harness {
   std::vector<ObjectQuery> queries;
   std::unique_ptr<ParticleFilter> filter;
   std::vector<Mesh> lods;
+  std::vector<std::vector<glm::vec4>> albedo;
+  std::vector<glm::vec4> colour;
 
   explicit Harness(const Case& cs) : c(cs) {
     const RealScene& s = scene();
     params.particles = c.particles;
     params.tile_size = c.tile;
     params.seed = 0xC0FFEE'0000'0042ull;
-    if (c.zero_weights) params.alpha = params.beta = params.gamma = 0.0;
+    if (c.zero_weights) params.alpha = params.beta = params.gamma = params.colour_weight = 0.0;
+    if (c.sand) {
+      params.weight = WeightKind::sand;
+      colour = observed_colour(s.frame.rgb, s.frame.depth);
+    }
     for (uint32_t o = 0; o < c.objects; ++o)
       queries.push_back(ObjectQuery{s.frame.gt[o].obj_id, o, {test::mask_box(s.frame.mask_visib.at(o), 0.8)}});
     filter = std::make_unique<ParticleFilter>(test::gpu(), std::span(s.meshes).first(c.objects), params);
     filter->load(observation(), queries);
-    for (uint32_t o = 0; o < c.objects; ++o) lods.push_back(filter->lod(o));
+    for (uint32_t o = 0; o < c.objects; ++o) {
+      lods.push_back(filter->lod(o));
+      albedo.push_back(filter->albedo(o));
+    }
     std::vector<gpu::Particle> ps = filter->particles();
     REQUIRE(ps.size() == size_t{c.particles} * c.objects);
     place_near_truth(ps, s.frame.gt);
     filter->set_particles(ps);
     if (c.frozen >= 0) filter->set_active(static_cast<uint32_t>(c.frozen), false);
   }
-  Observation observation() const { return Observation{&scene().frame.depth, scene().frame.K}; }
+  Observation observation() const { return Observation{&scene().frame.depth, scene().frame.K, &colour}; }
   reference::FilterFrame frame() const {
-    return reference::FilterFrame{observation(), params, filter->boxes(), filter->objects(), lods, filter->atlas_columns()};
+    return reference::FilterFrame{observation(), params, filter->boxes(), filter->objects(), lods, filter->atlas_columns(),
+                                  colour, albedo};
   }
   bool active(const gpu::Particle& p) const { return filter->objects()[p.meta.y].range.z != 0; }
 };
@@ -112,17 +127,22 @@ void check_scored(const Harness& h, uint32_t iteration = 0) {
   const auto ref_wins = reference::windows(f, ps);
   const uint32_t T = h.params.tile_size;
   std::vector<std::vector<float>> tiles(ps.size());
+  std::vector<std::vector<uint32_t>> ids(ps.size(), std::vector<uint32_t>(size_t{T} * T, 0u));
   for (uint32_t k = 0; k < ps.size(); ++k) {
     if (!h.active(ps[k])) continue;
     const auto t = h.filter->tile(k);
     tiles[k].assign(t.begin(), t.end());
+    const auto id = h.filter->tile_ids(k);
+    ids[k].assign(id.begin(), id.end());
   }
   std::vector<std::vector<float>> ref_tiles(ps.size(), std::vector<float>(size_t{T} * T, 0.0f));
   for (uint32_t k = 0; k < ps.size(); ++k)
     if (h.active(ps[k])) ref_tiles[k] = tiles[k];
-  const auto ref = reference::scores(f, ps, wins, ref_tiles);
-  const auto cpu_tiles = reference::render_tiles(f, ps, wins);
-  const auto cpu_scores = reference::scores(f, ps, wins, cpu_tiles);
+  const auto ref = reference::scores(f, ps, wins, ref_tiles, ids);
+  std::vector<std::vector<uint32_t>> cpu_ids;
+  const auto cpu_tiles = reference::render_tiles(f, ps, wins, &cpu_ids);
+  const auto cpu_scores = reference::scores(f, ps, wins, cpu_tiles, cpu_ids);
+  size_t id_mismatch = 0, both_covered = 0, compared = 0;
 
   double max_win = 0, max_w = 0, max_cpu_w = 0;
   size_t coverage_mismatch = 0, samples = 0;
@@ -134,6 +154,18 @@ void check_scored(const Harness& h, uint32_t iteration = 0) {
     CHECK(scores[k].n_r == ref[k].n_r);
     CHECK(scores[k].n_in_box == ref[k].n_in_box);
     CHECK(scores[k].n_in == ref[k].n_in);
+    CHECK(scores[k].n_occ == ref[k].n_occ);
+    CHECK(scores[k].n_viol == ref[k].n_viol);
+    CHECK(scores[k].n_col == ref[k].n_col);
+    CHECK(scores[k].n_agree == ref[k].n_agree);
+    compared += scores[k].n_col;
+    for (size_t i = 0; i < tiles[k].size(); ++i) {
+      if (tiles[k][i] > 0) CHECK(ids[k][i] >= 1);  // every covered sample names its triangle
+      if (tiles[k][i] > 0 && cpu_tiles[k][i] > 0) {
+        ++both_covered;
+        id_mismatch += ids[k][i] != cpu_ids[k][i];
+      }
+    }
     max_w = std::max(max_w, double(std::abs(scores[k].weight.x - ref[k].weight.x)));
     // The GPU's tile against the CPU rasterizer over the same window: the instance (pose, crop
     // camera, atlas cell) is right when coverage agrees but for samples on silhouette edges
@@ -150,6 +182,10 @@ void check_scored(const Harness& h, uint32_t iteration = 0) {
   MESSAGE("max |window - reference| ", max_win, " px, max |W - reference on GPU tiles| ", max_w,
           ", max |W - W on CPU-rendered tiles| ", max_cpu_w, ", coverage mismatch GPU vs CPU tiles ",
           coverage_mismatch, " of ", samples, " samples");
+  MESSAGE("triangle ids GPU vs CPU: ", id_mismatch, " of ", both_covered, " samples covered by both differ; ",
+          compared, " colour comparisons");
+  CHECK(double(id_mismatch) <= 0.02 * double(both_covered));
+  if (h.c.sand && !h.c.zero_weights) CHECK(compared > 0);  // the frame's colour was compared
   CHECK(max_win <= 1e-3);
   CHECK(max_w <= 1e-6);
   CHECK(double(coverage_mismatch) <= 1e-3 * double(samples));
@@ -250,4 +286,7 @@ TEST_CASE("filter gpu: one iteration equals the CPU reference on the real frame"
   SUBCASE("a frozen object") { run(Case{37, 3, 1}); }
   SUBCASE("all weights zero: identity ancestors") { run(Case{37, 2, -1, true}); }
   SUBCASE("tiles of 32 samples") { run(Case{64, 3, -1, false, 32}); }
+  SUBCASE("the sand weight with colour, 37 particles, 3 objects") { run(Case{37, 3, -1, false, 64, true}); }
+  SUBCASE("the sand weight with colour, 625 particles, a frozen object") { run(Case{625, 3, 2, false, 64, true}); }
+  SUBCASE("the sand weight, all coefficients zero") { run(Case{37, 2, -1, true, 64, true}); }
 }

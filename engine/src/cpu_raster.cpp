@@ -36,8 +36,10 @@ void check_arguments(const Mesh& mesh, int width, int height, std::span<float> o
 }  // namespace
 
 void cpu_render_depth(const Mesh& mesh, const glm::mat4& T_cam_obj, const PinholeCamera& cam,
-                      int width, int height, std::span<float> out, const RasterOptions& opt) {
+                      int width, int height, std::span<float> out, const RasterOptions& opt,
+                      std::span<uint32_t> ids) {
   check_arguments(mesh, width, height, out, opt);
+  if (!ids.empty() && ids.size() != out.size()) throw std::invalid_argument("cpu_render_depth: ids must match the output");
   // The vertex transform is done in float, as the GPU's vertex shader does it; everything after
   // (clipping, projection, edge functions) in double so that the reference is the precise one.
   std::vector<glm::dvec3> cam_pts(mesh.positions.size());
@@ -52,28 +54,35 @@ void cpu_render_depth(const Mesh& mesh, const glm::mat4& T_cam_obj, const Pinhol
                              const auto d = static_cast<float>(1.0 / s.inv_z());
                              float& dst = out[static_cast<size_t>(s.y) * width_z +
                                               static_cast<size_t>(s.x)];
-                             if (dst == 0.0f || d < dst) dst = d;
+                             if (dst == 0.0f || d < dst) {
+                               dst = d;
+                               if (!ids.empty())
+                                 ids[static_cast<size_t>(s.y) * width_z + static_cast<size_t>(s.x)] =
+                                     static_cast<uint32_t>(t / 3 + 1);
+                             }
                            });
   }
 }
 
 DepthImage cpu_render_image(const Mesh& mesh, const glm::mat4& T_cam_obj, const Intrinsics& K,
-                            const RasterOptions& opt) {
+                            const RasterOptions& opt, std::vector<uint32_t>* ids) {
   DepthImage img;
   img.width = K.width;
   img.height = K.height;
   img.depth.assign(
       static_cast<size_t>(std::max(K.width, 0)) * static_cast<size_t>(std::max(K.height, 0)), 0.0f);
-  cpu_render_depth(mesh, T_cam_obj, K.cam, K.width, K.height, img.depth, opt);
+  if (ids) ids->assign(img.depth.size(), 0u);
+  cpu_render_depth(mesh, T_cam_obj, K.cam, K.width, K.height, img.depth, opt, ids ? std::span<uint32_t>(*ids) : std::span<uint32_t>{});
   return img;
 }
 
 std::vector<float> cpu_render_tile(const Mesh& mesh, const glm::mat4& T_cam_obj,
                                    const Intrinsics& K, const Window& win, int T,
-                                   const RasterOptions& opt) {
+                                   const RasterOptions& opt, std::vector<uint32_t>* ids) {
   const PinholeCamera tile_cam = crop_camera(K.cam, win, T);  // validates win and T
   std::vector<float> tile(static_cast<size_t>(T) * static_cast<size_t>(T), 0.0f);
-  cpu_render_depth(mesh, T_cam_obj, tile_cam, T, T, tile, opt);
+  if (ids) ids->assign(tile.size(), 0u);
+  cpu_render_depth(mesh, T_cam_obj, tile_cam, T, T, tile, opt, ids ? std::span<uint32_t>(*ids) : std::span<uint32_t>{});
   return tile;
 }
 

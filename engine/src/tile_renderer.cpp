@@ -1,6 +1,7 @@
 #include "sand/engine/tile_renderer.hpp"
 
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <numeric>
@@ -19,6 +20,7 @@ static_assert(sizeof(gpu::RenderPush) == 32 && offsetof(gpu::RenderPush, grid) =
 
 namespace {
 constexpr vk::Format k_depth_format = vk::Format::eD32Sfloat;
+constexpr vk::Format k_id_format = vk::Format::eR32Uint;
 constexpr uint32_t k_linearize_group = 256;
 
 struct MeshRange {
@@ -32,6 +34,8 @@ struct TileRenderer::Impl {
   Buffer vertices, indices, instances, tiles;
   std::vector<MeshRange> ranges;
   Image atlas;
+  Image ids;  // with primitive_ids: the triangle-id atlas (colour attachment 0)
+  bool with_ids = false;
   vk::raii::Sampler sampler{nullptr};
   vk::raii::RenderPass render_pass{nullptr};
   vk::raii::Framebuffer framebuffer{nullptr};
@@ -79,25 +83,42 @@ void upload_meshes(const Context& ctx, std::span<const Mesh> meshes, TileRendere
   }
 }
 
-vk::raii::RenderPass make_render_pass(const Context& ctx) {
+// Depth only, or (with_ids) the triangle-id colour attachment 0 and depth attachment 1.
+vk::raii::RenderPass make_render_pass(const Context& ctx, bool with_ids) {
   const vk::AttachmentDescription depth{{}, k_depth_format, vk::SampleCountFlagBits::e1,
                                         vk::AttachmentLoadOp::eClear, vk::AttachmentStoreOp::eStore,
                                         vk::AttachmentLoadOp::eDontCare, vk::AttachmentStoreOp::eDontCare,
                                         vk::ImageLayout::eUndefined, vk::ImageLayout::eShaderReadOnlyOptimal};
-  const vk::AttachmentReference ref{0, vk::ImageLayout::eDepthStencilAttachmentOptimal};
+  const vk::AttachmentDescription ids{{}, k_id_format, vk::SampleCountFlagBits::e1,
+                                      vk::AttachmentLoadOp::eClear, vk::AttachmentStoreOp::eStore,
+                                      vk::AttachmentLoadOp::eDontCare, vk::AttachmentStoreOp::eDontCare,
+                                      vk::ImageLayout::eUndefined, vk::ImageLayout::eShaderReadOnlyOptimal};
+  const vk::AttachmentReference ref{with_ids ? 1u : 0u, vk::ImageLayout::eDepthStencilAttachmentOptimal};
+  const vk::AttachmentReference id_ref{0, vk::ImageLayout::eColorAttachmentOptimal};
   // Setters, not the positional constructor: its 6th argument is pColorAttachments.
   vk::SubpassDescription subpass{};
   subpass.setPipelineBindPoint(vk::PipelineBindPoint::eGraphics).setPDepthStencilAttachment(&ref);
+  if (with_ids) subpass.setColorAttachments(id_ref);
   using PS = vk::PipelineStageFlagBits;
   using AF = vk::AccessFlagBits;
-  const vk::PipelineStageFlags fragment_tests = PS::eEarlyFragmentTests | PS::eLateFragmentTests;
+  vk::PipelineStageFlags fragment_tests = PS::eEarlyFragmentTests | PS::eLateFragmentTests;
+  vk::AccessFlags writes = AF::eDepthStencilAttachmentWrite;
+  vk::AccessFlags access = AF::eDepthStencilAttachmentWrite | AF::eDepthStencilAttachmentRead;
+  if (with_ids) {
+    fragment_tests |= PS::eColorAttachmentOutput;
+    writes |= AF::eColorAttachmentWrite;
+    access |= AF::eColorAttachmentWrite;
+  }
   const vk::SubpassDependency deps[] = {
-      // The previous call's linearize pass read the atlas: finish it before clearing.
-      {VK_SUBPASS_EXTERNAL, 0, PS::eComputeShader, fragment_tests, {}, AF::eDepthStencilAttachmentWrite | AF::eDepthStencilAttachmentRead},
-      // Depth writes become visible to the linearize compute pass.
-      {0, VK_SUBPASS_EXTERNAL, fragment_tests, PS::eComputeShader, AF::eDepthStencilAttachmentWrite, AF::eShaderRead},
+      // The previous call's linearize / scoring pass read the atlas: finish it before clearing.
+      {VK_SUBPASS_EXTERNAL, 0, PS::eComputeShader, fragment_tests, {}, access},
+      // Depth (and id) writes become visible to the linearize / scoring compute pass.
+      {0, VK_SUBPASS_EXTERNAL, fragment_tests, PS::eComputeShader, writes, AF::eShaderRead},
   };
-  vk::raii::RenderPass rp(ctx.device(), vk::RenderPassCreateInfo{{}, depth, subpass, deps});
+  std::vector<vk::AttachmentDescription> attachments;
+  if (with_ids) attachments.push_back(ids);
+  attachments.push_back(depth);
+  vk::raii::RenderPass rp(ctx.device(), vk::RenderPassCreateInfo{{}, attachments, subpass, deps});
   ctx.set_name(*rp, "tiles.render_pass");
   return rp;
 }
@@ -116,8 +137,10 @@ vk::raii::Pipeline make_render_pipeline(const Context& ctx, TileRenderer::Impl& 
   const uint32_t clip = confinement == Confinement::clip_distances ? 1u : 0u;
   const vk::SpecializationMapEntry entry{0, 0, 4};
   const vk::SpecializationInfo spec{1, &entry, 4, &clip};
-  // Depth only: no fragment shader, no colour attachment.
-  const vk::PipelineShaderStageCreateInfo stage{{}, vk::ShaderStageFlagBits::eVertex, *vert, "main", &spec};
+  // Depth only: no fragment shader, no colour attachment; with ids a fragment shader writes them.
+  const auto frag = m.with_ids ? make_shader_module(ctx, "render_ids.frag") : vk::raii::ShaderModule{nullptr};
+  std::vector<vk::PipelineShaderStageCreateInfo> stage{{{}, vk::ShaderStageFlagBits::eVertex, *vert, "main", &spec}};
+  if (m.with_ids) stage.push_back({{}, vk::ShaderStageFlagBits::eFragment, *frag, "main"});
   const vk::VertexInputBindingDescription vbind{0, sizeof(glm::vec3), vk::VertexInputRate::eVertex};
   const vk::VertexInputAttributeDescription vattr{0, 0, vk::Format::eR32G32B32Sfloat, 0};
   const vk::PipelineVertexInputStateCreateInfo input{{}, vbind, vattr};
@@ -134,7 +157,10 @@ vk::raii::Pipeline make_render_pipeline(const Context& ctx, TileRenderer::Impl& 
   raster.lineWidth = 1.0f;
   const vk::PipelineMultisampleStateCreateInfo ms{{}, vk::SampleCountFlagBits::e1};
   const vk::PipelineDepthStencilStateCreateInfo ds{{}, VK_TRUE, VK_TRUE, vk::CompareOp::eLess};
-  const vk::PipelineColorBlendStateCreateInfo blend{};
+  vk::PipelineColorBlendAttachmentState id_blend{};
+  id_blend.colorWriteMask = vk::ColorComponentFlagBits::eR;
+  vk::PipelineColorBlendStateCreateInfo blend{};
+  if (m.with_ids) blend.setAttachments(id_blend);
   const vk::DynamicState dyn[] = {vk::DynamicState::eViewport, vk::DynamicState::eScissor};
   const vk::PipelineDynamicStateCreateInfo dynamic{{}, dyn};
   const vk::GraphicsPipelineCreateInfo info{{}, stage, &input, &assembly, nullptr, &viewport, &raster, &ms, &ds,
@@ -196,9 +222,19 @@ TileRenderer::TileRenderer(const Context& ctx, std::span<const Mesh> meshes, con
   sampler.magFilter = sampler.minFilter = vk::Filter::eNearest;
   sampler.addressModeU = sampler.addressModeV = sampler.addressModeW = vk::SamplerAddressMode::eClampToEdge;
   m.sampler = vk::raii::Sampler(ctx.device(), sampler);
-  m.render_pass = make_render_pass(ctx);
-  const vk::ImageView view = m.atlas.view();
-  m.framebuffer = vk::raii::Framebuffer(ctx.device(), vk::FramebufferCreateInfo{{}, *m.render_pass, view,
+  m.with_ids = options.primitive_ids;
+  if (m.with_ids) {
+    if (!ctx.has_geometry_shader())
+      throw Error(ctx.chosen().name + " lacks the geometryShader feature that triangle ids (gl_PrimitiveID) need");
+    m.ids = Image(ctx, k_id_format, {columns_ * T, rows_ * T},
+                  vk::ImageUsageFlagBits::eColorAttachment | vk::ImageUsageFlagBits::eSampled,
+                  vk::ImageAspectFlagBits::eColor, "tiles.ids");
+  }
+  m.render_pass = make_render_pass(ctx, m.with_ids);
+  std::vector<vk::ImageView> views;
+  if (m.with_ids) views.push_back(m.ids.view());
+  views.push_back(m.atlas.view());
+  m.framebuffer = vk::raii::Framebuffer(ctx.device(), vk::FramebufferCreateInfo{{}, *m.render_pass, views,
                                                                                columns_ * T, rows_ * T, 1});
   m.render_pipeline = make_render_pipeline(ctx, m, options.confinement, false);
   for (const Mesh& mesh : meshes) m.cull.push_back(options.cull_closed_meshes && is_closed(mesh));
@@ -218,6 +254,10 @@ TileRenderer::~TileRenderer() = default;
 
 size_t TileRenderer::mesh_triangles(uint32_t mesh) const { return impl_->ranges.at(mesh).index_count / 3; }
 const Image& TileRenderer::depth_atlas() const { return impl_->atlas; }
+const Image& TileRenderer::id_atlas() const {
+  if (!impl_->with_ids) throw std::logic_error("id_atlas: the renderer was made without primitive_ids");
+  return impl_->ids;
+}
 const Buffer& TileRenderer::tile_buffer() const { return impl_->tiles; }
 
 std::span<const float> TileRenderer::tiles() const {
@@ -253,7 +293,9 @@ vk::Extent2D TileRenderer::atlas_extent() const { return impl_->atlas.extent(); 
 
 namespace {
 void begin_pass(const TileRenderer::Impl& m, const vk::raii::CommandBuffer& cb, const gpu::RenderPush& push) {
-  const vk::ClearValue clear{vk::ClearDepthStencilValue{1.0f, 0}};
+  std::vector<vk::ClearValue> clear;
+  if (m.with_ids) clear.push_back(vk::ClearColorValue{std::array<uint32_t, 4>{0u, 0u, 0u, 0u}});
+  clear.push_back(vk::ClearDepthStencilValue{1.0f, 0});
   const vk::Extent2D ext = m.atlas.extent();
   const vk::Rect2D full{{0, 0}, ext};
   cb.beginRenderPass(vk::RenderPassBeginInfo{*m.render_pass, *m.framebuffer, full, clear}, vk::SubpassContents::eInline);

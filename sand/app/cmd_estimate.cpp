@@ -26,6 +26,7 @@
 #include "sand/detector/detector.hpp"
 #include "sand/engine/error.hpp"
 #include "sand/filter.hpp"
+#include "sand/observed_colour.hpp"
 #include "sand/results.hpp"
 #include "sand/verify.hpp"
 
@@ -446,7 +447,9 @@ Stage2 run_stage2(const EstimateArgs& a, const Input& in, const Plan& p) {
   auto t0 = Clock::now();
   ParticleFilter filter(ctx, p.meshes, a.params);
   s.t.setup_s = seconds_since(t0);
-  const Observation obs{&in.frame.depth, in.frame.K};
+  const std::vector<glm::vec4> colour =
+      a.params.weight == WeightKind::sand ? observed_colour(in.frame.rgb, in.frame.depth) : std::vector<glm::vec4>{};
+  const Observation obs{&in.frame.depth, in.frame.K, &colour};
   t0 = Clock::now();
   std::vector<ObjectEstimate> pre = filter.estimate(obs, p.queries, progress_line(a.quiet));  // before verification
   s.t.estimate_s = seconds_since(t0);
@@ -663,6 +666,10 @@ void run_estimate(const EstimateArgs& a) {
 void add_filter_options(CLI::App& cmd, FilterParams& p) {
   const char* g = "Filter parameters";
   cmd.add_option("--particles", p.particles, "Particles per object (paper: 625)")->capture_default_str()->group(g);
+  static const std::map<std::string, WeightKind> weights{{"paper", WeightKind::paper}, {"sand", WeightKind::sand}};
+  cmd.add_option("--weight", p.weight, "paper: the paper's eq. 9 (depth inliers only, SPEC 3a). sand: also occluded samples (left out), free-space violations (against) and colour agreement on inliers (for), SPEC 3b; formula in shaders/include/filter_interface.h")->transform(CLI::CheckedTransformer(weights, CLI::ignore_case))->group(g);
+  static const std::map<std::string, SearchKind> searches{{"paper", SearchKind::paper}, {"sand", SearchKind::sand}};
+  cmd.add_option_function<SearchKind>("--search", [&p](const SearchKind& k) { set_search(p, k); }, "paper: uniformly random initial rotations and the fixed iteration limit (SPEC 3a). sand: each object's population starts from the best of a grid of rotations scored at its most confident boxes, and an object stops when its best weight stops rising (or early, absent, when it stays far under the presence threshold), SPEC 3b; see sand/filter.hpp set_search")->transform(CLI::CheckedTransformer(searches, CLI::ignore_case))->group(g);
   cmd.add_option("--islands", p.islands, "Split each object's particles into this many independent populations (each initialised, resampled and converging on its own); the object's estimate is the island with the highest best weight. 1 = one population, as in the paper")->capture_default_str()->check(CLI::Range(1u, 64u))->group(g);
   cmd.add_option("--restarts", p.restarts, "After the search, search every object found present this many times more with a fresh population (another seed, all of its boxes) and keep the estimate with the highest best weight; each restart costs another search of the present objects. 0 = one search, as in the paper. Default with --boxes detector: 2 (see sand/filter.hpp), else 0")->capture_default_str()->check(CLI::Range(0u, 8u))->group(g);
   cmd.add_option("--restart-top-k", p.restart_top_k, "Restarts from the second on initialise their population from only the object's K most confident boxes (the first search and restart 1 see every box; 0 = every restart sees every box). Default with --boxes detector: 20 (see sand/filter.hpp), else 0")->capture_default_str()->group(g);

@@ -155,4 +155,56 @@ InitialState initialize_particles(const Observation& obs, std::span<const Object
   return s;
 }
 
+void set_search(FilterParams& p, SearchKind kind) {
+  const bool sand = kind == SearchKind::sand;
+  p.proposals = sand ? 4096 : 0;
+  p.proposal_boxes = 8;
+  p.stall_iterations = sand ? 20 : 0;
+  p.stall_tolerance = 0.01;
+  p.give_up_iterations = sand ? 30 : 0;
+  p.give_up_fraction = 0.7;
+}
+
+std::vector<glm::vec4> so3_grid(uint32_t n) {
+  // Super-Fibonacci spirals (Alexa, CVPR 2022): n unit quaternions spread uniformly over SO(3).
+  const double phi = std::sqrt(2.0), psi = 1.533751168755204288118041;
+  std::vector<glm::vec4> out;
+  out.reserve(n);
+  for (uint32_t i = 0; i < n; ++i) {
+    const double s = i + 0.5;
+    const double r = std::sqrt(s / n), R = std::sqrt(1.0 - s / n);
+    const double a = 2.0 * M_PI * s / phi, b = 2.0 * M_PI * s / psi;
+    out.emplace_back(static_cast<float>(r * std::sin(a)), static_cast<float>(r * std::cos(a)), static_cast<float>(R * std::sin(b)),
+                     static_cast<float>(R * std::cos(b)));
+  }
+  return out;
+}
+
+std::vector<gpu::Particle> proposal_candidates(const Observation& obs, const ObjectQuery& q, const Mesh& lod, uint32_t object,
+                                               uint32_t first_box, std::span<const glm::vec4> rotations,
+                                               const FilterParams& params) {
+  const BoundingSphere sphere = bounding_sphere(lod);
+  const auto& K = obs.K.cam;
+  const double qd = 0.5 * (params.init_depth_quantile_min + params.init_depth_quantile_max);
+  std::vector<gpu::Particle> out;
+  for (const uint32_t j : top_boxes(q.boxes, params.proposal_boxes)) {
+    const Box& b = q.boxes[j];
+    const std::vector<float> depths = box_depths(*obs.depth, b);
+    if (depths.empty()) continue;
+    const double z = quantile_of(depths, qd) + params.init_depth_offset * sphere.radius;
+    const double uc = 0.5 * (b.xmin + b.xmax - 1.0), vc = 0.5 * (b.ymin + b.ymax - 1.0);
+    const glm::vec3 centre(static_cast<float>((uc - K.cx) / K.fx * z), static_cast<float>((vc - K.cy) / K.fy * z),
+                           static_cast<float>(z));
+    for (const glm::vec4& r : rotations) {
+      gpu::Particle p{};
+      p.rotation = r;
+      const glm::mat3 R = glm::mat3(particle_pose(p));
+      p.translation = glm::vec4(centre - R * sphere.centre, 0.0f);
+      p.meta = glm::uvec4(first_box + j, object, 0u, 0u);
+      out.push_back(p);
+    }
+  }
+  return out;
+}
+
 }  // namespace sand

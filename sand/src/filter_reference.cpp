@@ -58,6 +58,9 @@ glm::uvec2 rng_key(const FilterParams& params) {
 // The push-constant view of the parameters: the shaders see them as floats.
 struct FloatParams {
   float fx, fy, cx, cy, alpha, beta, gamma, epsilon, z_near;
+  bool sand;                       // the sand weight (else the paper's)
+  glm::vec4 sand_coefficients;     // lambda, rho, kappa, cos of the colour angle (FilterPush.sand)
+  float cos_min;
   explicit FloatParams(const FilterFrame& f)
       : fx(static_cast<float>(f.obs.K.cam.fx)),
         fy(static_cast<float>(f.obs.K.cam.fy)),
@@ -67,7 +70,10 @@ struct FloatParams {
         beta(static_cast<float>(f.params.beta)),
         gamma(static_cast<float>(f.params.gamma)),
         epsilon(static_cast<float>(f.params.epsilon)),
-        z_near(f.params.z_near) {}
+        z_near(f.params.z_near),
+        sand(f.params.weight == WeightKind::sand),
+        sand_coefficients(sand_push(f.params)),
+        cos_min(sand_coefficients.w) {}
 };
 
 void check_frame(const FilterFrame& f) {
@@ -77,6 +83,8 @@ void check_frame(const FilterFrame& f) {
       d.depth.size() != static_cast<size_t>(d.width) * static_cast<size_t>(d.height)) {
     throw std::invalid_argument("filter reference: depth image does not match the intrinsics");
   }
+  if (!f.colour.empty() && f.colour.size() != d.depth.size())
+    throw std::invalid_argument("filter reference: observed colour does not match the depth image");
 }
 
 const gpu::ObjectData& object_of(const FilterFrame& f, const gpu::Particle& p) {
@@ -101,11 +109,21 @@ const Mesh& lod_of(const FilterFrame& f, const gpu::Particle& p) {
   return f.lods[mesh];
 }
 
+// The LOD's per-triangle albedo of the particle's mesh, or none.
+std::span<const glm::vec4> albedo_of(const FilterFrame& f, const gpu::Particle& p) {
+  const uint32_t mesh = object_of(f, p).range.w;
+  if (mesh >= f.albedo.size()) return {};
+  return f.albedo[mesh];
+}
+
 // The counting rules of score_tiles.comp for one sample mapped to image pixel (px, py).
 struct Counts {
-  uint32_t n_b = 0, n_r = 0, n_in_box = 0, n_in = 0;
+  uint32_t n_b = 0, n_r = 0, n_in_box = 0, n_in = 0, n_occ = 0, n_viol = 0, n_col = 0, n_agree = 0;
 
-  void add(const FloatParams& fp, const DepthImage& depth, const glm::vec4& rect, float r, int px, int py) {
+  // `id`: 1 + the sample's triangle index in its LOD (0 = none); `albedo`: that LOD's per-triangle
+  // albedo (empty: no colour); `colour`: the observed colour per pixel (empty: not compared).
+  void add(const FloatParams& fp, const DepthImage& depth, const glm::vec4& rect, float r, int px, int py,
+           uint32_t id = 0, std::span<const glm::vec4> albedo = {}, std::span<const glm::vec4> colour = {}) {
     const bool inside_image = px >= 0 && py >= 0 && px < depth.width && py < depth.height;
     const float D = inside_image ? depth.at(px, py) : 0.0f;
     const float pu = static_cast<float>(px), pv = static_cast<float>(py);
@@ -114,18 +132,40 @@ struct Counts {
     const float y = (pv - fp.cy) / fp.fy;
     const float diff = r - D;
     const float dist2 = diff * diff * (x * x + y * y + 1.0f);
-    const bool inlier = r > 0.0f && D > 0.0f && dist2 < fp.epsilon * fp.epsilon;
+    const bool compared = r > 0.0f && D > 0.0f;
+    const bool inlier = compared && dist2 < fp.epsilon * fp.epsilon;
     n_b += in_box && D > 0.0f;
     n_r += r > 0.0f;
     n_in_box += inlier && in_box;
     n_in += inlier;
+    n_occ += compared && !inlier && diff > 0.0f;
+    n_viol += compared && !inlier && diff < 0.0f;
+    if (inlier && id > 0 && !colour.empty() && id <= albedo.size()) {
+      const glm::vec4 o = colour[static_cast<size_t>(py) * static_cast<size_t>(depth.width) + static_cast<size_t>(px)];
+      const glm::vec4 m = albedo[id - 1];
+      if (o.w > 0.0f && m.w > 0.0f) {
+        ++n_col;
+        const float dot_om = o.x * m.x + o.y * m.y + o.z * m.z;
+        const float oo = o.x * o.x + o.y * o.y + o.z * o.z;
+        const float mm = m.x * m.x + m.y * m.y + m.z * m.z;
+        const float lhs = dot_om * std::abs(dot_om);
+        const float rhs = fp.cos_min * std::abs(fp.cos_min) * oo * mm;
+        n_agree += lhs >= rhs;
+      }
+    }
   }
 
   gpu::TileScore score(const FloatParams& fp, float c) const {
-    const float w_box = n_b > 0 ? static_cast<float>(n_in_box) / static_cast<float>(n_b) : 0.0f;
-    const float w_hyp = n_r > 0 ? static_cast<float>(n_in) / static_cast<float>(n_r) : 0.0f;
-    const float weight = fp.alpha * w_box + fp.beta * w_hyp + fp.gamma * c;
-    return gpu::TileScore{n_b, n_r, n_in_box, n_in, glm::vec4(weight, 0.0f, 0.0f, 0.0f)};
+    float weight = 0;
+    if (fp.sand) {
+      weight = gpu::sand_weight(n_b, n_in_box, n_in, n_occ, n_viol, n_col, n_agree,
+                                glm::vec4(fp.alpha, fp.beta, fp.gamma, fp.epsilon), fp.sand_coefficients, c);
+    } else {
+      const float w_box = n_b > 0 ? static_cast<float>(n_in_box) / static_cast<float>(n_b) : 0.0f;
+      const float w_hyp = n_r > 0 ? static_cast<float>(n_in) / static_cast<float>(n_r) : 0.0f;
+      weight = fp.alpha * w_box + fp.beta * w_hyp + fp.gamma * c;
+    }
+    return gpu::TileScore{n_b, n_r, n_in_box, n_in, n_occ, n_viol, n_col, n_agree, glm::vec4(weight, 0.0f, 0.0f, 0.0f)};
   }
 };
 
@@ -191,7 +231,8 @@ std::vector<glm::vec4> windows(const FilterFrame& f, std::span<const gpu::Partic
 }
 
 std::vector<std::vector<float>> render_tiles(const FilterFrame& f, std::span<const gpu::Particle> particles,
-                                             std::span<const glm::vec4> windows) {
+                                             std::span<const glm::vec4> windows,
+                                             std::vector<std::vector<uint32_t>>* tile_ids) {
   if (windows.size() != particles.size()) throw std::invalid_argument("render_tiles: one window per particle");
   const int T = static_cast<int>(f.params.tile_size);
   const RasterOptions opt{f.params.z_near, f.params.z_far};
@@ -202,22 +243,28 @@ std::vector<std::vector<float>> render_tiles(const FilterFrame& f, std::span<con
     if (!(win.z > 0.0f) || !(win.w > 0.0f)) {
       // An empty window (an empty box and no footprint in front of the camera) shows nothing.
       tiles.emplace_back(static_cast<size_t>(T) * static_cast<size_t>(T), 0.0f);
+      if (tile_ids) tile_ids->emplace_back(static_cast<size_t>(T) * static_cast<size_t>(T), 0u);
       continue;
     }
+    std::vector<uint32_t> ids;
     tiles.push_back(cpu_render_tile(lod_of(f, particles[k]), pose_matrix(particles[k]), f.obs.K,
-                                    Window{win.x, win.y, win.z, win.w}, T, opt));
+                                    Window{win.x, win.y, win.z, win.w}, T, opt, tile_ids ? &ids : nullptr));
+    if (tile_ids) tile_ids->push_back(std::move(ids));
   }
   return tiles;
 }
 
 std::vector<gpu::TileScore> scores(const FilterFrame& f, std::span<const gpu::Particle> particles,
                                    std::span<const glm::vec4> windows,
-                                   const std::vector<std::vector<float>>& tile_depth) {
+                                   const std::vector<std::vector<float>>& tile_depth,
+                                   const std::vector<std::vector<uint32_t>>& tile_ids) {
   check_frame(f);
   const uint32_t T = f.params.tile_size;
   if (windows.size() != particles.size() || tile_depth.size() != particles.size()) {
     throw std::invalid_argument("scores: one window and one tile per particle");
   }
+  if (!tile_ids.empty() && tile_ids.size() != particles.size())
+    throw std::invalid_argument("scores: one id tile per particle (or none)");
   const FloatParams fp(f);
   const DepthImage& depth = *f.obs.depth;
   std::vector<gpu::TileScore> out;
@@ -226,13 +273,17 @@ std::vector<gpu::TileScore> scores(const FilterFrame& f, std::span<const gpu::Pa
     if (tile_depth[k].size() != size_t{T} * T) throw std::invalid_argument("scores: a tile is not T x T");
     const gpu::BoxData& box = box_of(f, particles[k]);
     const glm::vec4& win = windows[k];
+    const std::vector<uint32_t>* ids = tile_ids.empty() ? nullptr : &tile_ids[k];
+    if (ids && ids->size() != size_t{T} * T) throw std::invalid_argument("scores: an id tile is not T x T");
+    const std::span<const glm::vec4> albedo = albedo_of(f, particles[k]);
     Counts counts;
     for (uint32_t i = 0; i < T * T; ++i) {
       const uint32_t a = i % T, b = i / T;
       const float u = win.x + (static_cast<float>(a) + 0.5f) * win.z / static_cast<float>(T);
       const float v = win.y + (static_cast<float>(b) + 0.5f) * win.w / static_cast<float>(T);
-      counts.add(fp, depth, box.rect, tile_depth[k][i], static_cast<int>(std::floor(u + 0.5f)),
-                 static_cast<int>(std::floor(v + 0.5f)));
+      const float r = tile_depth[k][i];
+      counts.add(fp, depth, box.rect, r, static_cast<int>(std::floor(u + 0.5f)), static_cast<int>(std::floor(v + 0.5f)),
+                 ids && r > 0.0f ? (*ids)[i] : 0u, albedo, f.colour);
     }
     out.push_back(counts.score(fp, box.info.x));
   }
@@ -300,11 +351,16 @@ gpu::TileScore full_resolution_score(const FilterFrame& f, const gpu::Particle& 
   const FloatParams fp(f);
   const DepthImage& depth = *f.obs.depth;
   const gpu::BoxData& box = box_of(f, particle);
+  std::vector<uint32_t> ids;
   const DepthImage rendered = cpu_render_image(lod_of(f, particle), pose_matrix(particle), f.obs.K,
-                                               RasterOptions{f.params.z_near, f.params.z_far});
+                                               RasterOptions{f.params.z_near, f.params.z_far}, &ids);
+  const std::span<const glm::vec4> albedo = albedo_of(f, particle);
   Counts counts;
   for (int y = 0; y < depth.height; ++y)
-    for (int x = 0; x < depth.width; ++x) counts.add(fp, depth, box.rect, rendered.at(x, y), x, y);
+    for (int x = 0; x < depth.width; ++x) {
+      const size_t i = static_cast<size_t>(y) * static_cast<size_t>(depth.width) + static_cast<size_t>(x);
+      counts.add(fp, depth, box.rect, rendered.at(x, y), x, y, ids[i], albedo, f.colour);
+    }
   return counts.score(fp, box.info.x);
 }
 

@@ -15,17 +15,19 @@ namespace sand {
 static_assert(sizeof(gpu::Particle) == 48 && offsetof(gpu::Particle, meta) == 32);
 static_assert(sizeof(gpu::BoxData) == 32);
 static_assert(sizeof(gpu::ObjectData) == 48 && offsetof(gpu::ObjectData, noise) == 32);
-static_assert(sizeof(gpu::TileScore) == 32 && offsetof(gpu::TileScore, weight) == 16);
+static_assert(sizeof(gpu::TileScore) == 48 && offsetof(gpu::TileScore, weight) == 32);
 static_assert(sizeof(gpu::ObjectReduction) == 32);
-static_assert(sizeof(gpu::FilterPush) == 96 && offsetof(gpu::FilterPush, extra) == 80);
+static_assert(sizeof(gpu::FilterPush) == 112 && offsetof(gpu::FilterPush, extra) == 80 &&
+              offsetof(gpu::FilterPush, sand) == 96);
 
 namespace {
 constexpr uint32_t k_instances_group = 64, k_score_group = 256, k_reduce_group = 128, k_resample_group = 64;
-constexpr uint32_t k_bindings = 13;
+constexpr uint32_t k_bindings = 18;
 enum Stamp : uint32_t { t_begin, t_resampled, t_instances, t_rendered, t_scored, t_reduced, t_count };
 
 vk::DescriptorType binding_type(uint32_t b) {
-  return b == SAND_FB_ATLAS ? vk::DescriptorType::eCombinedImageSampler : vk::DescriptorType::eStorageBuffer;
+  return b == SAND_FB_ATLAS || b == SAND_FB_ID_ATLAS ? vk::DescriptorType::eCombinedImageSampler
+                                                     : vk::DescriptorType::eStorageBuffer;
 }
 }  // namespace
 
@@ -33,6 +35,7 @@ struct ParticleFilter::Impl {
   const Context* ctx = nullptr;
   FilterParams params;
   std::vector<Mesh> lods;
+  std::vector<std::vector<glm::vec4>> albedo;  // per LOD: per-triangle albedo (triangle_albedo)
   std::unique_ptr<TileRenderer> renderer;
   uint32_t capacity = 0;  // particles the buffers hold
 
@@ -44,6 +47,8 @@ struct ParticleFilter::Impl {
   uint32_t total = 0;
   uint32_t current = 0;  // which particle buffer holds the current generation
   Buffer particles[2], box_buf, object_buf, windows, scores, reductions, cumsum, depth, ancestors;
+  Buffer tile_ids, colour, albedo_buf, mesh_buf;
+  bool has_colour = false;  // the current frame's colour is compared
   Buffer dummy;  // bound where a buffer is not allocated yet
 
   vk::raii::Sampler sampler{nullptr};
@@ -90,8 +95,8 @@ void ParticleFilter::Impl::create_pipelines() {
   si.magFilter = si.minFilter = vk::Filter::eNearest;
   si.addressModeU = si.addressModeV = si.addressModeW = vk::SamplerAddressMode::eClampToEdge;
   sampler = vk::raii::Sampler(dev, si);
-  const vk::DescriptorPoolSize sizes[] = {{vk::DescriptorType::eStorageBuffer, 2 * (k_bindings - 1)},
-                                          {vk::DescriptorType::eCombinedImageSampler, 2}};
+  const vk::DescriptorPoolSize sizes[] = {{vk::DescriptorType::eStorageBuffer, 2 * (k_bindings - 2)},
+                                          {vk::DescriptorType::eCombinedImageSampler, 4}};
   pool = vk::raii::DescriptorPool(dev, vk::DescriptorPoolCreateInfo{vk::DescriptorPoolCreateFlagBits::eFreeDescriptorSet, 2, sizes});
   const vk::DescriptorSetLayout layouts[] = {sl, sl};
   vk::raii::DescriptorSets ds(dev, vk::DescriptorSetAllocateInfo{*pool, layouts});
@@ -110,7 +115,10 @@ void ParticleFilter::Impl::allocate(uint32_t n, uint32_t box_count, uint32_t obj
     ro.z_near = params.z_near;
     ro.z_far = params.z_far;
     ro.cull_closed_meshes = true;
+    ro.primitive_ids = true;
     renderer = std::make_unique<TileRenderer>(*ctx, lods, ro);
+    tile_ids = Buffer(*ctx, static_cast<vk::DeviceSize>(n) * params.tile_size * params.tile_size * sizeof(uint32_t), storage,
+                      "filter.tile_ids");
     for (int i = 0; i < 2; ++i) particles[i] = Buffer(*ctx, n * sizeof(gpu::Particle), storage, "filter.particles" + std::to_string(i));
     windows = Buffer(*ctx, n * sizeof(glm::vec4), storage, "filter.windows");
     scores = Buffer(*ctx, n * sizeof(gpu::TileScore), storage, "filter.scores");
@@ -125,19 +133,33 @@ void ParticleFilter::Impl::allocate(uint32_t n, uint32_t box_count, uint32_t obj
   }
   const vk::DeviceSize depth_bytes = static_cast<vk::DeviceSize>(K.width) * K.height * sizeof(float);
   if (depth.size() < depth_bytes) depth = Buffer(*ctx, depth_bytes, storage, "filter.observed_depth");
+  if (colour.size() < depth_bytes * 4) colour = Buffer(*ctx, depth_bytes * 4, storage, "filter.observed_colour");
+  if (!albedo_buf.handle()) {
+    std::vector<glm::vec4> all;
+    std::vector<glm::uvec4> info;
+    for (const auto& a : albedo) {
+      info.emplace_back(static_cast<uint32_t>(all.size()), static_cast<uint32_t>(a.size()), 0u, 0u);
+      all.insert(all.end(), a.begin(), a.end());
+    }
+    albedo_buf = Buffer(*ctx, all.size() * sizeof(glm::vec4), storage, "filter.albedo");
+    albedo_buf.write(all.data(), all.size() * sizeof(glm::vec4));
+    mesh_buf = Buffer(*ctx, info.size() * sizeof(glm::uvec4), storage, "filter.meshes");
+    mesh_buf.write(info.data(), info.size() * sizeof(glm::uvec4));
+  }
 }
 
 void ParticleFilter::Impl::write_sets() {
   for (uint32_t s = 0; s < 2; ++s) {
     const Buffer* bufs[k_bindings] = {&particles[s], &particles[1 - s], &box_buf, &object_buf, &renderer->instance_buffer(),
                                       &windows, &scores, &reductions, &cumsum, &depth, nullptr, &ancestors,
-                                      &renderer->tile_buffer()};
+                                      &renderer->tile_buffer(), nullptr, &tile_ids, &colour, &albedo_buf, &mesh_buf};
     std::vector<vk::DescriptorBufferInfo> infos(k_bindings);
     std::vector<vk::WriteDescriptorSet> writes;
     const vk::DescriptorImageInfo img{*sampler, renderer->depth_atlas().view(), vk::ImageLayout::eShaderReadOnlyOptimal};
+    const vk::DescriptorImageInfo ids{*sampler, renderer->id_atlas().view(), vk::ImageLayout::eShaderReadOnlyOptimal};
     for (uint32_t b = 0; b < k_bindings; ++b) {
-      if (b == SAND_FB_ATLAS) {
-        writes.push_back({*sets[s], b, 0, vk::DescriptorType::eCombinedImageSampler, img});
+      if (b == SAND_FB_ATLAS || b == SAND_FB_ID_ATLAS) {
+        writes.push_back({*sets[s], b, 0, vk::DescriptorType::eCombinedImageSampler, b == SAND_FB_ATLAS ? img : ids});
         continue;
       }
       infos[b] = vk::DescriptorBufferInfo{bufs[b]->handle(), 0, VK_WHOLE_SIZE};
@@ -158,7 +180,9 @@ gpu::FilterPush ParticleFilter::Impl::push(uint32_t iteration) const {
                      renderer->grid_columns());
   const vk::Extent2D ext = renderer->atlas_extent();
   p.render = glm::vec4(static_cast<float>(ext.width), static_cast<float>(ext.height), params.z_near, params.z_far);
-  p.extra = glm::uvec4(params.sharpness_at(iteration), 0u, 0u, 0u);
+  p.extra = glm::uvec4(params.sharpness_at(iteration), params.weight == WeightKind::sand ? SAND_WEIGHT_SAND : SAND_WEIGHT_PAPER,
+                       has_colour ? 1u : 0u, 0u);
+  p.sand = sand_push(params);
   return p;
 }
 
@@ -244,11 +268,17 @@ ParticleFilter::ParticleFilter(const Context& ctx, std::span<const Mesh> meshes,
   if (!(params.alpha >= 0 && params.beta >= 0 && params.gamma >= 0) ||
       !std::isfinite(params.alpha + params.beta + params.gamma))
     throw Error("the weight coefficients alpha, beta and gamma must be finite and >= 0");
+  if (!(params.violation_weight >= 0 && params.occlusion_weight >= 0 && params.colour_weight >= 0) ||
+      !std::isfinite(params.violation_weight + params.occlusion_weight + params.colour_weight))
+    throw Error("the sand weight's violation, occlusion and colour weights must be finite and >= 0");
+  if (!(params.colour_angle_deg > 0 && params.colour_angle_deg < 90))
+    throw Error("the colour angle must be between 0 and 90 degrees");
   {
     // Resampling sums W^s in 40.24 fixed point over an object's particles in 64 bits; W is at most
     // alpha + beta + gamma (c in [0, 1]). Refuse what would wrap instead of resampling garbage.
     const double s = std::max<double>(params.sharpness, params.sharpness_ramp ? params.sharpness_start : 1);
-    const double total = std::pow(params.alpha + params.beta + params.gamma, s) * SAND_WEIGHT_ONE * params.particles;
+    const double kappa = params.weight == WeightKind::sand ? params.colour_weight : 0.0;
+    const double total = std::pow(params.alpha + params.beta + params.gamma + kappa, s) * SAND_WEIGHT_ONE * params.particles;
     if (!(total < 9.0e18))
       throw Error("(alpha + beta + gamma)^sharpness x particles is too large for the resampling's 64-bit fixed-point "
                   "sums (at most about 5e11): lower the weight coefficients, the sharpness or the particle count");
@@ -259,9 +289,12 @@ ParticleFilter::ParticleFilter(const Context& ctx, std::span<const Mesh> meshes,
   Impl& m = *impl_;
   m.ctx = &ctx;
   m.params = params;
+  if (!ctx.has_geometry_shader())
+    throw Error(ctx.chosen().name + " lacks the geometryShader feature, which the filter's triangle ids need");
   for (const Mesh& mesh : meshes) {
     if (mesh.triangle_count() == 0) throw Error("model '" + mesh.name + "' has no triangles");
     m.lods.push_back(simplify_mesh(mesh, LodOptions{params.lod_triangles}));
+    m.albedo.push_back(triangle_albedo(mesh, m.lods.back()));
   }
   m.create_pipelines();
 }
@@ -293,6 +326,13 @@ void ParticleFilter::load(const Observation& obs, std::span<const ObjectQuery> o
   m.box_buf.write(m.boxes.data(), m.boxes.size() * sizeof(gpu::BoxData));
   m.object_buf.write(m.objects.data(), m.objects.size() * sizeof(gpu::ObjectData));
   m.depth.write(clean.depth.data(), clean.depth.size() * sizeof(float));
+  m.has_colour = obs.colour && !obs.colour->empty();
+  if (m.has_colour) {
+    if (obs.colour->size() != clean.depth.size())
+      throw Error("the observed colour has " + std::to_string(obs.colour->size()) + " pixels, the depth image " +
+                  std::to_string(clean.depth.size()));
+    m.colour.write(obs.colour->data(), obs.colour->size() * sizeof(glm::vec4));
+  }
   std::vector<gpu::TileScore> zero(m.total);
   m.scores.write(zero.data(), zero.size() * sizeof(gpu::TileScore));
   std::vector<gpu::ObjectReduction> zred(m.objects.size());
@@ -346,6 +386,12 @@ std::vector<gpu::ObjectReduction> ParticleFilter::reductions() const {
   return read_all<gpu::ObjectReduction>(impl_->reductions, impl_->objects.size());
 }
 std::vector<uint32_t> ParticleFilter::ancestors() const { return read_all<uint32_t>(impl_->ancestors, impl_->total); }
+std::span<const uint32_t> ParticleFilter::tile_ids(uint32_t particle) const {
+  const size_t tt = static_cast<size_t>(impl_->params.tile_size) * impl_->params.tile_size;
+  if (particle >= impl_->total) throw std::out_of_range("particle index out of range");
+  return {static_cast<const uint32_t*>(impl_->tile_ids.mapped()) + particle * tt, tt};
+}
+const std::vector<glm::vec4>& ParticleFilter::albedo(uint32_t mesh) const { return impl_->albedo.at(mesh); }
 std::span<const float> ParticleFilter::tile(uint32_t particle) const {
   const size_t tt = static_cast<size_t>(impl_->params.tile_size) * impl_->params.tile_size;
   if (particle >= impl_->total) throw std::out_of_range("particle index out of range");
@@ -392,6 +438,11 @@ std::vector<uint32_t> top_boxes(std::span<const Box> boxes, uint32_t k) {
   idx.resize(k);
   std::sort(idx.begin(), idx.end());  // list order kept
   return idx;
+}
+
+glm::vec4 sand_push(const FilterParams& p) {
+  return glm::vec4(static_cast<float>(p.violation_weight), static_cast<float>(p.occlusion_weight),
+                   static_cast<float>(p.colour_weight), static_cast<float>(std::cos(p.colour_angle_deg * M_PI / 180.0)));
 }
 
 uint64_t restart_seed(uint64_t seed, uint32_t restart) {
@@ -462,6 +513,68 @@ std::vector<ObjectEstimate> ParticleFilter::estimate_islands(const Observation& 
   return out;
 }
 
+void ParticleFilter::propose(const Observation& obs, std::span<const ObjectQuery> queries, std::span<const uint32_t> first_box) {
+  Impl& m = *impl_;
+  const uint32_t n_obj = static_cast<uint32_t>(queries.size());
+  const uint32_t N = m.params.particles;
+  std::vector<std::vector<gpu::Particle>> cand(n_obj);
+  size_t most = 0;
+  for (uint32_t o = 0; o < n_obj; ++o) {
+    if (!m.objects[o].range.z) continue;
+    const uint32_t boxes = std::min<uint32_t>(m.params.proposal_boxes ? m.params.proposal_boxes : UINT32_MAX,
+                                              static_cast<uint32_t>(queries[o].boxes.size()));
+    const std::vector<glm::vec4> grid = so3_grid(std::max<uint32_t>(1, m.params.proposals / std::max<uint32_t>(boxes, 1)));
+    cand[o] = proposal_candidates(obs, queries[o], m.lods[queries[o].mesh], o, first_box[o], grid, m.params);
+    most = std::max(most, cand[o].size());
+  }
+  if (most == 0) return;
+  std::vector<gpu::Particle> start = particles();
+  std::vector<std::vector<std::pair<float, uint32_t>>> scored(n_obj);  // (weight, candidate) per object
+  const std::vector<uint32_t> was_active = [&] {
+    std::vector<uint32_t> a(n_obj);
+    for (uint32_t o = 0; o < n_obj; ++o) a[o] = m.objects[o].range.z;
+    return a;
+  }();
+  for (size_t batch = 0; batch * N < most; ++batch) {
+    std::vector<gpu::Particle> slots = start;
+    for (uint32_t o = 0; o < n_obj; ++o) {
+      const size_t lo = batch * N;
+      const bool any = was_active[o] && lo < cand[o].size();
+      m.objects[o].range.z = any ? 1u : 0u;
+      if (!any) continue;
+      for (uint32_t i = 0; i < N; ++i) {
+        const size_t c = std::min(lo + i, cand[o].size() - 1);  // a short last batch repeats its last candidate
+        gpu::Particle p = cand[o][c];
+        p.meta.z = m.objects[o].range.x + i;
+        slots[m.objects[o].range.x + i] = p;
+      }
+    }
+    m.object_buf.write(m.objects.data(), m.objects.size() * sizeof(gpu::ObjectData));
+    set_particles(slots);
+    score();
+    const auto* sc = static_cast<const gpu::TileScore*>(m.scores.mapped());
+    for (uint32_t o = 0; o < n_obj; ++o) {
+      if (!m.objects[o].range.z) continue;
+      for (uint32_t i = 0; i < N && batch * N + i < cand[o].size(); ++i)
+        scored[o].emplace_back(sc[m.objects[o].range.x + i].weight.x, static_cast<uint32_t>(batch * N + i));
+    }
+  }
+  // Each object starts from its best N candidates (ties: the earlier candidate), or, with fewer
+  // candidates than particles, from all of them repeated in order of weight.
+  for (uint32_t o = 0; o < n_obj; ++o) {
+    m.objects[o].range.z = was_active[o];
+    if (scored[o].empty()) continue;
+    std::stable_sort(scored[o].begin(), scored[o].end(), [](const auto& a, const auto& b) { return a.first > b.first; });
+    for (uint32_t i = 0; i < N; ++i) {
+      gpu::Particle p = cand[o][scored[o][i % scored[o].size()].second];
+      p.meta.z = m.objects[o].range.x + i;
+      start[m.objects[o].range.x + i] = p;
+    }
+  }
+  m.object_buf.write(m.objects.data(), m.objects.size() * sizeof(gpu::ObjectData));
+  set_particles(start);
+}
+
 std::vector<ObjectEstimate> ParticleFilter::estimate_once(const Observation& obs, std::span<const ObjectQuery> queries,
                                                           const ProgressFn& progress) {
   Impl& m = *impl_;
@@ -475,6 +588,9 @@ std::vector<ObjectEstimate> ParticleFilter::estimate_once(const Observation& obs
     out[o].obj_id = queries[o].obj_id;
     if (!m.objects[o].range.z) out[o].reason = m.absent_reason[o];
   }
+  if (m.params.proposals > 0) propose(obs, queries, first_box);
+  std::vector<double> best_at_stall(n_obj, -1.0);  // best weight when the stall window began
+  std::vector<uint32_t> stall_start(n_obj, 0);
   for (uint32_t k = 0; k < m.params.max_iterations; ++k) {
     // Generation k is generation k-1 resampled with the noise of iteration k-1, then scored.
     if (k == 0) score(); else step(k - 1);
@@ -493,8 +609,16 @@ std::vector<ObjectEstimate> ParticleFilter::estimate_once(const Observation& obs
         e.box_index = parts[red[o].best.x].meta.x - first_box[o];
       }
       best_mean = std::max(best_mean, e.mean_weight);
-      if (k + 1 >= m.params.min_iterations && e.mean_weight > m.params.tau) {
-        e.converged = true;
+      // The stall window restarts whenever the best weight rises by more than the tolerance.
+      if (best[o] > best_at_stall[o] + m.params.stall_tolerance) {
+        best_at_stall[o] = best[o];
+        stall_start[o] = k;
+      }
+      const bool stalled = m.params.stall_iterations > 0 && k - stall_start[o] >= m.params.stall_iterations;
+      const bool hopeless = m.params.give_up_iterations > 0 && k + 1 >= m.params.give_up_iterations &&
+                            best[o] < m.params.give_up_fraction * m.params.presence_threshold;
+      if (k + 1 >= m.params.min_iterations && (e.mean_weight > m.params.tau || stalled || hopeless)) {
+        e.converged = !hopeless;
         m.objects[o].range.z = 0;  // frozen: no more render time
       } else {
         ++active;

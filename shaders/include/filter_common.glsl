@@ -19,6 +19,11 @@ layout(std430, set = 0, binding = SAND_FB_DEPTH) readonly buffer Depth { float o
 layout(set = 0, binding = SAND_FB_ATLAS) uniform sampler2D depth_atlas;
 layout(std430, set = 0, binding = SAND_FB_ANCESTORS) buffer Ancestors { uint ancestors[]; };
 layout(std430, set = 0, binding = SAND_FB_TILES) buffer Tiles { float tile_depth[]; };
+layout(set = 0, binding = SAND_FB_ID_ATLAS) uniform usampler2D id_atlas;
+layout(std430, set = 0, binding = SAND_FB_TILE_IDS) buffer TileIds { uint tile_ids[]; };
+layout(std430, set = 0, binding = SAND_FB_COLOUR) readonly buffer Colour { vec4 observed_colour[]; };
+layout(std430, set = 0, binding = SAND_FB_ALBEDO) readonly buffer Albedo { vec4 albedo[]; };
+layout(std430, set = 0, binding = SAND_FB_MESHES) readonly buffer Meshes { uvec4 meshes[]; };
 
 // Rotation matrix of a unit quaternion (x, y, z, w).
 mat3 quat_to_mat3(vec4 q) {

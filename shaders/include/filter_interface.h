@@ -26,6 +26,12 @@ using uint = uint32_t;
 #define SAND_FB_ATLAS 10          // sampler2D, the D32 atlas of the tile renderer
 #define SAND_FB_ANCESTORS 11      // uint[] per child: index of its parent (global particle index)
 #define SAND_FB_TILES 12          // float[] per particle T*T: rendered depth (metres), written by score_tiles.comp
+#define SAND_FB_ID_ATLAS 13       // usampler2D, the R32_UINT atlas of triangle ids (1 + triangle index, 0 = empty)
+#define SAND_FB_TILE_IDS 14       // uint[] per particle T*T: the tile's triangle ids, written by score_tiles.comp
+#define SAND_FB_COLOUR 15         // vec4[] observed colour per pixel (row-major W x H): xyz linear RGB after the
+                                  // frame's grey-world balance, w = 1 where usable (see filter_reference.hpp)
+#define SAND_FB_ALBEDO 16         // vec4[] per triangle of every LOD: xyz linear albedo, w = 1 where comparable
+#define SAND_FB_MESHES 17         // uvec4[] per mesh: x first triangle in SAND_FB_ALBEDO, yzw unused
 
 // Fixed-point scale of (sharpened) weights for resampling: integer prefix sums are exact and independent of
 // summation order, so the GPU and the CPU reference pick identical ancestors.
@@ -55,7 +61,11 @@ struct TileScore {
   uint n_r;       // rendered samples (the whole tile, i.e. the footprint)
   uint n_in_box;  // inliers inside the box
   uint n_in;      // inliers anywhere in the tile
-  vec4 weight;    // x: W = alpha n_in_box / n_b + beta n_in / n_r + gamma c; yzw unused
+  uint n_occ;     // rendered samples whose observed surface lies more than epsilon in front (occluded)
+  uint n_viol;    // rendered samples whose observed surface lies more than epsilon behind (free-space violation)
+  uint n_col;     // inliers whose colours were compared
+  uint n_agree;   // of those, the ones whose colours agree
+  vec4 weight;    // x: W (paper eq. 9 or the sand weight, FilterPush.extra.y); yzw unused
 };
 
 struct ObjectReduction {
@@ -69,8 +79,38 @@ struct FilterPush {
   uvec4 image;   // width, height, tile size T, total particle count
   uvec4 rng;     // seed low, seed high, iteration, atlas columns
   vec4 render;   // atlas width, atlas height (pixels), z_near, z_far (metres)
-  uvec4 extra;   // x: resampling sharpness s (integer), yzw unused
+  uvec4 extra;   // x: resampling sharpness s (integer), y: weight (SAND_WEIGHT_PAPER / SAND_WEIGHT_SAND),
+                 // z: colour compared (1) or not (0), w: unused
+  vec4 sand;     // the sand weight: x lambda (violation), y rho (occlusion), z kappa (colour), w cos of the colour angle
 };
+
+#ifdef __cplusplus
+#define SAND_PRECISE
+#else
+#define SAND_PRECISE precise
+#endif
+
+#define SAND_WEIGHT_PAPER 0u
+#define SAND_WEIGHT_SAND 1u
+
+// The sand weight (SPEC 3b) from the counts, the same expression on the GPU and the CPU:
+//   visible = n_in + lambda n_viol + rho n_occ
+//   W = alpha n_in_box / n_b + beta n_in / visible + kappa (n_agree + (n_in - n_col) / 2) / visible + gamma c
+// (a ratio with a zero denominator is 0). Inliers whose colours could not be compared count half.
+#ifdef __cplusplus
+inline float sand_weight(uint n_b, uint n_in_box, uint n_in, uint n_occ, uint n_viol, uint n_col, uint n_agree,
+                         vec4 w, vec4 s, float c) {
+#else
+float sand_weight(uint n_b, uint n_in_box, uint n_in, uint n_occ, uint n_viol, uint n_col, uint n_agree,
+                  vec4 w, vec4 s, float c) {
+#endif
+  SAND_PRECISE float w_box = n_b > 0u ? float(n_in_box) / float(n_b) : 0.0f;
+  SAND_PRECISE float visible = float(n_in) + s.x * float(n_viol) + s.y * float(n_occ);
+  SAND_PRECISE float w_fit = visible > 0.0f ? float(n_in) / visible : 0.0f;
+  SAND_PRECISE float w_col = visible > 0.0f ? (float(n_agree) + 0.5f * float(n_in - n_col)) / visible : 0.0f;
+  SAND_PRECISE float total = w.x * w_box + w.y * w_fit + s.z * w_col + w.z * c;
+  return total;
+}
 
 // The resampling weight W^s for an integer s >= 1, by repeated multiplication in float (the
 // same rounding on every device and on the CPU), then in fixed point.

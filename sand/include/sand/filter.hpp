@@ -42,8 +42,21 @@ struct NoiseSchedule {
   double sigma_r(uint32_t k) const;  // radians
 };
 
+// Which weight scores a hypothesis: the paper's eq. 9 (SPEC 3a: depth inliers only) or the sand
+// weight (SPEC 3b: occlusion, free-space violations and colour as well; gpu::sand_weight in
+// filter_interface.h has its formula).
+enum class WeightKind { paper, sand };
+
 struct FilterParams {
   uint32_t particles = 625;         // per object (paper: 625)
+  WeightKind weight = WeightKind::paper;
+  // The sand weight's coefficients (WeightKind::sand; see gpu::sand_weight):
+  //   visible = n_in + violation_weight n_viol + occlusion_weight n_occ
+  //   W = alpha n_in_box / n_b + beta n_in / visible + colour_weight colour / visible + gamma c
+  double violation_weight = 2.0;    // lambda: a free-space violation counts against as much as 2 inliers for
+  double occlusion_weight = 0.25;   // rho: an occluded sample counts a quarter (fully hidden poses do not win)
+  double colour_weight = 1.0;       // kappa: inliers whose colour agrees (uncompared ones count half)
+  double colour_angle_deg = 20.0;   // degrees: largest angle between observed and model RGB that agrees
   uint32_t max_iterations = 200;    // paper: 200
   uint32_t min_iterations = 5;      // convergence is not tested before this many iterations
   double alpha = 1.0;               // weight of N_in_box / N_b (how much of the box is explained)
@@ -83,6 +96,20 @@ struct FilterParams {
   double init_depth_offset = 0.5;   // ... plus this x model radius (the visible surface is in front)
   NoiseSchedule noise;
   uint64_t seed = 1;
+  // The search (SPEC 3b). Proposals: before the filter runs, each object's `proposals` rotations
+  // (so3_grid, split evenly over its proposal_boxes most confident boxes) are scored at the boxes'
+  // places (proposal_candidates), and its population starts from the best `particles` of them
+  // instead of uniformly random rotations. 0 = the paper's initialisation.
+  uint32_t proposals = 0;
+  uint32_t proposal_boxes = 8;
+  // Stopping: an object whose best weight has not risen by more than stall_tolerance over the
+  // last stall_iterations iterations is done (0 = never: the paper's fixed iteration count); one
+  // whose best weight is still under give_up_fraction x presence_threshold after give_up_iterations
+  // is given up (absent; 0 = never).
+  uint32_t stall_iterations = 0;
+  double stall_tolerance = 0.01;
+  uint32_t give_up_iterations = 0;
+  double give_up_fraction = 0.7;
   // Islands: each object's particles are split into this many independent sub-populations of
   // ceil(particles / islands) particles, each initialised from the object's boxes, resampled
   // and tested for convergence on its own (as if the object were queried this many times); the
@@ -117,6 +144,13 @@ struct FilterParams {
   // other box sources' default); detector boxes use k_graded_restart_top_k.
   uint32_t restart_top_k = 0;
 };
+
+// The two searches: the paper's (uniform initial rotations, a fixed iteration count: proposals,
+// stall_iterations and give_up_iterations 0) and ours (SPEC 3b): proposals 4096 over the 8 most
+// confident boxes, an object stops after 20 iterations without its best weight rising by 0.01,
+// and is given up after 30 iterations under 0.7 x the presence threshold.
+enum class SearchKind { paper, sand };
+void set_search(FilterParams& params, SearchKind kind);
 
 // The seed of restart r (r >= 1) of a filter seeded with `seed` (FilterParams::restarts).
 uint64_t restart_seed(uint64_t seed, uint32_t restart);
@@ -192,11 +226,17 @@ struct StageTimings {
   double resample_ms = 0, instances_ms = 0, render_ms = 0, score_ms = 0, reduce_ms = 0, wall_ms = 0;
 };
 
-// The observed frame: depth in metres (0 = invalid) with its intrinsics.
+// The observed frame: depth in metres (0 = invalid) with its intrinsics, and optionally its
+// colour as observed_colour() prepares it (one vec4 per pixel; null or empty: colour is not compared).
 struct Observation {
   const DepthImage* depth = nullptr;
   Intrinsics K;
+  const std::vector<glm::vec4>* colour = nullptr;
 };
+
+// FilterPush.sand of the parameters: violation_weight, occlusion_weight, colour_weight and the
+// cosine of colour_angle_deg, as floats.
+glm::vec4 sand_push(const FilterParams& params);
 
 class ParticleFilter {
  public:
@@ -234,6 +274,8 @@ class ParticleFilter {
   std::vector<gpu::ObjectReduction> reductions() const;
   std::vector<uint32_t> ancestors() const;      // per child of the last resample(): its parent
   std::span<const float> tile(uint32_t particle) const;  // rendered depth (metres) of the last score()
+  std::span<const uint32_t> tile_ids(uint32_t particle) const;  // its triangle ids (1 + index in the LOD, 0 = empty)
+  const std::vector<glm::vec4>& albedo(uint32_t mesh) const;   // the LOD's per-triangle albedo (triangle_albedo)
   const std::vector<gpu::BoxData>& boxes() const;
   const std::vector<gpu::ObjectData>& objects() const;
   const StageTimings& last_timings() const;
@@ -246,6 +288,9 @@ class ParticleFilter {
  private:
   std::vector<ObjectEstimate> estimate_islands(const Observation& obs, std::span<const ObjectQuery> objects,
                                                const ProgressFn& progress);
+  // The proposal search (FilterParams::proposals) on the loaded frame: replaces each active
+  // object's current generation by its best candidates.
+  void propose(const Observation& obs, std::span<const ObjectQuery> queries, std::span<const uint32_t> first_box);
   std::vector<ObjectEstimate> estimate_once(const Observation& obs, std::span<const ObjectQuery> objects,
                                             const ProgressFn& progress);
   std::unique_ptr<Impl> impl_;
@@ -267,6 +312,19 @@ struct InitialState {
 };
 InitialState initialize_particles(const Observation& obs, std::span<const ObjectQuery> objects,
                                   std::span<const Mesh> lods, const FilterParams& params);
+
+// n rotations (unit quaternions x, y, z, w) spread uniformly over SO(3): a super-Fibonacci
+// spiral (Alexa 2022), deterministic.
+std::vector<glm::vec4> so3_grid(uint32_t n);
+
+// The proposal search's candidates for one object (FilterParams::proposals): at each of its
+// params.proposal_boxes most confident boxes with valid depth (top_boxes), every rotation of
+// `rotations`, placed as initialize_particles places a particle (the box centre back-projected
+// at the midpoint of the depth quantile range plus init_depth_offset x radius). Boxes are global
+// indices from first_box (the object's first box in the flattened list); meta.z is 0.
+std::vector<gpu::Particle> proposal_candidates(const Observation& obs, const ObjectQuery& q, const Mesh& lod, uint32_t object,
+                                               uint32_t first_box, std::span<const glm::vec4> rotations,
+                                               const FilterParams& params);
 
 // Pose conversions used by both sides.
 glm::mat4 particle_pose(const gpu::Particle& p);

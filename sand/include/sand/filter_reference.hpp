@@ -28,7 +28,16 @@
 //       (r - D)^2 (x^2 + y^2 + 1) < epsilon^2   (the two back-projected points closer than epsilon;
 //       evaluated in this order without fused multiply-add: GLSL `precise`)
 //   n_r += r > 0;  n_b += in_box and D > 0;  n_in += inlier;  n_in_box += inlier and in_box
-//   W = alpha * (n_b ? n_in_box / n_b : 0) + beta * (n_r ? n_in / n_r : 0) + gamma * c
+//   compared = r > 0 and D > 0;  n_occ += compared and not inlier and r - D > 0 (the observed
+//       surface is in front: occluded);  n_viol += compared and not inlier and r - D < 0 (the sensor
+//       saw beyond the hypothesis's surface: a free-space violation); D = 0 counts in neither.
+//   Colour, only where the frame has colour (FilterFrame::colour / Observation::colour) and on
+//   inliers: id = the sample's triangle id (1 + index in its LOD, 0 = none; the GPU's id atlas),
+//   m = albedo[mesh][id - 1], o = colour[p]; compared when o.w > 0 and m.w > 0 (n_col += 1);
+//   agree (n_agree += 1) when dot(o, m) |dot(o, m)| >= cos_min |cos_min| |o|^2 |m|^2, i.e. the angle
+//   between the two RGB vectors is at most the colour angle (float, in this order, no FMA).
+//   W = alpha * (n_b ? n_in_box / n_b : 0) + beta * (n_r ? n_in / n_r : 0) + gamma * c   (--weight paper)
+//   W = gpu::sand_weight(...) of filter_interface.h                                        (--weight sand)
 // Samples outside the image count in n_r when rendered (a hypothesis that leaves the image is
 // not confirmed there), never in n_b or the inlier counts.
 // Only particles of active objects are scored on the GPU; frozen objects keep their last windows,
@@ -74,18 +83,24 @@ struct FilterFrame {
   std::span<const gpu::ObjectData> objects;
   std::span<const Mesh> lods;  // indexed by ObjectData.range.w
   uint32_t atlas_columns = 1;
+  std::span<const glm::vec4> colour{};                 // observed colour per pixel (observed_colour()); empty: none
+  std::span<const std::vector<glm::vec4>> albedo{};    // per LOD: per-triangle albedo (triangle_albedo()); empty: none
 };
 
 std::vector<glm::vec4> windows(const FilterFrame& f, std::span<const gpu::Particle> particles);
 
-// Counts and weights on given tiles (tile_depth[k] = T*T floats of particle k), e.g. the GPU's.
+// Counts and weights on given tiles (tile_depth[k] = T*T floats of particle k, tile_ids[k] its
+// triangle ids or no id tiles at all: then no colour is compared), e.g. the GPU's.
 std::vector<gpu::TileScore> scores(const FilterFrame& f, std::span<const gpu::Particle> particles,
                                    std::span<const glm::vec4> windows,
-                                   const std::vector<std::vector<float>>& tile_depth);
+                                   const std::vector<std::vector<float>>& tile_depth,
+                                   const std::vector<std::vector<uint32_t>>& tile_ids = {});
 
-// The same, rendering each tile with the CPU rasterizer (cpu_render_tile) first.
+// Each particle's tile rendered with the CPU rasterizer (cpu_render_tile), and its triangle ids
+// into *tile_ids when given.
 std::vector<std::vector<float>> render_tiles(const FilterFrame& f, std::span<const gpu::Particle> particles,
-                                             std::span<const glm::vec4> windows);
+                                             std::span<const glm::vec4> windows,
+                                             std::vector<std::vector<uint32_t>>* tile_ids = nullptr);
 
 struct Reduction {
   std::vector<gpu::ObjectReduction> objects;

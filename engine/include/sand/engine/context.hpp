@@ -82,6 +82,9 @@ class Context {
   uint32_t validation_errors() const;
   uint32_t validation_warnings() const;
   bool validation_enabled() const { return validation_; }
+  // The geometryShader feature is enabled (where the device has it): fragment shaders may read
+  // gl_PrimitiveID (the tile renderer's triangle ids).
+  bool has_geometry_shader() const { return geometry_shader_; }
 
   struct Counters;  // message counts, shared with the debug callback
 
@@ -102,6 +105,7 @@ class Context {
   std::unique_ptr<vk::raii::Queue> queue_;
   std::unique_ptr<vk::raii::CommandPool> pool_;
   bool validation_ = false;
+  bool geometry_shader_ = false;
   bool debug_utils_ = false;
 };
 

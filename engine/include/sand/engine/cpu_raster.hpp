@@ -35,16 +35,19 @@ struct RasterOptions {
 // Renders `mesh` at pose T_cam_obj with camera `cam` (pixel centres at integer coordinates of the
 // output grid) into `out` (width * height floats, row-major), keeping the nearer of what is
 // already there and the new surface (0 counts as empty). Clear `out` to 0 first for a fresh image.
+// `ids` (empty, or width * height): where a sample takes the new surface, 1 + the index of the
+// triangle in the mesh (what gl_PrimitiveID + 1 gives on the GPU; a tie keeps the earlier one).
 void cpu_render_depth(const Mesh& mesh, const glm::mat4& T_cam_obj, const PinholeCamera& cam,
-                      int width, int height, std::span<float> out, const RasterOptions& opt = {});
+                      int width, int height, std::span<float> out, const RasterOptions& opt = {},
+                      std::span<uint32_t> ids = {});
 
-// Full-resolution depth image of one mesh.
+// Full-resolution depth image of one mesh (and its triangle ids into *ids when given).
 DepthImage cpu_render_image(const Mesh& mesh, const glm::mat4& T_cam_obj, const Intrinsics& K,
-                            const RasterOptions& opt = {});
+                            const RasterOptions& opt = {}, std::vector<uint32_t>* ids = nullptr);
 
-// One T x T tile over `win` (see camera.hpp), T*T floats row-major.
+// One T x T tile over `win` (see camera.hpp), T*T floats row-major (and its triangle ids).
 std::vector<float> cpu_render_tile(const Mesh& mesh, const glm::mat4& T_cam_obj,
                                    const Intrinsics& K, const Window& win, int T,
-                                   const RasterOptions& opt = {});
+                                   const RasterOptions& opt = {}, std::vector<uint32_t>* ids = nullptr);
 
 }  // namespace sand

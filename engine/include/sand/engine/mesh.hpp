@@ -75,6 +75,15 @@ struct LodOptions {
 // already under the budget keeps its triangles (welded). Triangles come out in vertex-cache order.
 Mesh simplify_mesh(const Mesh& mesh, const LodOptions& options = {});
 
+// The albedo of each triangle of `lod` (a simplified copy of `full`, e.g. simplify_mesh's), for the
+// filter's colour comparison: linear RGB (texture x base-colour factor x vertex colour, as
+// color_renderer.hpp defines albedo), the area-weighted mean over the full mesh's triangles whose
+// centroid is nearest to this LOD triangle's (each full triangle's albedo is the mean at its
+// corners and centroid), so a LOD triangle carries the mean colour of the surface it stands for.
+// w = 1 where the triangle's colour can be compared; 0 for every triangle of a model without
+// colours (no texture, no vertex colours, a grey factor) and where the largest channel is under 0.01.
+std::vector<glm::vec4> triangle_albedo(const Mesh& full, const Mesh& lod);
+
 // True when the mesh is closed and consistently oriented by index (every directed edge is used
 // as often as its opposite): then back faces never show and may be culled. Weld first
 // (simplify_mesh output is welded) or seams make a closed surface look open.

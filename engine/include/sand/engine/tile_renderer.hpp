@@ -36,6 +36,9 @@ struct TileRendererOptions {
   Confinement confinement = Confinement::clip_distances;
   bool cull_closed_meshes = false;    // cull back faces of the meshes that are closed (is_closed):
                                       // the same depth with about half the triangles set up
+  bool primitive_ids = false;         // also render each sample's triangle id (1 + index in its mesh,
+                                      // 0 = empty) into an R32_UINT atlas beside the depth (id_atlas());
+                                      // needs the device's geometryShader feature (gl_PrimitiveID)
 };
 
 struct Hypothesis {
@@ -93,6 +96,7 @@ class TileRenderer {
   // The atlas (D32, shader-read layout after render()) and the linear-depth tile buffer, for
   // compute passes that score tiles.
   const Image& depth_atlas() const;
+  const Image& id_atlas() const;  // R32_UINT, shader-read layout after a pass; needs primitive_ids
   const Buffer& tile_buffer() const;
 
   // Largest tile count an atlas of tile size T can hold on this device (or within `max_dim`).
