@@ -8,6 +8,7 @@ add_library(sand_core STATIC
   src/eval_boxes.cpp
   src/evidence.cpp
   src/observed_colour.cpp
+  src/pose_scan.cpp
   src/verify.cpp
   src/flips.cpp
   src/near_symmetry.cpp
@@ -30,6 +31,7 @@ add_executable(sand
   app/cmd_bench.cpp
   app/bench_filter.cpp
   app/cmd_estimate.cpp
+  app/cmd_scan_turns.cpp
   app/overlay.cpp
   app/cmd_make_train_data.cpp
   app/cmd_detect.cpp

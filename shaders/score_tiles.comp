@@ -35,7 +35,7 @@ void main() {
   for (uint i = gl_LocalInvocationID.x; i < T * T; i += k_group) {
     uint a = i % T, b = i / T;
     float d = texelFetch(depth_atlas, origin + ivec2(a, b), 0).r;
-    uint id = texelFetch(id_atlas, origin + ivec2(a, b), 0).r;
+    uint id = colour ? texelFetch(id_atlas, origin + ivec2(a, b), 0).r : 0u;  // stale without the colour pass
     float r = d >= 1.0 ? 0.0 : n * f / (f - d * (f - n));
     if (r == 0.0) id = 0u;
     tile_depth[k * T * T + i] = r;

@@ -159,7 +159,7 @@ void check_scored(const Harness& h, uint32_t iteration = 0) {
     CHECK(scores[k].n_col == ref[k].n_col);
     CHECK(scores[k].n_agree == ref[k].n_agree);
     compared += scores[k].n_col;
-    for (size_t i = 0; i < tiles[k].size(); ++i) {
+    for (size_t i = 0; i < tiles[k].size() && h.c.sand; ++i) {  // ids are rendered for the colour comparison only
       if (tiles[k][i] > 0) CHECK(ids[k][i] >= 1);  // every covered sample names its triangle
       if (tiles[k][i] > 0 && cpu_tiles[k][i] > 0) {
         ++both_covered;

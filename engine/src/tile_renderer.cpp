@@ -37,11 +37,14 @@ struct TileRenderer::Impl {
   Image ids;  // with primitive_ids: the triangle-id atlas (colour attachment 0)
   bool with_ids = false;
   vk::raii::Sampler sampler{nullptr};
-  vk::raii::RenderPass render_pass{nullptr};
-  vk::raii::Framebuffer framebuffer{nullptr};
+  // passes[0] writes depth only; passes[1] (with primitive_ids) also the triangle ids.
+  struct Pass {
+    vk::raii::RenderPass render_pass{nullptr};
+    vk::raii::Framebuffer framebuffer{nullptr};
+    vk::raii::Pipeline pipeline{nullptr}, pipeline_culled{nullptr};
+  } passes[2];
   vk::raii::DescriptorSetLayout render_set_layout{nullptr};
   vk::raii::PipelineLayout render_layout{nullptr};
-  vk::raii::Pipeline render_pipeline{nullptr}, render_pipeline_culled{nullptr};
   std::vector<bool> cull;  // per mesh: draw with back faces culled
   ComputePipeline linearize;
   vk::raii::DescriptorPool descriptor_pool{nullptr};
@@ -123,7 +126,8 @@ vk::raii::RenderPass make_render_pass(const Context& ctx, bool with_ids) {
   return rp;
 }
 
-vk::raii::Pipeline make_render_pipeline(const Context& ctx, TileRenderer::Impl& m, Confinement confinement, bool cull_back) {
+vk::raii::Pipeline make_render_pipeline(const Context& ctx, TileRenderer::Impl& m, Confinement confinement, bool cull_back,
+                                        bool with_ids) {
   const vk::DescriptorSetLayoutBinding binding{SAND_BINDING_INSTANCES, vk::DescriptorType::eStorageBuffer, 1,
                                                vk::ShaderStageFlagBits::eVertex};
   if (!*m.render_layout) {
@@ -138,9 +142,9 @@ vk::raii::Pipeline make_render_pipeline(const Context& ctx, TileRenderer::Impl& 
   const vk::SpecializationMapEntry entry{0, 0, 4};
   const vk::SpecializationInfo spec{1, &entry, 4, &clip};
   // Depth only: no fragment shader, no colour attachment; with ids a fragment shader writes them.
-  const auto frag = m.with_ids ? make_shader_module(ctx, "render_ids.frag") : vk::raii::ShaderModule{nullptr};
+  const auto frag = with_ids ? make_shader_module(ctx, "render_ids.frag") : vk::raii::ShaderModule{nullptr};
   std::vector<vk::PipelineShaderStageCreateInfo> stage{{{}, vk::ShaderStageFlagBits::eVertex, *vert, "main", &spec}};
-  if (m.with_ids) stage.push_back({{}, vk::ShaderStageFlagBits::eFragment, *frag, "main"});
+  if (with_ids) stage.push_back({{}, vk::ShaderStageFlagBits::eFragment, *frag, "main"});
   const vk::VertexInputBindingDescription vbind{0, sizeof(glm::vec3), vk::VertexInputRate::eVertex};
   const vk::VertexInputAttributeDescription vattr{0, 0, vk::Format::eR32G32B32Sfloat, 0};
   const vk::PipelineVertexInputStateCreateInfo input{{}, vbind, vattr};
@@ -160,13 +164,13 @@ vk::raii::Pipeline make_render_pipeline(const Context& ctx, TileRenderer::Impl& 
   vk::PipelineColorBlendAttachmentState id_blend{};
   id_blend.colorWriteMask = vk::ColorComponentFlagBits::eR;
   vk::PipelineColorBlendStateCreateInfo blend{};
-  if (m.with_ids) blend.setAttachments(id_blend);
+  if (with_ids) blend.setAttachments(id_blend);
   const vk::DynamicState dyn[] = {vk::DynamicState::eViewport, vk::DynamicState::eScissor};
   const vk::PipelineDynamicStateCreateInfo dynamic{{}, dyn};
   const vk::GraphicsPipelineCreateInfo info{{}, stage, &input, &assembly, nullptr, &viewport, &raster, &ms, &ds,
-                                            &blend, &dynamic, *m.render_layout, *m.render_pass, 0};
+                                            &blend, &dynamic, *m.render_layout, *m.passes[with_ids ? 1 : 0].render_pass, 0};
   vk::raii::Pipeline p(ctx.device(), nullptr, info);
-  ctx.set_name(*p, cull_back ? "render_depth.cull" : "render_depth");
+  ctx.set_name(*p, std::string(with_ids ? "render_ids" : "render_depth") + (cull_back ? ".cull" : ""));
   return p;
 }
 
@@ -230,16 +234,31 @@ TileRenderer::TileRenderer(const Context& ctx, std::span<const Mesh> meshes, con
                   vk::ImageUsageFlagBits::eColorAttachment | vk::ImageUsageFlagBits::eSampled,
                   vk::ImageAspectFlagBits::eColor, "tiles.ids");
   }
-  m.render_pass = make_render_pass(ctx, m.with_ids);
-  std::vector<vk::ImageView> views;
-  if (m.with_ids) views.push_back(m.ids.view());
-  views.push_back(m.atlas.view());
-  m.framebuffer = vk::raii::Framebuffer(ctx.device(), vk::FramebufferCreateInfo{{}, *m.render_pass, views,
-                                                                               columns_ * T, rows_ * T, 1});
-  m.render_pipeline = make_render_pipeline(ctx, m, options.confinement, false);
   for (const Mesh& mesh : meshes) m.cull.push_back(options.cull_closed_meshes && is_closed(mesh));
-  if (std::find(m.cull.begin(), m.cull.end(), true) != m.cull.end())
-    m.render_pipeline_culled = make_render_pipeline(ctx, m, options.confinement, true);
+  const bool any_cull = std::find(m.cull.begin(), m.cull.end(), true) != m.cull.end();
+  for (int k = 0; k < (m.with_ids ? 2 : 1); ++k) {
+    Impl::Pass& pass = m.passes[k];
+    pass.render_pass = make_render_pass(ctx, k == 1);
+    std::vector<vk::ImageView> views;
+    if (k == 1) views.push_back(m.ids.view());
+    views.push_back(m.atlas.view());
+    pass.framebuffer = vk::raii::Framebuffer(ctx.device(), vk::FramebufferCreateInfo{{}, *pass.render_pass, views,
+                                                                                  columns_ * T, rows_ * T, 1});
+    pass.pipeline = make_render_pipeline(ctx, m, options.confinement, false, k == 1);
+    if (any_cull) pass.pipeline_culled = make_render_pipeline(ctx, m, options.confinement, true, k == 1);
+  }
+  if (m.with_ids) {
+    // The id atlas starts in shader-read layout, so that a compute pass may bind it after a
+    // depth-only pass too (its contents are then stale and must not be used).
+    const vk::raii::CommandBuffer init = ctx.allocate_command_buffer();
+    init.begin(vk::CommandBufferBeginInfo{vk::CommandBufferUsageFlagBits::eOneTimeSubmit});
+    const vk::ImageMemoryBarrier to_read{{}, vk::AccessFlagBits::eShaderRead, vk::ImageLayout::eUndefined,
+                                         vk::ImageLayout::eShaderReadOnlyOptimal, VK_QUEUE_FAMILY_IGNORED, VK_QUEUE_FAMILY_IGNORED,
+                                         m.ids.handle(), vk::ImageSubresourceRange{vk::ImageAspectFlagBits::eColor, 0, 1, 0, 1}};
+    init.pipelineBarrier(vk::PipelineStageFlagBits::eTopOfPipe, vk::PipelineStageFlagBits::eComputeShader, {}, {}, {}, to_read);
+    init.end();
+    ctx.submit_and_wait(init);
+  }
   const vk::DescriptorSetLayoutBinding lin_bindings[] = {
       {SAND_BINDING_DEPTH_IN, vk::DescriptorType::eCombinedImageSampler, 1, vk::ShaderStageFlagBits::eCompute},
       {SAND_BINDING_TILES_OUT, vk::DescriptorType::eStorageBuffer, 1, vk::ShaderStageFlagBits::eCompute}};
@@ -292,14 +311,15 @@ const Buffer& TileRenderer::instance_buffer() const { return impl_->instances; }
 vk::Extent2D TileRenderer::atlas_extent() const { return impl_->atlas.extent(); }
 
 namespace {
-void begin_pass(const TileRenderer::Impl& m, const vk::raii::CommandBuffer& cb, const gpu::RenderPush& push) {
+void begin_pass(const TileRenderer::Impl& m, const vk::raii::CommandBuffer& cb, const gpu::RenderPush& push, bool ids) {
+  const TileRenderer::Impl::Pass& pass = m.passes[ids ? 1 : 0];
   std::vector<vk::ClearValue> clear;
-  if (m.with_ids) clear.push_back(vk::ClearColorValue{std::array<uint32_t, 4>{0u, 0u, 0u, 0u}});
+  if (ids) clear.push_back(vk::ClearColorValue{std::array<uint32_t, 4>{0u, 0u, 0u, 0u}});
   clear.push_back(vk::ClearDepthStencilValue{1.0f, 0});
   const vk::Extent2D ext = m.atlas.extent();
   const vk::Rect2D full{{0, 0}, ext};
-  cb.beginRenderPass(vk::RenderPassBeginInfo{*m.render_pass, *m.framebuffer, full, clear}, vk::SubpassContents::eInline);
-  cb.bindPipeline(vk::PipelineBindPoint::eGraphics, *m.render_pipeline);
+  cb.beginRenderPass(vk::RenderPassBeginInfo{*pass.render_pass, *pass.framebuffer, full, clear}, vk::SubpassContents::eInline);
+  cb.bindPipeline(vk::PipelineBindPoint::eGraphics, *pass.pipeline);
   cb.bindDescriptorSets(vk::PipelineBindPoint::eGraphics, *m.render_layout, 0, *m.render_set, {});
   cb.pushConstants<gpu::RenderPush>(*m.render_layout, vk::ShaderStageFlagBits::eVertex, 0, push);
   cb.setViewport(0, vk::Viewport{0, 0, static_cast<float>(ext.width), static_cast<float>(ext.height), 0, 1});
@@ -317,7 +337,7 @@ gpu::RenderPush TileRenderer::push_constants(uint32_t count) const {
   return push;
 }
 
-void TileRenderer::record_depth_pass(const vk::raii::CommandBuffer& cb, std::span<const DrawRange> draws) const {
+void TileRenderer::record_depth_pass(const vk::raii::CommandBuffer& cb, std::span<const DrawRange> draws, bool ids) const {
   if (options_.confinement != Confinement::clip_distances)
     throw std::logic_error("record_depth_pass needs clip-distance confinement");
   const Impl& m = *impl_;
@@ -327,13 +347,15 @@ void TileRenderer::record_depth_pass(const vk::raii::CommandBuffer& cb, std::spa
       throw std::out_of_range("draw range outside the renderer's meshes or capacity");
     count = std::max(count, d.first_instance + d.count);
   }
-  begin_pass(m, cb, push_constants(count));
+  if (ids && !m.with_ids) throw std::logic_error("record_depth_pass: the renderer was made without primitive_ids");
+  begin_pass(m, cb, push_constants(count), ids);
+  const Impl::Pass& pass = m.passes[ids ? 1 : 0];
   bool culled = false;
   for (const auto& d : draws) {
     if (d.count == 0) continue;
     if (m.cull[d.mesh] != culled) {
       culled = m.cull[d.mesh];
-      cb.bindPipeline(vk::PipelineBindPoint::eGraphics, culled ? *m.render_pipeline_culled : *m.render_pipeline);
+      cb.bindPipeline(vk::PipelineBindPoint::eGraphics, culled ? *pass.pipeline_culled : *pass.pipeline);
     }
     const MeshRange& r = m.ranges[d.mesh];
     cb.drawIndexed(r.index_count, d.count, r.first_index, r.vertex_offset, d.first_instance);
@@ -344,7 +366,7 @@ void TileRenderer::record_depth_pass(const vk::raii::CommandBuffer& cb, std::spa
 void TileRenderer::record_scissor_pass(const vk::raii::CommandBuffer& cb, std::span<const Hypothesis> hyps) const {
   const Impl& m = *impl_;
   const uint32_t T = options_.tile_size;
-  begin_pass(m, cb, push_constants(static_cast<uint32_t>(hyps.size())));
+  begin_pass(m, cb, push_constants(static_cast<uint32_t>(hyps.size())), m.with_ids);
   for (uint32_t i = 0; i < hyps.size(); ++i) {
     const uint32_t k = m.order[i];
     const MeshRange& r = m.ranges[hyps[k].mesh];
@@ -397,7 +419,7 @@ void TileRenderer::render(const PinholeCamera& cam, std::span<const Hypothesis> 
       draws.push_back({mesh, j, end - j});
       j = end;
     }
-    record_depth_pass(cb, draws);
+    record_depth_pass(cb, draws, m.with_ids);
   } else {
     record_scissor_pass(cb, hyps);
   }

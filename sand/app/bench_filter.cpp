@@ -10,6 +10,7 @@
 #include "sand/boxes.hpp"
 #include "sand/engine/error.hpp"
 #include "sand/filter_reference.hpp"
+#include "sand/observed_colour.hpp"
 
 namespace sand::app {
 
@@ -43,17 +44,22 @@ Scene load_scene(const FilterBenchArgs& a) {
 
 struct Row {
   uint32_t objects = 0, T = 0;
+  WeightKind weight = WeightKind::paper;
   StageTimings gpu;
   double cpu_ms = 0;
 };
 
 // Median GPU stage times over `a.iterations` steps, and the CPU reference of one iteration.
-Row bench_config(const Context& ctx, const Scene& s, uint32_t n_obj, uint32_t T, const FilterBenchArgs& a) {
+// `weight`: the sand weight scores colour too (the frame's RGB), which renders the triangle ids.
+Row bench_config(const Context& ctx, const Scene& s, uint32_t n_obj, uint32_t T, WeightKind weight, const FilterBenchArgs& a) {
   FilterParams p = a.params;
   p.tile_size = T;
+  p.weight = weight;
   const std::span<const ObjectQuery> queries(s.queries.data(), n_obj);
   ParticleFilter pf(ctx, s.meshes, p);
-  const Observation obs{&s.frame.depth, s.frame.K};
+  const std::vector<glm::vec4> colour =
+      weight == WeightKind::sand ? observed_colour(s.frame.rgb, s.frame.depth) : std::vector<glm::vec4>{};
+  const Observation obs{&s.frame.depth, s.frame.K, &colour};
   pf.load(obs, queries);
   pf.score();
   std::vector<StageTimings> runs;
@@ -66,20 +72,25 @@ Row bench_config(const Context& ctx, const Scene& s, uint32_t n_obj, uint32_t T,
     for (const auto& r : runs) v.push_back(r.*f);
     return median_of(v);
   };
-  Row row{n_obj, T, {}, 0};
+  Row row{n_obj, T, weight, {}, 0};
   row.gpu = {med(&StageTimings::resample_ms), med(&StageTimings::instances_ms), med(&StageTimings::render_ms),
              med(&StageTimings::score_ms), med(&StageTimings::reduce_ms), med(&StageTimings::wall_ms)};
   if (a.cpu_iterations > 0) {
     std::vector<Mesh> lods;
-    for (uint32_t i = 0; i < s.meshes.size(); ++i) lods.push_back(pf.lod(i));
-    const reference::FilterFrame f{obs, p, pf.boxes(), pf.objects(), lods, pf.atlas_columns()};
+    std::vector<std::vector<glm::vec4>> albedo;
+    for (uint32_t i = 0; i < s.meshes.size(); ++i) {
+      lods.push_back(pf.lod(i));
+      albedo.push_back(pf.albedo(i));
+    }
+    const reference::FilterFrame f{obs, p, pf.boxes(), pf.objects(), lods, pf.atlas_columns(), colour, albedo};
     auto parts = pf.particles();
     std::vector<double> cpu;
     for (uint32_t k = 0; k < a.cpu_iterations; ++k) {
       const auto t0 = Clock::now();
       const auto win = reference::windows(f, parts);
-      const auto tiles = reference::render_tiles(f, parts, win);
-      const auto sc = reference::scores(f, parts, win, tiles);
+      std::vector<std::vector<uint32_t>> ids;
+      const auto tiles = reference::render_tiles(f, parts, win, &ids);
+      const auto sc = reference::scores(f, parts, win, tiles, ids);
       const auto red = reference::reduce(f, sc);
       parts = reference::resample(f, parts, red, k).children;
       cpu.push_back(ms_since(t0));
@@ -92,7 +103,8 @@ Row bench_config(const Context& ctx, const Scene& s, uint32_t n_obj, uint32_t T,
 void print_row(const Row& r, uint32_t particles) {
   const StageTimings& g = r.gpu;
   const double hyps = static_cast<double>(r.objects) * particles;
-  std::printf("%7u %4u | %8.2f %8.2f %8.2f %8.2f %8.2f | %8.2f %10.0f |", r.objects, r.T, g.resample_ms, g.instances_ms,
+  std::printf("%6s %7u %4u | %8.2f %8.2f %8.2f %8.2f %8.2f | %8.2f %10.0f |",
+              r.weight == WeightKind::sand ? "sand" : "paper", r.objects, r.T, g.resample_ms, g.instances_ms,
               g.render_ms, g.score_ms, g.reduce_ms, g.wall_ms, 1000.0 * hyps / g.wall_ms);
   if (r.cpu_ms > 0)
     std::printf(" %9.1f %10.0f %7.2f\n", r.cpu_ms, 1000.0 * hyps / r.cpu_ms, r.cpu_ms / g.wall_ms);
@@ -128,13 +140,15 @@ void run_filter_bench(const FilterBenchArgs& a) {
               "CPU reference: %u iteration(s)\n",
               a.dataset.c_str(), a.frame, a.scene, a.params.particles, a.params.lod_triangles, a.iterations, a.cpu_iterations);
   std::printf("device: %s (%s)\n", ctx.chosen().name.c_str(), ctx.chosen().driver_info.c_str());
-  std::printf("%7s %4s | %8s %8s %8s %8s %8s | %8s %10s | %9s %10s %7s\n", "objects", "T", "resample", "instanc", "render",
+  std::printf("%6s %7s %4s | %8s %8s %8s %8s %8s | %8s %10s | %9s %10s %7s\n", "weight", "objects", "T", "resample", "instanc", "render",
               "score", "reduce", "wall ms", "hyp/s", "CPU ms", "CPU hyp/s", "CPU/GPU");
   for (uint32_t n : a.object_counts) {
     if (n == 0 || n > s.queries.size()) throw Error("the frame has " + std::to_string(s.queries.size()) + " objects, asked for " + std::to_string(n));
-    for (uint32_t T : a.tiles) print_row(bench_config(ctx, s, n, T, a), a.params.particles);
+    for (uint32_t T : a.tiles)
+      for (const WeightKind w : {WeightKind::paper, WeightKind::sand}) print_row(bench_config(ctx, s, n, T, w, a), a.params.particles);
   }
-  std::printf("stage columns: GPU timestamps (ms); wall: record + submit + wait of one iteration; CPU: the scalar\n"
+  std::printf("weight: paper (depth only) or sand (occlusion, violations and colour; renders triangle ids too).\n"
+              "stage columns: GPU timestamps (ms); wall: record + submit + wait of one iteration; CPU: the scalar\n"
               "single-thread reference (sand/src/filter_reference.cpp) of the same iteration; CPU/GPU > 1: the device is faster.\n");
   if (a.paper_objects > 0) paper_config(ctx, s, a);
 }

@@ -36,6 +36,7 @@ void register_info(CLI::App& app);
 void register_render(CLI::App& app);
 void register_bench(CLI::App& app);
 void register_estimate(CLI::App& app);
+void register_scan_turns(CLI::App& app);
 void register_make_train_data(CLI::App& app);
 void register_detect(CLI::App& app);
 void register_make_scenes(CLI::App& app);

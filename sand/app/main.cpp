@@ -87,6 +87,7 @@ int main(int argc, char** argv) {
   sand::app::register_render(app);
   sand::app::register_bench(app);
   sand::app::register_estimate(app);
+  sand::app::register_scan_turns(app);
   sand::app::register_make_train_data(app);
   sand::app::register_detect(app);
   sand::app::register_make_scenes(app);

@@ -67,6 +67,8 @@ struct ParticleFilter::Impl {
   gpu::FilterPush push(uint32_t iteration) const;
   void record_and_run(bool resample, uint32_t iteration, bool score);
   void set_noise(uint32_t iteration);
+  // The colour is compared (and the triangle ids rendered) only for the sand weight on a frame with colour.
+  bool colour_pass() const { return has_colour && params.weight == WeightKind::sand; }
 };
 
 void ParticleFilter::Impl::create_pipelines() {
@@ -181,7 +183,7 @@ gpu::FilterPush ParticleFilter::Impl::push(uint32_t iteration) const {
   const vk::Extent2D ext = renderer->atlas_extent();
   p.render = glm::vec4(static_cast<float>(ext.width), static_cast<float>(ext.height), params.z_near, params.z_far);
   p.extra = glm::uvec4(params.sharpness_at(iteration), params.weight == WeightKind::sand ? SAND_WEIGHT_SAND : SAND_WEIGHT_PAPER,
-                       has_colour ? 1u : 0u, 0u);
+                       colour_pass() ? 1u : 0u, 0u);
   p.sand = sand_push(params);
   return p;
 }
@@ -230,7 +232,7 @@ void ParticleFilter::Impl::record_and_run(bool resample, uint32_t iteration, boo
                     vk::AccessFlagBits::eShaderRead);
   }
   stamps.write(cb, t_instances, vk::PipelineStageFlagBits::eBottomOfPipe);
-  if (score) renderer->record_depth_pass(cb, draws);
+  if (score) renderer->record_depth_pass(cb, draws, colour_pass());
   stamps.write(cb, t_rendered, vk::PipelineStageFlagBits::eBottomOfPipe);
   if (score) {
     cb.bindPipeline(vk::PipelineBindPoint::eCompute, *score_tiles);

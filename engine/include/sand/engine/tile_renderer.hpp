@@ -77,7 +77,8 @@ class TileRenderer {
   struct DrawRange {
     uint32_t mesh = 0, first_instance = 0, count = 0;
   };
-  void record_depth_pass(const vk::raii::CommandBuffer& cb, std::span<const DrawRange> draws) const;
+  // `ids`: also write the triangle ids (needs primitive_ids); without, id_atlas() keeps stale contents.
+  void record_depth_pass(const vk::raii::CommandBuffer& cb, std::span<const DrawRange> draws, bool ids = false) const;
   const Buffer& instance_buffer() const;
   vk::Extent2D atlas_extent() const;
 
