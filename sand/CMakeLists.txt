@@ -12,6 +12,7 @@ add_library(sand_core STATIC
   src/near_symmetry.cpp
   src/filter_reference.cpp
   src/synth/object_set.cpp
+  src/synth/rendered_symmetry.cpp
   src/synth/placement.cpp
   src/synth/sensor_model.cpp
   src/synth/tabletop.cpp

@@ -115,7 +115,7 @@ void run_make_scenes(MakeScenesArgs& a) {
     throw Error(std::to_string(ctx->validation_errors()) + " Vulkan validation error(s)");
   const double total = std::chrono::duration<double>(Clock::now() - t1).count();
   print_summary(results, total);
-  std::printf("setup (models, stable poses%s): %.2f s\n", ctx ? ", device" : "",
+  std::printf("setup (models, stable poses, symmetries%s): %.2f s\n", ctx ? ", device" : "",
               std::chrono::duration<double>(t1 - t0).count());
 }
 

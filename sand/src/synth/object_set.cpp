@@ -28,6 +28,13 @@ const json& info_entry(const json& info, int id, const fs::path& file) {
   return info[key];
 }
 
+// The entry says the object is symmetric already (bop.cpp's reading of it).
+bool has_symmetries(const json& e) {
+  const auto non_empty = [&](const char* key) { return e.contains(key) && e[key].is_array() && !e[key].empty(); };
+  return (e.contains("symmetric") && e["symmetric"].is_boolean() && e["symmetric"].get<bool>()) ||
+         non_empty("symmetries_discrete") || non_empty("symmetries_continuous");
+}
+
 void copy_into(const fs::path& from, const fs::path& to) {
   std::error_code ec;
   fs::copy_file(from, to, fs::copy_options::overwrite_existing, ec);
@@ -134,15 +141,23 @@ std::vector<ObjectSpec> select_objects(const std::vector<ObjectSpec>& set, const
   return out;
 }
 
-void write_models(const std::vector<ObjectSpec>& set, const fs::path& out) {
+void write_models(const std::vector<ObjectSpec>& set, const fs::path& out, std::span<const Mesh> meshes) {
+  if (!meshes.empty() && meshes.size() != set.size())
+    throw Error("write_models: " + std::to_string(meshes.size()) + " meshes for " + std::to_string(set.size()) + " objects");
   std::error_code ec;
   fs::create_directories(out / "models", ec);
   if (ec) throw Error("cannot create " + (out / "models").string() + ": " + ec.message());
   json info = json::object();
   bool any_eval = false;
-  for (const ObjectSpec& o : set) {
+  for (size_t i = 0; i < set.size(); ++i) {
+    const ObjectSpec& o = set[i];
     copy_into(o.mesh_file, out / "models" / ("obj_" + bop_id6(o.obj_id) + o.mesh_file.extension().string()));
-    info[std::to_string(o.obj_id)] = o.info;
+    json entry = o.info;
+    if (!has_symmetries(entry)) {
+      const std::vector<RenderedSymmetry>& s = rendered_symmetries_of_file(o.mesh_file, meshes.empty() ? nullptr : &meshes[i]);
+      if (!s.empty()) entry["symmetries_discrete"] = bop_symmetries_discrete(s);
+    }
+    info[std::to_string(o.obj_id)] = std::move(entry);
     any_eval = any_eval || !o.eval_file.empty();
   }
   const fs::path info_file = out / "models" / "models_info.json";

@@ -215,7 +215,7 @@ SceneGenerator::Layout SceneGenerator::layout(int scene) const {
 
 void SceneGenerator::begin(const fs::path& out) const {
   make_dir(out);
-  write_models(set_, out);
+  write_models(set_, out, meshes());
   const Intrinsics K = kinect_intrinsics(options_.width, options_.height);
   write_json(out / "camera.json", {{"cx", K.cam.cx}, {"cy", K.cam.cy}, {"fx", K.cam.fx}, {"fy", K.cam.fy},
                                    {"width", K.width}, {"height", K.height}, {"depth_scale", options_.depth_scale}});
