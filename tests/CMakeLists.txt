@@ -23,6 +23,7 @@ add_executable(sand_tests
   test_verify.cpp
   test_flips.cpp
   test_near_symmetry.cpp
+  test_rendered_symmetry.cpp
   ${PROJECT_SOURCE_DIR}/sand/app/eval_plot.cpp)
 target_link_libraries(sand_tests PRIVATE
   sand::core sand::engine sand::detector doctest::doctest nlohmann_json::nlohmann_json sand::warnings)
