@@ -51,9 +51,12 @@ void main() {
     precise float diff = r - D;
     precise float dist2 = diff * diff * (x * x + y * y + 1.0);
     bool compared = r > 0.0 && D > 0.0;
-    bool inlier = compared && dist2 < eps2;
-    bool occluded = compared && !inlier && diff > 0.0;
-    bool violation = compared && !inlier && diff < 0.0;
+    uint claim = inside_image ? claims[py * W + px] : 0u;
+    bool foreign = claim != 0u && claim != p.meta.y + 1u;  // another object's estimate explains this pixel
+    bool near = compared && dist2 < eps2;
+    bool inlier = near && !foreign;
+    bool occluded = compared && ((!near && diff > 0.0) || (near && foreign));
+    bool violation = compared && !near && diff < 0.0;
     bool col = false, agree = false;
     if (colour && inlier && id > 0u) {
       vec4 o = observed_colour[py * W + px];

@@ -53,6 +53,7 @@ struct Case {
   bool zero_weights = false;
   uint32_t tile = 64;
   bool sand = false;        // the sand weight with the frame's colour
+  bool claim = false;       // object 0's ground-truth pose claims its pixels (explaining away)
 };
 
 // Particles around the ground truth: 1/4 at it within 2 mm / 1 degree, 1/2 within 2 cm / 15
@@ -107,11 +108,12 @@ struct Harness {
     place_near_truth(ps, s.frame.gt);
     filter->set_particles(ps);
     if (c.frozen >= 0) filter->set_active(static_cast<uint32_t>(c.frozen), false);
+    if (c.claim) REQUIRE(filter->claim(0, s.frame.gt[0].T_cam_obj) > 1000);
   }
   Observation observation() const { return Observation{&scene().frame.depth, scene().frame.K, &colour}; }
   reference::FilterFrame frame() const {
     return reference::FilterFrame{observation(), params, filter->boxes(), filter->objects(), lods, filter->atlas_columns(),
-                                  colour, albedo};
+                                  colour, albedo, filter->claims()};
   }
   bool active(const gpu::Particle& p) const { return filter->objects()[p.meta.y].range.z != 0; }
 };
@@ -289,4 +291,5 @@ TEST_CASE("filter gpu: one iteration equals the CPU reference on the real frame"
   SUBCASE("the sand weight with colour, 37 particles, 3 objects") { run(Case{37, 3, -1, false, 64, true}); }
   SUBCASE("the sand weight with colour, 625 particles, a frozen object") { run(Case{625, 3, 2, false, 64, true}); }
   SUBCASE("the sand weight, all coefficients zero") { run(Case{37, 2, -1, true, 64, true}); }
+  SUBCASE("the sand weight with object 0's pixels claimed") { run(Case{37, 3, -1, false, 64, true, true}); }
 }

@@ -40,10 +40,12 @@ struct Wall {
   }
 
   // The box's front face (z = -0.02 in the model frame) at camera depth z.
+  std::vector<uint32_t> claims;  // explaining away: empty, or per pixel
+
   gpu::TileScore score(float z, const Mesh& model) const {
     const std::vector<Mesh> lods{model};
     const std::vector<std::vector<glm::vec4>> albedo{triangle_albedo(model, model)};
-    const reference::FilterFrame f{Observation{&depth, K}, params, boxes, objects, lods, 1, colour, albedo};
+    const reference::FilterFrame f{Observation{&depth, K}, params, boxes, objects, lods, 1, colour, albedo, claims};
     const gpu::Particle p = make_particle(glm::translate(glm::mat4(1.0f), glm::vec3(0, 0, z + 0.02f)), 0, 0);
     const std::vector<gpu::Particle> ps{p};
     const auto wins = reference::windows(f, ps);
@@ -80,7 +82,7 @@ TEST_CASE("sand weight: occluded, free-space violation, missing depth and colour
   CHECK(on.weight.x > behind.weight.x);
   CHECK(front.weight.x == doctest::Approx(w.params.gamma * 1.0));  // nothing confirms it
   CHECK(behind.weight.x == doctest::Approx(w.params.gamma * 1.0));
-  const double box_term = double(on.n_in_box) / double(on.n_b);
+  const double box_term = double(on.n_in_box) / double(std::max(on.n_b, on.n_in + on.n_viol));
   CHECK(on.weight.x == doctest::Approx(box_term + 1.0 + 1.0 + w.params.gamma).epsilon(1e-5));
 
   // A green model on the red wall: the same depth counts, no colour agrees.
@@ -140,13 +142,27 @@ TEST_CASE("sand weight: a pose over missing depth is neither confirmed nor refut
   CHECK(s.n_occ == 0);
   CHECK(s.n_viol == 0);
   // The fit term sees only the samples with depth: all of them inliers.
-  const double box_term = double(s.n_in_box) / double(s.n_b);
+  const double box_term = double(s.n_in_box) / double(std::max(s.n_b, s.n_in + s.n_viol));
   CHECK(s.weight.x == doctest::Approx(box_term + 1.0 + 1.0 + w.params.gamma).epsilon(1e-5));
   // The paper's weight counts the hole against the pose.
   w.params.weight = WeightKind::paper;
   const reference::FilterFrame fp{Observation{&w.depth, w.K}, w.params, w.boxes, w.objects, lods, 1};
   const gpu::TileScore sp = reference::scores(fp, ps, wins, tiles)[0];
-  CHECK(sp.weight.x == doctest::Approx(box_term + double(s.n_in) / double(s.n_r) + w.params.gamma).epsilon(1e-5));
+  const double paper_box = double(s.n_in_box) / double(s.n_b);
+  CHECK(sp.weight.x == doctest::Approx(paper_box + double(s.n_in) / double(s.n_r) + w.params.gamma).epsilon(1e-5));
+}
+
+TEST_CASE("sand weight: a pose that covers a small box is not scored as explaining the box whole") {
+  Wall w;
+  w.boxes[0].rect = glm::vec4(35, 35, 45, 45);  // 10 x 10 px in the middle of the box's 40 x 40 footprint
+  const gpu::TileScore s = w.score(1.0f, w.red);
+  REQUIRE(s.n_b == 100);
+  CHECK(s.n_in_box == 100);
+  CHECK(s.n_in > 1000);
+  // The paper's term would be 100 / 100; the sand weight's is the share of the pose the box explains.
+  const double box_term = double(s.n_in_box) / double(s.n_in + s.n_viol);
+  CHECK(box_term < 0.1);
+  CHECK(s.weight.x == doctest::Approx(box_term + 1.0 + 1.0 + w.params.gamma).epsilon(1e-5));
 }
 
 TEST_CASE("observed colour: grey-world balance removes a colour cast, flags clipped and dark pixels") {
@@ -192,4 +208,23 @@ TEST_CASE("triangle albedo: a LOD triangle takes the mean colour of the surface 
   }
   Mesh grey = test::box_mesh(glm::vec3(0.05f));
   for (const auto& v : triangle_albedo(grey, grey)) CHECK(v.w == 0.0f);
+}
+
+TEST_CASE("sand weight: pixels another object's estimate explains count as occluded, the object's own as inliers") {
+  Wall w;
+  const gpu::TileScore free = w.score(1.0f, w.red);
+  // Object 1 (another object) explains the left half of the image; then object 0 (the particle's) the same.
+  w.claims.assign(80 * 80, 0u);
+  for (int y = 0; y < 80; ++y)
+    for (int x = 0; x < 40; ++x) w.claims[static_cast<size_t>(y) * 80 + x] = 2;
+  const gpu::TileScore other = w.score(1.0f, w.red);
+  CHECK(other.n_in + other.n_occ == free.n_in);
+  CHECK(other.n_occ > free.n_in / 3);
+  CHECK(other.n_viol == 0);
+  CHECK(other.weight.x < free.weight.x);
+  for (auto& c : w.claims)
+    if (c) c = 1;
+  const gpu::TileScore own = w.score(1.0f, w.red);
+  CHECK(own.n_in == free.n_in);
+  CHECK(own.weight.x == free.weight.x);
 }

@@ -37,6 +37,20 @@ namespace {
 namespace fs = std::filesystem;
 using Clock = std::chrono::steady_clock;
 
+// The post-filter stages are off by default: the sand weight decides what they were added to
+// repair (docs/benchmarks.md has the measurements); each can still be turned on.
+VerifyParams no_verification() {
+  VerifyParams v;
+  v.colour = false;
+  v.exclusive = false;
+  return v;
+}
+FlipParams no_flips() {
+  FlipParams f;
+  f.enabled = false;
+  return f;
+}
+
 struct EstimateArgs {
   DeviceFlags device;
   std::string dataset;
@@ -49,13 +63,15 @@ struct EstimateArgs {
   double det_min_box = 40, det_min_peak = 0.2;
   size_t det_top_k = 100;
   std::shared_ptr<detector::Detector> detector;  // loaded once, shared by the frames of --all-frames
-  FilterParams params;
-  VerifyParams verify;  // epsilon is taken from params
-  FlipParams flips;     // evidence parameters taken from verify
+  // The sand weight and search (SPEC 3b) unless --weight / --search paper; see the callback.
+  FilterParams params = sand_defaults();
+  SearchKind search = SearchKind::sand;
+  VerifyParams verify = no_verification();  // epsilon is taken from params
+  FlipParams flips = no_flips();            // evidence parameters taken from verify
   // What the flips need of each model (sand/flips.hpp, model_flips), found once per model file and
   // shared by the frames of --all-frames (and the retries).
   std::shared_ptr<std::map<std::string, ModelFlips>> flip_models = std::make_shared<std::map<std::string, ModelFlips>>();
-  int retries = 1;                // rounds of re-search for objects whose estimate the verification rejected
+  int retries = 0;                // rounds of re-search for objects whose estimate the verification rejected
   double retry_max_inside = 0.5;  // a retry leaves out boxes more of whose area than this lies in a rejected footprint
   std::string out_csv, out_json, overlay, out_boxes;
   bool quiet = false;
@@ -663,13 +679,16 @@ void run_estimate(const EstimateArgs& a) {
   run_all_frames(b);
 }
 
-void add_filter_options(CLI::App& cmd, FilterParams& p) {
+void add_filter_options(CLI::App& cmd, FilterParams& p, SearchKind& search) {
   const char* g = "Filter parameters";
   cmd.add_option("--particles", p.particles, "Particles per object (paper: 625)")->capture_default_str()->group(g);
   static const std::map<std::string, WeightKind> weights{{"paper", WeightKind::paper}, {"sand", WeightKind::sand}};
   cmd.add_option("--weight", p.weight, "paper: the paper's eq. 9 (depth inliers only, SPEC 3a). sand: also occluded samples (left out), free-space violations (against) and colour agreement on inliers (for), SPEC 3b; formula in shaders/include/filter_interface.h")->transform(CLI::CheckedTransformer(weights, CLI::ignore_case))->group(g);
   static const std::map<std::string, SearchKind> searches{{"paper", SearchKind::paper}, {"sand", SearchKind::sand}};
-  cmd.add_option_function<SearchKind>("--search", [&p](const SearchKind& k) { set_search(p, k); }, "paper: uniformly random initial rotations and the fixed iteration limit (SPEC 3a). sand: each object's population starts from the best of a grid of rotations scored at its most confident boxes, and an object stops when its best weight stops rising (or early, absent, when it stays far under the presence threshold), SPEC 3b; see sand/filter.hpp set_search")->transform(CLI::CheckedTransformer(searches, CLI::ignore_case))->group(g);
+  cmd.add_option("--search", search, "paper: uniformly random initial rotations and the fixed iteration limit (SPEC 3a). sand: each object's population starts from the best of a grid of rotations scored at its most confident boxes, and an object stops when its best weight stops rising (or early, absent, when it stays far under the presence threshold), SPEC 3b; see sand/filter.hpp set_search")->transform(CLI::CheckedTransformer(searches, CLI::ignore_case))->group(g);
+  cmd.add_option("--proposals", p.proposals, "With --search sand: rotations per object scored before the filter (split over its --proposal-boxes most confident boxes)")->group(g);
+  cmd.add_option("--proposal-boxes", p.proposal_boxes, "With --search sand: boxes per object the proposals are placed at")->group(g);
+  cmd.add_option("--stall", p.stall_iterations, "An object stops when its best weight has not risen by 0.01 for this many iterations (0 = never)")->group(g);
   cmd.add_option("--islands", p.islands, "Split each object's particles into this many independent populations (each initialised, resampled and converging on its own); the object's estimate is the island with the highest best weight. 1 = one population, as in the paper")->capture_default_str()->check(CLI::Range(1u, 64u))->group(g);
   cmd.add_option("--restarts", p.restarts, "After the search, search every object found present this many times more with a fresh population (another seed, all of its boxes) and keep the estimate with the highest best weight; each restart costs another search of the present objects. 0 = one search, as in the paper. Default with --boxes detector: 2 (see sand/filter.hpp), else 0")->capture_default_str()->check(CLI::Range(0u, 8u))->group(g);
   cmd.add_option("--restart-top-k", p.restart_top_k, "Restarts from the second on initialise their population from only the object's K most confident boxes (the first search and restart 1 see every box; 0 = every restart sees every box). Default with --boxes detector: 20 (see sand/filter.hpp), else 0")->capture_default_str()->group(g);
@@ -725,7 +744,7 @@ void register_estimate(CLI::App& app) {
   cmd->add_option("--min-box", a->det_min_box, "With --boxes detector: smallest object box the pyramid covers (pixels; the largest is the image height)")->capture_default_str()->group(bx);
   cmd->add_option("--box-jitter", a->noise.jitter, "Move each box side by Gaussian noise of this x box size")->capture_default_str()->group(bx);
   cmd->add_option("--distractors", a->noise.distractors, "Extra random boxes per object, confidence uniform in [0.1, 0.5]")->capture_default_str()->group(bx);
-  add_filter_options(*cmd, a->params);
+  add_filter_options(*cmd, a->params, a->search);
   add_flip_options(*cmd, a->flips);
   add_verify_options(*cmd, a->verify);
   const char* rt = "Retries (after the verification)";
@@ -744,7 +763,24 @@ void register_estimate(CLI::App& app) {
     // Detector boxes have graded confidences: unless given, gamma, tau and the presence threshold take the values chosen
     // for them (sand/filter.hpp, k_graded_gamma), and the present objects are searched again (k_graded_restarts, k_graded_restart_top_k);
     // ground-truth and file boxes keep the defaults.
-    if (a->boxes == "detector") {
+    // The search's fields (sand/filter.hpp set_search) unless given; the paper's weight and
+    // search come with the paper's parameters.
+    const auto given = [&](const char* opt) { return cmd->get_option(opt)->count() > 0; };
+    {
+      FilterParams preset = a->params;
+      set_search(preset, a->search);
+      if (!given("--particles")) a->params.particles = preset.particles;
+      if (!given("--proposals")) a->params.proposals = preset.proposals;
+      if (!given("--proposal-boxes")) a->params.proposal_boxes = preset.proposal_boxes;
+      if (!given("--stall")) a->params.stall_iterations = preset.stall_iterations;
+      if (!given("--sharpness-ramp")) a->params.sharpness_ramp = preset.sharpness_ramp;
+      if (!given("--tau")) a->params.tau = preset.tau;
+      a->params.give_up_iterations = preset.give_up_iterations;
+      a->params.explain_away = preset.explain_away;
+      if (!given("--presence"))
+        a->params.presence_threshold = a->params.weight == WeightKind::sand ? k_sand_presence : FilterParams{}.presence_threshold;
+    }
+    if (a->boxes == "detector" && a->params.weight == WeightKind::paper) {
       if (cmd->get_option("--gamma")->count() == 0) a->params.gamma = k_graded_gamma;
       if (cmd->get_option("--tau")->count() == 0) a->params.tau = k_graded_tau;
       if (cmd->get_option("--presence")->count() == 0) a->params.presence_threshold = k_graded_presence;

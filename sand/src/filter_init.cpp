@@ -157,12 +157,28 @@ InitialState initialize_particles(const Observation& obs, std::span<const Object
 
 void set_search(FilterParams& p, SearchKind kind) {
   const bool sand = kind == SearchKind::sand;
+  const FilterParams paper;
+  p.particles = sand ? 256 : paper.particles;
   p.proposals = sand ? 4096 : 0;
   p.proposal_boxes = 8;
   p.stall_iterations = sand ? 20 : 0;
   p.stall_tolerance = 0.01;
   p.give_up_iterations = sand ? 30 : 0;
   p.give_up_fraction = 0.7;
+  p.explain_away = sand;
+  // Tempering keeps the modes of a uniformly random population alive; proposals start at the modes.
+  p.sharpness_ramp = sand ? 0 : paper.sharpness_ramp;
+  // The sand search stops by stalling; the mean weight's tau would stop a concentrated population
+  // before it has refined (3 is about the sand weight's maximum with gamma 0.1).
+  p.tau = sand ? 3.0 : paper.tau;
+}
+
+FilterParams sand_defaults() {
+  FilterParams p;
+  p.weight = WeightKind::sand;
+  p.presence_threshold = k_sand_presence;
+  set_search(p, SearchKind::sand);
+  return p;
 }
 
 std::vector<glm::vec4> so3_grid(uint32_t n) {

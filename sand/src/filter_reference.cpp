@@ -85,6 +85,8 @@ void check_frame(const FilterFrame& f) {
   }
   if (!f.colour.empty() && f.colour.size() != d.depth.size())
     throw std::invalid_argument("filter reference: observed colour does not match the depth image");
+  if (!f.claims.empty() && f.claims.size() != d.depth.size())
+    throw std::invalid_argument("filter reference: claims do not match the depth image");
 }
 
 const gpu::ObjectData& object_of(const FilterFrame& f, const gpu::Particle& p) {
@@ -116,14 +118,24 @@ std::span<const glm::vec4> albedo_of(const FilterFrame& f, const gpu::Particle& 
   return f.albedo[mesh];
 }
 
+// Whether pixel (px, py) is claimed by another object than the particle's (FilterFrame::claims).
+bool foreign_claim(const FilterFrame& f, const gpu::Particle& p, int px, int py) {
+  const DepthImage& d = *f.obs.depth;
+  if (f.claims.empty() || px < 0 || py < 0 || px >= d.width || py >= d.height) return false;
+  const uint32_t c = f.claims[static_cast<size_t>(py) * static_cast<size_t>(d.width) + static_cast<size_t>(px)];
+  return c != 0 && c != p.meta.y + 1;
+}
+
 // The counting rules of score_tiles.comp for one sample mapped to image pixel (px, py).
 struct Counts {
   uint32_t n_b = 0, n_r = 0, n_in_box = 0, n_in = 0, n_occ = 0, n_viol = 0, n_col = 0, n_agree = 0;
 
   // `id`: 1 + the sample's triangle index in its LOD (0 = none); `albedo`: that LOD's per-triangle
   // albedo (empty: no colour); `colour`: the observed colour per pixel (empty: not compared).
+  // `foreign`: another object's estimate explains the pixel (FilterFrame::claims).
   void add(const FloatParams& fp, const DepthImage& depth, const glm::vec4& rect, float r, int px, int py,
-           uint32_t id = 0, std::span<const glm::vec4> albedo = {}, std::span<const glm::vec4> colour = {}) {
+           uint32_t id = 0, std::span<const glm::vec4> albedo = {}, std::span<const glm::vec4> colour = {},
+           bool foreign = false) {
     const bool inside_image = px >= 0 && py >= 0 && px < depth.width && py < depth.height;
     const float D = inside_image ? depth.at(px, py) : 0.0f;
     const float pu = static_cast<float>(px), pv = static_cast<float>(py);
@@ -133,13 +145,14 @@ struct Counts {
     const float diff = r - D;
     const float dist2 = diff * diff * (x * x + y * y + 1.0f);
     const bool compared = r > 0.0f && D > 0.0f;
-    const bool inlier = compared && dist2 < fp.epsilon * fp.epsilon;
+    const bool near = compared && dist2 < fp.epsilon * fp.epsilon;
+    const bool inlier = near && !foreign;
     n_b += in_box && D > 0.0f;
     n_r += r > 0.0f;
     n_in_box += inlier && in_box;
     n_in += inlier;
-    n_occ += compared && !inlier && diff > 0.0f;
-    n_viol += compared && !inlier && diff < 0.0f;
+    n_occ += compared && ((!near && diff > 0.0f) || (near && foreign));
+    n_viol += compared && !near && diff < 0.0f;
     if (inlier && id > 0 && !colour.empty() && id <= albedo.size()) {
       const glm::vec4 o = colour[static_cast<size_t>(py) * static_cast<size_t>(depth.width) + static_cast<size_t>(px)];
       const glm::vec4 m = albedo[id - 1];
@@ -282,8 +295,9 @@ std::vector<gpu::TileScore> scores(const FilterFrame& f, std::span<const gpu::Pa
       const float u = win.x + (static_cast<float>(a) + 0.5f) * win.z / static_cast<float>(T);
       const float v = win.y + (static_cast<float>(b) + 0.5f) * win.w / static_cast<float>(T);
       const float r = tile_depth[k][i];
-      counts.add(fp, depth, box.rect, r, static_cast<int>(std::floor(u + 0.5f)), static_cast<int>(std::floor(v + 0.5f)),
-                 ids && r > 0.0f ? (*ids)[i] : 0u, albedo, f.colour);
+      const int px = static_cast<int>(std::floor(u + 0.5f)), py = static_cast<int>(std::floor(v + 0.5f));
+      counts.add(fp, depth, box.rect, r, px, py, ids && r > 0.0f ? (*ids)[i] : 0u, albedo, f.colour,
+                 foreign_claim(f, particles[k], px, py));
     }
     out.push_back(counts.score(fp, box.info.x));
   }
@@ -359,7 +373,7 @@ gpu::TileScore full_resolution_score(const FilterFrame& f, const gpu::Particle& 
   for (int y = 0; y < depth.height; ++y)
     for (int x = 0; x < depth.width; ++x) {
       const size_t i = static_cast<size_t>(y) * static_cast<size_t>(depth.width) + static_cast<size_t>(x);
-      counts.add(fp, depth, box.rect, rendered.at(x, y), x, y, ids[i], albedo, f.colour);
+      counts.add(fp, depth, box.rect, rendered.at(x, y), x, y, ids[i], albedo, f.colour, foreign_claim(f, particle, x, y));
     }
   return counts.score(fp, box.info.x);
 }

@@ -22,7 +22,7 @@ static_assert(sizeof(gpu::FilterPush) == 112 && offsetof(gpu::FilterPush, extra)
 
 namespace {
 constexpr uint32_t k_instances_group = 64, k_score_group = 256, k_reduce_group = 128, k_resample_group = 64;
-constexpr uint32_t k_bindings = 18;
+constexpr uint32_t k_bindings = 19;
 enum Stamp : uint32_t { t_begin, t_resampled, t_instances, t_rendered, t_scored, t_reduced, t_count };
 
 vk::DescriptorType binding_type(uint32_t b) {
@@ -47,7 +47,9 @@ struct ParticleFilter::Impl {
   uint32_t total = 0;
   uint32_t current = 0;  // which particle buffer holds the current generation
   Buffer particles[2], box_buf, object_buf, windows, scores, reductions, cumsum, depth, ancestors;
-  Buffer tile_ids, colour, albedo_buf, mesh_buf;
+  Buffer tile_ids, colour, albedo_buf, mesh_buf, claim_buf;
+  std::vector<uint32_t> claims;  // per pixel: 0 or 1 + the object whose estimate explains it
+  DepthImage observed;           // the cleaned observed depth of the loaded frame
   bool has_colour = false;  // the current frame's colour is compared
   Buffer dummy;  // bound where a buffer is not allocated yet
 
@@ -136,6 +138,7 @@ void ParticleFilter::Impl::allocate(uint32_t n, uint32_t box_count, uint32_t obj
   const vk::DeviceSize depth_bytes = static_cast<vk::DeviceSize>(K.width) * K.height * sizeof(float);
   if (depth.size() < depth_bytes) depth = Buffer(*ctx, depth_bytes, storage, "filter.observed_depth");
   if (colour.size() < depth_bytes * 4) colour = Buffer(*ctx, depth_bytes * 4, storage, "filter.observed_colour");
+  if (claim_buf.size() < depth_bytes) claim_buf = Buffer(*ctx, depth_bytes, storage, "filter.claims");
   if (!albedo_buf.handle()) {
     std::vector<glm::vec4> all;
     std::vector<glm::uvec4> info;
@@ -154,7 +157,7 @@ void ParticleFilter::Impl::write_sets() {
   for (uint32_t s = 0; s < 2; ++s) {
     const Buffer* bufs[k_bindings] = {&particles[s], &particles[1 - s], &box_buf, &object_buf, &renderer->instance_buffer(),
                                       &windows, &scores, &reductions, &cumsum, &depth, nullptr, &ancestors,
-                                      &renderer->tile_buffer(), nullptr, &tile_ids, &colour, &albedo_buf, &mesh_buf};
+                                      &renderer->tile_buffer(), nullptr, &tile_ids, &colour, &albedo_buf, &mesh_buf, &claim_buf};
     std::vector<vk::DescriptorBufferInfo> infos(k_bindings);
     std::vector<vk::WriteDescriptorSet> writes;
     const vk::DescriptorImageInfo img{*sampler, renderer->depth_atlas().view(), vk::ImageLayout::eShaderReadOnlyOptimal};
@@ -315,6 +318,7 @@ void ParticleFilter::load(const Observation& obs, std::span<const ObjectQuery> o
   for (float& d : clean.depth)
     if (!std::isfinite(d) || d < 0) d = 0;
   const Observation cleaned{&clean, obs.K};
+  m.observed = clean;
   InitialState init = initialize_particles(cleaned, objects, m.lods, m.params);
   m.K = obs.K;
   m.boxes = std::move(init.boxes);
@@ -328,6 +332,8 @@ void ParticleFilter::load(const Observation& obs, std::span<const ObjectQuery> o
   m.box_buf.write(m.boxes.data(), m.boxes.size() * sizeof(gpu::BoxData));
   m.object_buf.write(m.objects.data(), m.objects.size() * sizeof(gpu::ObjectData));
   m.depth.write(clean.depth.data(), clean.depth.size() * sizeof(float));
+  m.claims.assign(clean.depth.size(), 0u);
+  m.claim_buf.write(m.claims.data(), m.claims.size() * sizeof(uint32_t));
   m.has_colour = obs.colour && !obs.colour->empty();
   if (m.has_colour) {
     if (obs.colour->size() != clean.depth.size())
@@ -394,6 +400,30 @@ std::span<const uint32_t> ParticleFilter::tile_ids(uint32_t particle) const {
   return {static_cast<const uint32_t*>(impl_->tile_ids.mapped()) + particle * tt, tt};
 }
 const std::vector<glm::vec4>& ParticleFilter::albedo(uint32_t mesh) const { return impl_->albedo.at(mesh); }
+const std::vector<uint32_t>& ParticleFilter::claims() const { return impl_->claims; }
+
+uint32_t ParticleFilter::claim(uint32_t object, const glm::mat4& T_cam_obj) {
+  Impl& m = *impl_;
+  const uint32_t mesh = m.objects.at(object).range.w;
+  const DepthImage r = cpu_render_image(m.lods[mesh], T_cam_obj, m.K, RasterOptions{m.params.z_near, m.params.z_far});
+  const float eps2 = static_cast<float>(m.params.epsilon * m.params.epsilon);
+  uint32_t n = 0;
+  for (int y = 0; y < r.height; ++y)
+    for (int x = 0; x < r.width; ++x) {
+      const size_t i = static_cast<size_t>(y) * static_cast<size_t>(r.width) + static_cast<size_t>(x);
+      const float d = r.depth[i], D = m.observed.depth[i];
+      if (!(d > 0) || !(D > 0) || m.claims[i] != 0) continue;
+      const float u = (static_cast<float>(x) - static_cast<float>(m.K.cam.cx)) / static_cast<float>(m.K.cam.fx);
+      const float v = (static_cast<float>(y) - static_cast<float>(m.K.cam.cy)) / static_cast<float>(m.K.cam.fy);
+      const float diff = d - D;
+      if (diff * diff * (u * u + v * v + 1.0f) < eps2) {
+        m.claims[i] = object + 1;
+        ++n;
+      }
+    }
+  m.claim_buf.write(m.claims.data(), m.claims.size() * sizeof(uint32_t));
+  return n;
+}
 std::span<const float> ParticleFilter::tile(uint32_t particle) const {
   const size_t tt = static_cast<size_t>(impl_->params.tile_size) * impl_->params.tile_size;
   if (particle >= impl_->total) throw std::out_of_range("particle index out of range");
@@ -592,10 +622,13 @@ std::vector<ObjectEstimate> ParticleFilter::estimate_once(const Observation& obs
   }
   if (m.params.proposals > 0) propose(obs, queries, first_box);
   std::vector<double> best_at_stall(n_obj, -1.0);  // best weight when the stall window began
+  bool restart_from_proposals = false;             // the generation is a fresh proposal: score it, do not resample
   std::vector<uint32_t> stall_start(n_obj, 0);
   for (uint32_t k = 0; k < m.params.max_iterations; ++k) {
     // Generation k is generation k-1 resampled with the noise of iteration k-1, then scored.
-    if (k == 0) score(); else step(k - 1);
+    if (k == 0 || restart_from_proposals) score(); else step(k - 1);
+    restart_from_proposals = false;
+    bool claimed = false;
     const auto* red = static_cast<const gpu::ObjectReduction*>(m.reductions.mapped());
     const auto* parts = static_cast<const gpu::Particle*>(m.particles[m.current].mapped());
     uint32_t active = 0;
@@ -622,8 +655,23 @@ std::vector<ObjectEstimate> ParticleFilter::estimate_once(const Observation& obs
       if (k + 1 >= m.params.min_iterations && (e.mean_weight > m.params.tau || stalled || hopeless)) {
         e.converged = !hopeless;
         m.objects[o].range.z = 0;  // frozen: no more render time
+        if (m.params.explain_away && best[o] >= m.params.presence_threshold && claim(o, e.T_cam_obj) > 0) claimed = true;
       } else {
         ++active;
+      }
+    }
+    if (claimed && active > 0) {
+      // What the others saw of the claimed pixels is explained: their search starts again on the rest.
+      for (uint32_t o = 0; o < n_obj; ++o)
+        if (m.objects[o].range.z) {
+          best[o] = -1.0;
+          best_at_stall[o] = -1.0;
+          stall_start[o] = k + 1;
+        }
+      if (m.params.proposals > 0) {
+        m.object_buf.write(m.objects.data(), m.objects.size() * sizeof(gpu::ObjectData));
+        propose(obs, queries, first_box);
+        restart_from_proposals = true;
       }
     }
     m.object_buf.write(m.objects.data(), m.objects.size() * sizeof(gpu::ObjectData));

@@ -24,6 +24,7 @@ layout(std430, set = 0, binding = SAND_FB_TILE_IDS) buffer TileIds { uint tile_i
 layout(std430, set = 0, binding = SAND_FB_COLOUR) readonly buffer Colour { vec4 observed_colour[]; };
 layout(std430, set = 0, binding = SAND_FB_ALBEDO) readonly buffer Albedo { vec4 albedo[]; };
 layout(std430, set = 0, binding = SAND_FB_MESHES) readonly buffer Meshes { uvec4 meshes[]; };
+layout(std430, set = 0, binding = SAND_FB_CLAIMS) readonly buffer Claims { uint claims[]; };
 
 // Rotation matrix of a unit quaternion (x, y, z, w).
 mat3 quat_to_mat3(vec4 q) {

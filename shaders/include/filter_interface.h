@@ -4,9 +4,11 @@
 #define SAND_FILTER_INTERFACE_H
 
 #ifdef __cplusplus
+#include <algorithm>
 #include <cstdint>
 #include <glm/glm.hpp>
 namespace sand::gpu {
+using std::max;
 using vec4 = glm::vec4;
 using uvec4 = glm::uvec4;
 using uint = uint32_t;
@@ -32,6 +34,8 @@ using uint = uint32_t;
                                   // frame's grey-world balance, w = 1 where usable (see filter_reference.hpp)
 #define SAND_FB_ALBEDO 16         // vec4[] per triangle of every LOD: xyz linear albedo, w = 1 where comparable
 #define SAND_FB_MESHES 17         // uvec4[] per mesh: x first triangle in SAND_FB_ALBEDO, yzw unused
+#define SAND_FB_CLAIMS 18         // uint[] per pixel (row-major W x H): 0, or 1 + the object slot whose estimate
+                                  // explains the pixel (explaining away, FilterParams::explain_away)
 
 // Fixed-point scale of (sharpened) weights for resampling: integer prefix sums are exact and independent of
 // summation order, so the GPU and the CPU reference pick identical ancestors.
@@ -95,8 +99,12 @@ struct FilterPush {
 
 // The sand weight (SPEC 3b) from the counts, the same expression on the GPU and the CPU:
 //   visible = n_in + lambda n_viol + rho n_occ
-//   W = alpha n_in_box / n_b + beta n_in / visible + kappa (n_agree + (n_in - n_col) / 2) / visible + gamma c
+//   W = alpha n_in_box / max(n_b, n_in + n_viol) + beta n_in / visible
+//       + kappa (n_agree + (n_in - n_col) / 2) / visible + gamma c
 // (a ratio with a zero denominator is 0). Inliers whose colours could not be compared count half.
+// The box term is the paper's (how much of the box the pose explains) unless the pose shows more
+// samples than the box holds: then it is how much of the pose the box explains, so that a pose
+// which covers a small box (a detector's box on part of another object) does not score it whole.
 #ifdef __cplusplus
 inline float sand_weight(uint n_b, uint n_in_box, uint n_in, uint n_occ, uint n_viol, uint n_col, uint n_agree,
                          vec4 w, vec4 s, float c) {
@@ -104,7 +112,8 @@ inline float sand_weight(uint n_b, uint n_in_box, uint n_in, uint n_occ, uint n_
 float sand_weight(uint n_b, uint n_in_box, uint n_in, uint n_occ, uint n_viol, uint n_col, uint n_agree,
                   vec4 w, vec4 s, float c) {
 #endif
-  SAND_PRECISE float w_box = n_b > 0u ? float(n_in_box) / float(n_b) : 0.0f;
+  uint box_den = max(n_b, n_in + n_viol);
+  SAND_PRECISE float w_box = box_den > 0u ? float(n_in_box) / float(box_den) : 0.0f;
   SAND_PRECISE float visible = float(n_in) + s.x * float(n_viol) + s.y * float(n_occ);
   SAND_PRECISE float w_fit = visible > 0.0f ? float(n_in) / visible : 0.0f;
   SAND_PRECISE float w_col = visible > 0.0f ? (float(n_agree) + 0.5f * float(n_in - n_col)) / visible : 0.0f;

@@ -110,6 +110,11 @@ struct FilterParams {
   double stall_tolerance = 0.01;
   uint32_t give_up_iterations = 0;
   double give_up_fraction = 0.7;
+  // Explaining away: an object that stops with its best weight at or above the presence threshold
+  // claims the pixels its estimate explains (ParticleFilter::claim); the objects still searching
+  // then count those pixels as occluded, not as inliers, and restart from fresh proposals (their
+  // best so far may have used them).
+  bool explain_away = false;
   // Islands: each object's particles are split into this many independent sub-populations of
   // ceil(particles / islands) particles, each initialised from the object's boxes, resampled
   // and tested for convergence on its own (as if the object were queried this many times); the
@@ -145,12 +150,22 @@ struct FilterParams {
   uint32_t restart_top_k = 0;
 };
 
-// The two searches: the paper's (uniform initial rotations, a fixed iteration count: proposals,
-// stall_iterations and give_up_iterations 0) and ours (SPEC 3b): proposals 4096 over the 8 most
-// confident boxes, an object stops after 20 iterations without its best weight rising by 0.01,
-// and is given up after 30 iterations under 0.7 x the presence threshold.
+// The two searches. The paper's (FilterParams{}): 625 particles from uniformly random
+// rotations, tempering over 40 iterations, stopping only at tau or the iteration limit. Ours
+// (SPEC 3b): 256 particles started from the best of 4096 proposals over the 8 most confident
+// boxes, no tempering, an object stops after 20 iterations without its best weight rising by
+// 0.01 (tau 3 is out of reach), is given up after 30 under 0.7 x the presence threshold, and
+// explains away what it found (FilterParams::explain_away). set_search sets exactly these fields.
 enum class SearchKind { paper, sand };
 void set_search(FilterParams& params, SearchKind kind);
+
+// The presence threshold of the sand weight (sand_defaults), every box source: see docs/benchmarks.md.
+inline constexpr double k_sand_presence = 1.2;
+
+// What `sand estimate` runs unless told otherwise (SPEC 3b): the sand weight and search, and the
+// parameters chosen for them on the validation scenes (docs/benchmarks.md). FilterParams{} is
+// the paper's method (SPEC 3a): its weight, 625 particles, uniform initialisation, 200 iterations.
+FilterParams sand_defaults();  // presence_threshold = k_sand_presence
 
 // The seed of restart r (r >= 1) of a filter seeded with `seed` (FilterParams::restarts).
 uint64_t restart_seed(uint64_t seed, uint32_t restart);
@@ -274,7 +289,12 @@ class ParticleFilter {
   std::vector<gpu::ObjectReduction> reductions() const;
   std::vector<uint32_t> ancestors() const;      // per child of the last resample(): its parent
   std::span<const float> tile(uint32_t particle) const;  // rendered depth (metres) of the last score()
-  std::span<const uint32_t> tile_ids(uint32_t particle) const;  // its triangle ids (1 + index in the LOD, 0 = empty)
+  std::span<const uint32_t> tile_ids(uint32_t particle) const;
+  // Explaining away: per pixel of the loaded frame, 0 or 1 + the object whose estimate explains
+  // it. claim(o, T) gives object o every unclaimed pixel where its LOD at pose T is within epsilon
+  // of the observed depth (returns how many); other objects' samples there count as occluded.
+  const std::vector<uint32_t>& claims() const;
+  uint32_t claim(uint32_t object, const glm::mat4& T_cam_obj);  // its triangle ids (1 + index in the LOD, 0 = empty)
   const std::vector<glm::vec4>& albedo(uint32_t mesh) const;   // the LOD's per-triangle albedo (triangle_albedo)
   const std::vector<gpu::BoxData>& boxes() const;
   const std::vector<gpu::ObjectData>& objects() const;

@@ -28,9 +28,11 @@
 //       (r - D)^2 (x^2 + y^2 + 1) < epsilon^2   (the two back-projected points closer than epsilon;
 //       evaluated in this order without fused multiply-add: GLSL `precise`)
 //   n_r += r > 0;  n_b += in_box and D > 0;  n_in += inlier;  n_in_box += inlier and in_box
-//   compared = r > 0 and D > 0;  n_occ += compared and not inlier and r - D > 0 (the observed
-//       surface is in front: occluded);  n_viol += compared and not inlier and r - D < 0 (the sensor
-//       saw beyond the hypothesis's surface: a free-space violation); D = 0 counts in neither.
+//   compared = r > 0 and D > 0;  near = the inlier test above;  foreign = claims[p] is neither 0 nor
+//       1 + the particle's object (explaining away: another object's estimate is there);
+//       inlier = near and not foreign;  n_occ += compared and ((not near and r - D > 0: the observed
+//       surface is in front) or (near and foreign));  n_viol += compared and not near and r - D < 0
+//       (the sensor saw beyond the hypothesis's surface: a free-space violation); D = 0 counts in neither.
 //   Colour, only where the frame has colour (FilterFrame::colour / Observation::colour) and on
 //   inliers: id = the sample's triangle id (1 + index in its LOD, 0 = none; the GPU's id atlas),
 //   m = albedo[mesh][id - 1], o = colour[p]; compared when o.w > 0 and m.w > 0 (n_col += 1);
@@ -85,6 +87,7 @@ struct FilterFrame {
   uint32_t atlas_columns = 1;
   std::span<const glm::vec4> colour{};                 // observed colour per pixel (observed_colour()); empty: none
   std::span<const std::vector<glm::vec4>> albedo{};    // per LOD: per-triangle albedo (triangle_albedo()); empty: none
+  std::span<const uint32_t> claims{};                  // per pixel: 0 or 1 + the claiming object (ParticleFilter::claims()); empty: none
 };
 
 std::vector<glm::vec4> windows(const FilterFrame& f, std::span<const gpu::Particle> particles);
