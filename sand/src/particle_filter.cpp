@@ -49,6 +49,7 @@ struct ParticleFilter::Impl {
   Buffer particles[2], box_buf, object_buf, windows, scores, reductions, cumsum, depth, ancestors;
   Buffer tile_ids, colour, albedo_buf, mesh_buf, claim_buf;
   std::vector<uint32_t> claims;  // per pixel: 0 or 1 + the object whose estimate explains it
+  std::vector<std::vector<gpu::Particle>> proposal_pool;  // per object: the best proposals, for re-proposals
   DepthImage observed;           // the cleaned observed depth of the loaded frame
   bool has_colour = false;  // the current frame's colour is compared
   Buffer dummy;  // bound where a buffer is not allocated yet
@@ -333,6 +334,7 @@ void ParticleFilter::load(const Observation& obs, std::span<const ObjectQuery> o
   m.object_buf.write(m.objects.data(), m.objects.size() * sizeof(gpu::ObjectData));
   m.depth.write(clean.depth.data(), clean.depth.size() * sizeof(float));
   m.claims.assign(clean.depth.size(), 0u);
+  m.proposal_pool.clear();
   m.claim_buf.write(m.claims.data(), m.claims.size() * sizeof(uint32_t));
   m.has_colour = obs.colour && !obs.colour->empty();
   if (m.has_colour) {
@@ -545,14 +547,21 @@ std::vector<ObjectEstimate> ParticleFilter::estimate_islands(const Observation& 
   return out;
 }
 
-void ParticleFilter::propose(const Observation& obs, std::span<const ObjectQuery> queries, std::span<const uint32_t> first_box) {
+void ParticleFilter::propose(const Observation& obs, std::span<const ObjectQuery> queries, std::span<const uint32_t> first_box,
+                             bool from_pool) {
   Impl& m = *impl_;
+  if (m.proposal_pool.size() != queries.size()) m.proposal_pool.assign(queries.size(), {});
   const uint32_t n_obj = static_cast<uint32_t>(queries.size());
   const uint32_t N = m.params.particles;
   std::vector<std::vector<gpu::Particle>> cand(n_obj);
   size_t most = 0;
   for (uint32_t o = 0; o < n_obj; ++o) {
     if (!m.objects[o].range.z) continue;
+    if (from_pool && !m.proposal_pool[o].empty()) {
+      cand[o] = m.proposal_pool[o];
+      most = std::max(most, cand[o].size());
+      continue;
+    }
     const uint32_t boxes = std::min<uint32_t>(m.params.proposal_boxes ? m.params.proposal_boxes : UINT32_MAX,
                                               static_cast<uint32_t>(queries[o].boxes.size()));
     const std::vector<glm::vec4> grid = so3_grid(std::max<uint32_t>(1, m.params.proposals / std::max<uint32_t>(boxes, 1)));
@@ -597,6 +606,12 @@ void ParticleFilter::propose(const Observation& obs, std::span<const ObjectQuery
     m.objects[o].range.z = was_active[o];
     if (scored[o].empty()) continue;
     std::stable_sort(scored[o].begin(), scored[o].end(), [](const auto& a, const auto& b) { return a.first > b.first; });
+    // The pool a later re-proposal (explaining away) re-scores: the best eighth, at least N.
+    if (!from_pool) {
+      const size_t keep = std::min(scored[o].size(), std::max<size_t>(N, cand[o].size() / 8));
+      m.proposal_pool[o].clear();
+      for (size_t i = 0; i < keep; ++i) m.proposal_pool[o].push_back(cand[o][scored[o][i].second]);
+    }
     for (uint32_t i = 0; i < N; ++i) {
       gpu::Particle p = cand[o][scored[o][i % scored[o].size()].second];
       p.meta.z = m.objects[o].range.x + i;
@@ -670,7 +685,7 @@ std::vector<ObjectEstimate> ParticleFilter::estimate_once(const Observation& obs
         }
       if (m.params.proposals > 0) {
         m.object_buf.write(m.objects.data(), m.objects.size() * sizeof(gpu::ObjectData));
-        propose(obs, queries, first_box);
+        propose(obs, queries, first_box, true);
         restart_from_proposals = true;
       }
     }

@@ -112,7 +112,7 @@ struct FilterParams {
   double give_up_fraction = 0.7;
   // Explaining away: an object that stops with its best weight at or above the presence threshold
   // claims the pixels its estimate explains (ParticleFilter::claim); the objects still searching
-  // then count those pixels as occluded, not as inliers, and restart from fresh proposals (their
+  // then count those pixels as occluded, not as inliers, and restart from their best proposals re-scored (their
   // best so far may have used them).
   bool explain_away = false;
   // Islands: each object's particles are split into this many independent sub-populations of
@@ -309,8 +309,10 @@ class ParticleFilter {
   std::vector<ObjectEstimate> estimate_islands(const Observation& obs, std::span<const ObjectQuery> objects,
                                                const ProgressFn& progress);
   // The proposal search (FilterParams::proposals) on the loaded frame: replaces each active
-  // object's current generation by its best candidates.
-  void propose(const Observation& obs, std::span<const ObjectQuery> queries, std::span<const uint32_t> first_box);
+  // object's current generation by its best candidates. from_pool: re-scores only the best
+  // eighth of the object's first proposals (after a claim changed what the frame shows).
+  void propose(const Observation& obs, std::span<const ObjectQuery> queries, std::span<const uint32_t> first_box,
+               bool from_pool = false);
   std::vector<ObjectEstimate> estimate_once(const Observation& obs, std::span<const ObjectQuery> objects,
                                             const ProgressFn& progress);
   std::unique_ptr<Impl> impl_;
