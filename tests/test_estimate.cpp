@@ -8,6 +8,7 @@
 #include <functional>
 #include <set>
 #include <sstream>
+#include <tuple>
 
 #include <glm/gtc/matrix_transform.hpp>
 #include <nlohmann/json.hpp>
@@ -427,7 +428,10 @@ TEST_CASE("estimate cli: --retries searches a rejected object again outside its 
   const fs::path dir = sand::test::temp_dir("retry");
   write_file(dir / "b.json", R"({"21": [{"xmin": 30, "ymin": 160, "xmax": 170, "ymax": 300, "c": 1.0},)"
                              R"( {"xmin": 379, "ymin": 216, "xmax": 540, "ymax": 404, "c": 0.0}]})");
+  // The retries repair what the paper's weight gets wrong, so they are tested with it (and with the
+  // colour verification that decides them, off by default).
   const std::string run = "estimate --quiet --dataset " + ycbv() + " --frame 1 --boxes " + (dir / "b.json").string() +
+                          " --weight paper --search paper --verify-colour true --verify-exclusive true"
                           " --particles 200 --iterations 60 --tile 32 --out-json ";
   std::string out;
   REQUIRE(run_sand(run + (dir / "r0.json").string() + " --retries 0", out) == 0);
@@ -439,7 +443,7 @@ TEST_CASE("estimate cli: --retries searches a rejected object again outside its 
   CHECK(r0["error_mm"].get<double>() > 100);  // on the desk
   CHECK(out.find("0 retry(ies), 0 kept") != std::string::npos);
 
-  REQUIRE(run_sand(run + (dir / "r1.json").string(), out) == 0);  // the default: one round
+  REQUIRE(run_sand(run + (dir / "r1.json").string() + " --retries 1", out) == 0);  // one round (the default is none)
   INFO(out);
   const nlohmann::json r1 = sand::read_json_file(dir / "r1.json")["frames"][0]["objects"][0];
   CHECK(r1["present"].get<bool>());
@@ -454,6 +458,7 @@ TEST_CASE("estimate cli: --retries searches a rejected object again outside its 
   // The box of the first estimate alone: nothing is left to search, so no retry runs.
   write_file(dir / "one.json", R"({"21": [{"xmin": 30, "ymin": 160, "xmax": 170, "ymax": 300, "c": 1.0}]})");
   REQUIRE(run_sand("estimate --quiet --dataset " + ycbv() + " --frame 1 --boxes " + (dir / "one.json").string() +
+                       " --weight paper --search paper --verify-colour true --verify-exclusive true --retries 1"
                        " --particles 200 --iterations 60 --tile 32", out) == 0);
   CHECK(out.find("0 retry(ies), 0 kept") != std::string::npos);
   CHECK(run_sand(run + (dir / "x.json").string() + " --retries 9", out) != 0);  // a command-line error
@@ -577,12 +582,16 @@ TEST_CASE("estimate cli: a small run writes CSV, JSON, boxes and overlay, and th
 }
 
 TEST_CASE("estimate cli: --score-gt scores the ground-truth pose with the filter's own weight") {
-  // With 8 particles and 2 iterations the estimate is poor; the ground-truth pose of every object
-  // must still explain most of its box and its rendering: W = N_in_box/N_b + N_in/N_r + gamma c
-  // with c = 1 (ground-truth boxes) and gamma 0.1 (the default for them). One box per object, so
-  // the best box for the ground truth is the estimate's box (index 0) and both columns agree.
+  // With 8 particles, 2 iterations and 64 proposals the estimate is poor; the ground-truth pose of
+  // every object must still explain most of its box and its rendering. The paper's weight:
+  // W = N_in_box/N_b + N_in/N_r + gamma c <= 2.1 with c = 1 (ground-truth boxes) and gamma 0.1; the
+  // sand weight (the default) adds the colour term: <= 3.1. One box per object, so the best box for
+  // the ground truth is the estimate's box (index 0) and both columns agree.
+  for (const auto& [weight, low, high] : {std::tuple{" --weight paper --search paper", 1.3, 2.1}, std::tuple{"", 1.8, 3.1}}) {
+  CAPTURE(weight);
   std::string out;
-  REQUIRE(run_sand("estimate --quiet --dataset " + ycbv() + " --frame 1 --boxes gt --particles 8 --iterations 2 --score-gt", out) == 0);
+  REQUIRE(run_sand("estimate --quiet --dataset " + ycbv() + " --frame 1 --boxes gt --particles 8 --iterations 2 --proposals 64 --score-gt" +
+                       std::string(weight), out) == 0);
   std::istringstream lines(out);
   std::string line;
   int rows = 0;
@@ -593,8 +602,8 @@ TEST_CASE("estimate cli: --score-gt scores the ground-truth pose with the filter
     if (!(row >> id >> w_est >> w_gt >> w_gt_best >> box >> c >> boxes)) continue;
     INFO(line);
     ++rows;
-    CHECK(w_gt_best > 1.3);
-    CHECK(w_gt_best <= 2.1 + 1e-6);
+    CHECK(w_gt_best > low);
+    CHECK(w_gt_best <= high + 1e-6);
     CHECK(w_gt == doctest::Approx(w_gt_best));
     CHECK(box == 0);
     CHECK(c == 1.0);
@@ -602,6 +611,7 @@ TEST_CASE("estimate cli: --score-gt scores the ground-truth pose with the filter
     CHECK(w_est >= 0.0);
   }
   CHECK(rows == 3);
+  }
 }
 
 TEST_CASE("estimate cli: --all-frames runs every frame of a dataset into one CSV and one JSON") {
@@ -632,7 +642,7 @@ TEST_CASE("estimate cli: --all-frames runs every frame of a dataset into one CSV
   // The flips' principal axes and turns are found once per model file and shared by the frames: the last frame's
   // flip decisions in an --all-frames run (at --presence 0 every estimate reaches them) equal those of a run of that
   // frame alone, so no frame gets another model's axes or turns.
-  const std::string small = " --quiet --dataset " + (dir / "ds").string() + " --boxes gt --particles 8 --iterations 2 --tile 16 --presence 0";
+  const std::string small = " --quiet --dataset " + (dir / "ds").string() + " --boxes gt --particles 8 --iterations 2 --tile 16 --presence 0 --flips true";
   REQUIRE(run_sand("estimate --all-frames" + small + " --out-json " + (dir / "all0.json").string(), out) == 0);
   REQUIRE(run_sand("estimate --scene 1 --frame 1" + small + " --out-json " + (dir / "one0.json").string(), out) == 0);
   const nlohmann::json all0 = sand::read_json_file(dir / "all0.json")["frames"];
@@ -663,9 +673,11 @@ TEST_CASE("estimate cli: --boxes detector (the default) runs stage 1 on the fram
   REQUIRE(run_sand("detect --quiet --dataset " + ycbv() + " --scene 0 --frame 1 --objects 8,14,21 --top-k 100 --out " +
                        (dir / "det.json").string(), out) == 0);
   // The default --boxes is the detector; with --objects the listed classes are looked for.
-  // --presence 0: every estimate reaches the verification, whatever 3 iterations reach;
-  // --min-colour-agreement 1: it rejects every estimate whose colour it measured.
-  int rc = run_sand("estimate --dataset " + ycbv() + " --scene 0 --frame 1 --objects 8,14,21 --presence 0 --min-colour-agreement 1" + small + " --out-boxes " +
+  // --presence 0: every estimate reaches the verification (on request: off by default),
+  // whatever 3 iterations reach; --min-colour-agreement 1: it rejects every estimate whose colour
+  // it measured.
+  int rc = run_sand("estimate --dataset " + ycbv() + " --scene 0 --frame 1 --objects 8,14,21 --presence 0 --min-colour-agreement 1"
+                    " --flips true --verify-colour true --verify-exclusive true" + small + " --out-boxes " +
                         (dir / "used.json").string() + " --out-json " + (dir / "r.json").string(), out);
   INFO(out);
   REQUIRE(rc == 0);
@@ -689,9 +701,6 @@ TEST_CASE("estimate cli: --boxes detector (the default) runs stage 1 on the fram
   const auto j = nlohmann::json::parse(sand::test::read_file(dir / "r.json"));
   CHECK(j["verify_params"]["max_shared"] == 0.5);
   CHECK(j["flip_params"]["enabled"] == true);
-  // Detector boxes have graded confidences: gamma and tau default to the values chosen for them.
-  CHECK(j["params"]["gamma"] == sand::k_graded_gamma);
-  CHECK(j["params"]["tau"] == sand::k_graded_tau);
   int checked = 0, rejected = 0;
   for (const auto& o : j["frames"][0]["objects"]) {
     CAPTURE(o["obj_id"]);
@@ -719,36 +728,61 @@ TEST_CASE("estimate cli: --boxes detector (the default) runs stage 1 on the fram
                     "object 77 is not a class of the detector");
 }
 
-TEST_CASE("estimate cli: gamma, tau, the presence threshold and restarts default by box source, and given values win") {
+TEST_CASE("estimate cli: the sand weight and search by default, the paper's on request, and given values win") {
   const fs::path dir = sand::test::temp_dir("estgamma");
   const std::string small = " --quiet --dataset " + ycbv() + " --scene 0 --frame 1 --objects 21 --particles 8 --iterations 2 --tile 32";
   std::string out;
-  const auto params_of = [&](const std::string& args) {
+  const auto run_json = [&](const std::string& args) {
     const fs::path file = dir / "r.json";
     REQUIRE(run_sand("estimate" + small + args + " --out-json " + file.string(), out) == 0);
-    return nlohmann::json::parse(sand::test::read_file(file))["params"];
+    return nlohmann::json::parse(sand::test::read_file(file));
   };
-  const sand::FilterParams lib;
-  const auto gt = params_of(" --boxes gt");
-  CHECK(gt["gamma"] == lib.gamma);  // equal confidences: the library defaults
-  CHECK(gt["tau"] == lib.tau);
-  CHECK(gt["presence_threshold"] == lib.presence_threshold);
-  CHECK(gt["restarts"] == lib.restarts);
-  CHECK(gt["restart_top_k"] == lib.restart_top_k);
-  CHECK(lib.restarts != sand::k_graded_restarts);
-  CHECK(lib.restart_top_k != sand::k_graded_restart_top_k);
-  CHECK(lib.gamma != sand::k_graded_gamma);
-  CHECK(lib.presence_threshold != sand::k_graded_presence);
-  const auto given = params_of(" --boxes detector --gamma 0.3 --tau 1.9 --presence 1.1 --restarts 0 --restart-top-k 7");
+  const sand::FilterParams paper;
+  const sand::FilterParams sand_lib = sand::sand_defaults();
+  // The defaults: the sand weight and search (sand_defaults), every box source, no post-filter stage.
+  for (const char* boxes : {" --boxes gt", " --boxes detector"}) {
+    CAPTURE(boxes);
+    const auto j = run_json(boxes);
+    const auto p = j["params"];
+    CHECK(p["weight"] == "sand");
+    CHECK(p["gamma"] == sand_lib.gamma);
+    CHECK(p["tau"] == sand_lib.tau);
+    CHECK(p["presence_threshold"] == sand::k_sand_presence);
+    CHECK(p["proposals"] == sand_lib.proposals);
+    CHECK(p["stall_iterations"] == sand_lib.stall_iterations);
+    CHECK(p["explain_away"] == true);
+    CHECK(p["restarts"] == 0);
+    CHECK(p["sharpness_ramp"] == 0);
+    CHECK(j["flip_params"]["enabled"] == false);
+  }
+  CHECK(sand_lib.proposals > 0);
+  CHECK(paper.proposals == 0);
+  // The paper's weight and search: the paper's parameters (FilterParams{}), and with detector
+  // boxes the values chosen for graded confidences with that weight.
+  const auto pg = run_json(" --boxes gt --weight paper --search paper")["params"];
+  CHECK(pg["weight"] == "paper");
+  CHECK(pg["gamma"] == paper.gamma);
+  CHECK(pg["tau"] == paper.tau);
+  CHECK(pg["presence_threshold"] == paper.presence_threshold);
+  CHECK(pg["proposals"] == 0);
+  CHECK(pg["stall_iterations"] == 0);
+  CHECK(pg["explain_away"] == false);
+  CHECK(pg["sharpness_ramp"] == paper.sharpness_ramp);
+  const auto pd = run_json(" --boxes detector --weight paper --search paper")["params"];
+  CHECK(pd["gamma"] == sand::k_graded_gamma);
+  CHECK(pd["tau"] == sand::k_graded_tau);
+  CHECK(pd["presence_threshold"] == sand::k_graded_presence);
+  CHECK(pd["restarts"] == sand::k_graded_restarts);
+  // Given values win over every preset.
+  const auto given = run_json(" --boxes detector --weight paper --gamma 0.3 --tau 1.9 --presence 1.1 --restarts 0 --restart-top-k 7")["params"];
   CHECK(given["restarts"] == 0);
   CHECK(given["restart_top_k"] == 7);
   CHECK(given["gamma"] == 0.3);
   CHECK(given["tau"] == 1.9);
   CHECK(given["presence_threshold"] == 1.1);
-  const auto one = params_of(" --boxes detector --gamma 0.4");
-  CHECK(one["gamma"] == 0.4);
-  CHECK(one["tau"] == sand::k_graded_tau);
-  CHECK(one["presence_threshold"] == sand::k_graded_presence);
-  CHECK(one["restarts"] == sand::k_graded_restarts);
-  CHECK(one["restart_top_k"] == sand::k_graded_restart_top_k);
+  const auto s2 = run_json(" --boxes gt --presence 0.9 --proposals 64 --stall 3 --tau 2.5")["params"];
+  CHECK(s2["presence_threshold"] == 0.9);
+  CHECK(s2["proposals"] == 64);
+  CHECK(s2["stall_iterations"] == 3);
+  CHECK(s2["tau"] == 2.5);
 }

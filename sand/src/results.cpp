@@ -124,7 +124,13 @@ json params_json(const FilterParams& p) {
           {"sigma_r_min_deg", p.noise.sigma_r_min_deg}, {"decay", p.noise.decay}, {"seed", p.seed},
           {"sharpness", p.sharpness}, {"sharpness_start", p.sharpness_start}, {"sharpness_ramp", p.sharpness_ramp},
           {"init_depth_quantile_min", p.init_depth_quantile_min}, {"init_depth_quantile_max", p.init_depth_quantile_max},
-          {"islands", p.islands}, {"restarts", p.restarts}, {"restart_top_k", p.restart_top_k}};
+          {"islands", p.islands}, {"restarts", p.restarts}, {"restart_top_k", p.restart_top_k},
+          {"weight", p.weight == WeightKind::sand ? "sand" : "paper"}, {"violation_weight", p.violation_weight},
+          {"occlusion_weight", p.occlusion_weight}, {"colour_weight", p.colour_weight},
+          {"colour_angle_deg", p.colour_angle_deg}, {"proposals", p.proposals}, {"proposal_boxes", p.proposal_boxes},
+          {"stall_iterations", p.stall_iterations}, {"stall_tolerance", p.stall_tolerance},
+          {"give_up_iterations", p.give_up_iterations}, {"give_up_fraction", p.give_up_fraction},
+          {"explain_away", p.explain_away}};
 }
 
 // Reading back: every access names the file and the entry on failure.
