@@ -554,11 +554,15 @@ void ParticleFilter::propose(const Observation& obs, std::span<const ObjectQuery
   const uint32_t n_obj = static_cast<uint32_t>(queries.size());
   const uint32_t N = m.params.particles;
   std::vector<std::vector<gpu::Particle>> cand(n_obj);
+  const std::vector<gpu::Particle> current = from_pool ? particles() : std::vector<gpu::Particle>{};
   size_t most = 0;
   for (uint32_t o = 0; o < n_obj; ++o) {
     if (!m.objects[o].range.z) continue;
     if (from_pool && !m.proposal_pool[o].empty()) {
+      // The pool and the object's current generation, re-scored together: a refined pose that
+      // the claims leave intact keeps its place.
       cand[o] = m.proposal_pool[o];
+      for (uint32_t i = 0; i < N; ++i) cand[o].push_back(current[m.objects[o].range.x + i]);
       most = std::max(most, cand[o].size());
       continue;
     }
@@ -639,6 +643,7 @@ std::vector<ObjectEstimate> ParticleFilter::estimate_once(const Observation& obs
   std::vector<double> best_at_stall(n_obj, -1.0);  // best weight when the stall window began
   bool restart_from_proposals = false;             // the generation is a fresh proposal: score it, do not resample
   std::vector<uint32_t> stall_start(n_obj, 0);
+  std::vector<uint32_t> started(n_obj, 0);  // iteration of the object's (re)start
   for (uint32_t k = 0; k < m.params.max_iterations; ++k) {
     // Generation k is generation k-1 resampled with the noise of iteration k-1, then scored.
     if (k == 0 || restart_from_proposals) score(); else step(k - 1);
@@ -665,7 +670,8 @@ std::vector<ObjectEstimate> ParticleFilter::estimate_once(const Observation& obs
         stall_start[o] = k;
       }
       const bool stalled = m.params.stall_iterations > 0 && k - stall_start[o] >= m.params.stall_iterations;
-      const bool hopeless = m.params.give_up_iterations > 0 && k + 1 >= m.params.give_up_iterations &&
+      // Counted from the object's (re)start: a claim restarts the others' search (explaining away).
+      const bool hopeless = m.params.give_up_iterations > 0 && k + 1 >= started[o] + m.params.give_up_iterations &&
                             best[o] < m.params.give_up_fraction * m.params.presence_threshold;
       if (k + 1 >= m.params.min_iterations && (e.mean_weight > m.params.tau || stalled || hopeless)) {
         e.converged = !hopeless;
@@ -682,6 +688,7 @@ std::vector<ObjectEstimate> ParticleFilter::estimate_once(const Observation& obs
           best[o] = -1.0;
           best_at_stall[o] = -1.0;
           stall_start[o] = k + 1;
+          started[o] = k + 1;
         }
       if (m.params.proposals > 0) {
         m.object_buf.write(m.objects.data(), m.objects.size() * sizeof(gpu::ObjectData));
