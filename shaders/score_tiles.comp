@@ -89,7 +89,7 @@ void main() {
     uvec4 e = partial2[0];
     precise float weight;
     if (pc.extra.y == SAND_WEIGHT_SAND) {
-      weight = sand_weight(c.x, c.z, c.w, e.x, e.y, e.z, e.w, pc.weights, pc.sand, box.info.x);
+      weight = sand_weight(c.x, c.y, c.z, c.w, e.x, e.y, e.z, e.w, pc.weights, pc.sand, box.info.x);
     } else {
       precise float w_box = c.x > 0u ? float(c.z) / float(c.x) : 0.0;
       precise float w_hyp = c.y > 0u ? float(c.w) / float(c.y) : 0.0;

@@ -124,7 +124,7 @@ TEST_CASE("sand weight: half the pose hidden by a step in front of it scores abo
   CHECK(s[0].weight.x > s[1].weight.x + 0.8);  // (0.8 - 1/3) for the fit and again for the colour
 }
 
-TEST_CASE("sand weight: a pose over missing depth is neither confirmed nor refuted there") {
+TEST_CASE("sand weight: a pose over missing depth is neither confirmed nor refuted there, and not fully confirmed") {
   Wall w;
   // Move the box up so that its top part lies over the hole (rows 0-9).
   const std::vector<Mesh> lods{w.red};
@@ -141,9 +141,13 @@ TEST_CASE("sand weight: a pose over missing depth is neither confirmed nor refut
   CHECK(s.n_in < s.n_r);  // part of the footprint has no observed depth
   CHECK(s.n_occ == 0);
   CHECK(s.n_viol == 0);
-  // The fit term sees only the samples with depth: all of them inliers.
+  // The samples without depth count a quarter in the fit's denominator, like hidden ones: neither
+  // confirmed nor refuted, but no pose is fully confirmed by what the sensor did not see.
   const double box_term = double(s.n_in_box) / double(std::max(s.n_b, s.n_in + s.n_viol));
-  CHECK(s.weight.x == doctest::Approx(box_term + 1.0 + 1.0 + w.params.gamma).epsilon(1e-5));
+  const double fit = double(s.n_in) / (s.n_in + 0.25 * (s.n_r - s.n_in));
+  CHECK(fit < 0.99);
+  CHECK(fit > 0.5);
+  CHECK(s.weight.x == doctest::Approx(box_term + fit + fit + w.params.gamma).epsilon(1e-5));
   // The paper's weight counts the hole against the pose.
   w.params.weight = WeightKind::paper;
   const reference::FilterFrame fp{Observation{&w.depth, w.K}, w.params, w.boxes, w.objects, lods, 1};
@@ -227,4 +231,24 @@ TEST_CASE("sand weight: pixels another object's estimate explains count as occlu
   const gpu::TileScore own = w.score(1.0f, w.red);
   CHECK(own.n_in == free.n_in);
   CHECK(own.weight.x == free.weight.x);
+}
+
+TEST_CASE("sand weight: a pose that leaves the image is not confirmed by its few inliers (bug: it scored as fully confirmed)") {
+  // Real frame 1 (seed 2), the mug: a pose at the image's bottom edge with 1 inlier among 298
+  // rendered samples, the rest outside the image (no depth), scored W 2.1, above the true pose's
+  // 2.49. Here: the box moved down until only its top rows remain in the image.
+  const Wall w;
+  const gpu::Particle p = make_particle(glm::translate(glm::mat4(1.0f), glm::vec3(0.0f, 0.145f, 1.02f)), 0, 0);
+  const std::vector<Mesh> lods{w.red};
+  const std::vector<std::vector<glm::vec4>> albedo{triangle_albedo(w.red, w.red)};
+  const reference::FilterFrame f{Observation{&w.depth, w.K}, w.params, w.boxes, w.objects, lods, 1, w.colour, albedo};
+  const std::vector<gpu::Particle> ps{p};
+  const auto wins = reference::windows(f, ps);
+  std::vector<std::vector<uint32_t>> ids;
+  const auto tiles = reference::render_tiles(f, ps, wins, &ids);
+  const gpu::TileScore s = reference::scores(f, ps, wins, tiles, ids)[0];
+  REQUIRE(s.n_in > 0);
+  CHECK(s.n_in * 10 < s.n_r);
+  const gpu::TileScore on = w.score(1.0f, w.red);
+  CHECK(s.weight.x < 0.5 * on.weight.x);
 }

@@ -171,7 +171,7 @@ struct Counts {
   gpu::TileScore score(const FloatParams& fp, float c) const {
     float weight = 0;
     if (fp.sand) {
-      weight = gpu::sand_weight(n_b, n_in_box, n_in, n_occ, n_viol, n_col, n_agree,
+      weight = gpu::sand_weight(n_b, n_r, n_in_box, n_in, n_occ, n_viol, n_col, n_agree,
                                 glm::vec4(fp.alpha, fp.beta, fp.gamma, fp.epsilon), fp.sand_coefficients, c);
     } else {
       const float w_box = n_b > 0 ? static_cast<float>(n_in_box) / static_cast<float>(n_b) : 0.0f;

@@ -98,23 +98,28 @@ struct FilterPush {
 #define SAND_WEIGHT_SAND 1u
 
 // The sand weight (SPEC 3b) from the counts, the same expression on the GPU and the CPU:
-//   visible = n_in + lambda n_viol + rho n_occ
+//   unseen  = n_r - n_in - n_viol - n_occ   (rendered samples without observed depth, or outside the image)
+//   visible = n_in + lambda n_viol + rho (n_occ + unseen)
 //   W = alpha n_in_box / max(n_b, n_in + n_viol) + beta n_in / visible
 //       + kappa (n_agree + (n_in - n_col) / 2) / visible + gamma c
 // (a ratio with a zero denominator is 0). Inliers whose colours could not be compared count half.
+// A sample the sensor did not see (hidden behind something, or without depth) is evidence neither
+// way, but counts rho in the denominator, so that a pose with hardly anything observed (off the
+// image, over a hole) cannot score as fully confirmed by its few inliers.
 // The box term is the paper's (how much of the box the pose explains) unless the pose shows more
 // samples than the box holds: then it is how much of the pose the box explains, so that a pose
 // which covers a small box (a detector's box on part of another object) does not score it whole.
 #ifdef __cplusplus
-inline float sand_weight(uint n_b, uint n_in_box, uint n_in, uint n_occ, uint n_viol, uint n_col, uint n_agree,
+inline float sand_weight(uint n_b, uint n_r, uint n_in_box, uint n_in, uint n_occ, uint n_viol, uint n_col, uint n_agree,
                          vec4 w, vec4 s, float c) {
 #else
-float sand_weight(uint n_b, uint n_in_box, uint n_in, uint n_occ, uint n_viol, uint n_col, uint n_agree,
+float sand_weight(uint n_b, uint n_r, uint n_in_box, uint n_in, uint n_occ, uint n_viol, uint n_col, uint n_agree,
                   vec4 w, vec4 s, float c) {
 #endif
   uint box_den = max(n_b, n_in + n_viol);
+  uint unseen = n_r - n_in - n_viol - n_occ;
   SAND_PRECISE float w_box = box_den > 0u ? float(n_in_box) / float(box_den) : 0.0f;
-  SAND_PRECISE float visible = float(n_in) + s.x * float(n_viol) + s.y * float(n_occ);
+  SAND_PRECISE float visible = float(n_in) + s.x * float(n_viol) + s.y * float(n_occ + unseen);
   SAND_PRECISE float w_fit = visible > 0.0f ? float(n_in) / visible : 0.0f;
   SAND_PRECISE float w_col = visible > 0.0f ? (float(n_agree) + 0.5f * float(n_in - n_col)) / visible : 0.0f;
   SAND_PRECISE float total = w.x * w_box + w.y * w_fit + s.z * w_col + w.z * c;

@@ -51,10 +51,10 @@ struct FilterParams {
   uint32_t particles = 625;         // per object (paper: 625)
   WeightKind weight = WeightKind::paper;
   // The sand weight's coefficients (WeightKind::sand; see gpu::sand_weight):
-  //   visible = n_in + violation_weight n_viol + occlusion_weight n_occ
+  //   visible = n_in + violation_weight n_viol + occlusion_weight (n_occ + unseen samples)
   //   W = alpha n_in_box / n_b + beta n_in / visible + colour_weight colour / visible + gamma c
   double violation_weight = 2.0;    // lambda: a free-space violation counts against as much as 2 inliers for
-  double occlusion_weight = 0.25;   // rho: an occluded sample counts a quarter (fully hidden poses do not win)
+  double occlusion_weight = 0.25;   // rho: a sample not seen (occluded, no depth, off the image) counts a quarter
   double colour_weight = 1.0;       // kappa: inliers whose colour agrees (uncompared ones count half)
   double colour_angle_deg = 20.0;   // degrees: largest angle between observed and model RGB that agrees
   uint32_t max_iterations = 200;    // paper: 200
