@@ -39,14 +39,17 @@ struct Wall {
     params.tile_size = 64;
   }
 
-  // The box's front face (z = -0.02 in the model frame) at camera depth z.
   std::vector<uint32_t> claims;  // explaining away: empty, or per pixel
 
-  gpu::TileScore score(float z, const Mesh& model) const {
+  // The box's front face (z = -0.02 in the model frame) at camera depth z.
+  gpu::TileScore score(float z, const Mesh& model) const { return score_at(glm::vec3(0, 0, z + 0.02f), model); }
+
+  // The model translated to t (camera frame, metres), scored on its own tile.
+  gpu::TileScore score_at(const glm::vec3& t, const Mesh& model) const {
     const std::vector<Mesh> lods{model};
     const std::vector<std::vector<glm::vec4>> albedo{triangle_albedo(model, model)};
     const reference::FilterFrame f{Observation{&depth, K}, params, boxes, objects, lods, 1, colour, albedo, claims};
-    const gpu::Particle p = make_particle(glm::translate(glm::mat4(1.0f), glm::vec3(0, 0, z + 0.02f)), 0, 0);
+    const gpu::Particle p = make_particle(glm::translate(glm::mat4(1.0f), t), 0, 0);
     const std::vector<gpu::Particle> ps{p};
     const auto wins = reference::windows(f, ps);
     std::vector<std::vector<uint32_t>> ids;
@@ -130,13 +133,13 @@ TEST_CASE("sand weight: a pose over missing depth is neither confirmed nor refut
   const std::vector<Mesh> lods{w.red};
   const std::vector<std::vector<glm::vec4>> albedo{triangle_albedo(w.red, w.red)};
   w.boxes[0].rect = glm::vec4(20, 0, 60, 40);
+  const gpu::TileScore s = w.score_at(glm::vec3(0, -0.05f, 1.02f), w.red);
+  // The same tile scored with the paper's weight (below).
   const reference::FilterFrame f{Observation{&w.depth, w.K}, w.params, w.boxes, w.objects, lods, 1, w.colour, albedo};
   const gpu::Particle p = make_particle(glm::translate(glm::mat4(1.0f), glm::vec3(0, -0.05f, 1.02f)), 0, 0);
   const std::vector<gpu::Particle> ps{p};
   const auto wins = reference::windows(f, ps);
-  std::vector<std::vector<uint32_t>> ids;
-  const auto tiles = reference::render_tiles(f, ps, wins, &ids);
-  const gpu::TileScore s = reference::scores(f, ps, wins, tiles, ids)[0];
+  const auto tiles = reference::render_tiles(f, ps, wins);
   CHECK(s.n_in > 0);
   CHECK(s.n_in < s.n_r);  // part of the footprint has no observed depth
   CHECK(s.n_occ == 0);
@@ -238,15 +241,7 @@ TEST_CASE("sand weight: a pose that leaves the image is not confirmed by its few
   // rendered samples, the rest outside the image (no depth), scored W 2.1, above the true pose's
   // 2.49. Here: the box moved down until only its top rows remain in the image.
   const Wall w;
-  const gpu::Particle p = make_particle(glm::translate(glm::mat4(1.0f), glm::vec3(0.0f, 0.145f, 1.02f)), 0, 0);
-  const std::vector<Mesh> lods{w.red};
-  const std::vector<std::vector<glm::vec4>> albedo{triangle_albedo(w.red, w.red)};
-  const reference::FilterFrame f{Observation{&w.depth, w.K}, w.params, w.boxes, w.objects, lods, 1, w.colour, albedo};
-  const std::vector<gpu::Particle> ps{p};
-  const auto wins = reference::windows(f, ps);
-  std::vector<std::vector<uint32_t>> ids;
-  const auto tiles = reference::render_tiles(f, ps, wins, &ids);
-  const gpu::TileScore s = reference::scores(f, ps, wins, tiles, ids)[0];
+  const gpu::TileScore s = w.score_at(glm::vec3(0.0f, 0.145f, 1.02f), w.red);
   REQUIRE(s.n_in > 0);
   CHECK(s.n_in * 10 < s.n_r);
   const gpu::TileScore on = w.score(1.0f, w.red);

@@ -20,7 +20,7 @@ echo "== sand detect (stage 1 alone: the best box per class; stage 2 gets the 10
 "$build/sand/sand" detect --dataset assets/ycbv-real --scene 0 --frame 1 --top-k 100 \
   --out "$out/boxes.json" --heatmaps "$out/heatmaps.png"
 echo
-echo "== sand estimate (both stages from RGB-D: detector boxes, then 625 particles, up to 200 iterations)"
+echo "== sand estimate (both stages from RGB-D: detector boxes, then the sand weight and search, SPEC 3b)"
 "$build/sand/sand" estimate --dataset assets/ycbv-real --scene 0 --frame 1 --boxes detector \
   --overlay "$out/overlay.png" --out-json "$out/estimate.json" --out-csv "$out/estimate.csv"
 echo
