@@ -121,11 +121,8 @@ struct FilterParams {
   // object's estimate is the island whose best weight is the highest. The same number of
   // hypotheses is scored per iteration. Why: with a detector's boxes (up to 100 per class,
   // spread over the object and elsewhere) one population locks onto whichever roughly fitting
-  // mode it finds first, and which one that is varies from run to run, while the weight
-  // prefers the true pose (see the issue notes). Measured with detector boxes (the other
-  // defaults): 2 islands put 50.0 % of the 8 validation scenes' objects under 2 cm against
-  // 35.0 % (14 -> 20 of 40), but 47.5 % of benchmark scenes 0-9's against 50.8 % (30 -> 28 of
-  // 59), in about the same time: a gain that did not carry over, so the default stays 1.
+  // mode it finds first, and which one that is varies from run to run. Default 1 (measurements:
+  // docs/benchmarks.md, paper-weight era).
   uint32_t islands = 1;
   // Restarts: after the search, every object whose estimate is present is searched this many
   // times more, each time by a fresh, independent population (all of its particles, islands as
@@ -140,13 +137,8 @@ struct FilterParams {
   // restart 1 see every box. 0 = every restart sees every box. Why: a detector passes up to 100
   // boxes per class, so a search gives each box about 6 particles of uniformly random rotation;
   // where it locked onto a wrong box, the true pose often weighs more in a box near the top of the
-  // list (--score-gt on benchmark scene 16: the cat's true pose weighs 2.64 in the detector's
-  // second box against the estimate's 2.27 in its seventh), and a restart over the same 100
-  // boxes gives that box no more particles. The two kinds of search find different modes: on the
-  // 8 validation scenes (make-scenes --seed 3), restart 1 on the top 20 boxes instead of all of
-  // them put 18 of 40 objects under 2 cm against 19, while keeping, per object, the higher best
-  // weight of the two would have put 22 there (see the issue notes). 0 here (the library's and
-  // other box sources' default); detector boxes use k_graded_restart_top_k.
+  // list, and a restart over the same 100 boxes gives that box no more particles. 0 here;
+  // the paper weight with detector boxes uses k_graded_restart_top_k (docs/benchmarks.md).
   uint32_t restart_top_k = 0;
 };
 
@@ -175,35 +167,17 @@ uint64_t restart_seed(uint64_t seed, uint32_t restart);
 std::vector<uint32_t> top_boxes(std::span<const Box> boxes, uint32_t k);
 
 // gamma and tau for boxes of graded confidence (a detector's; `sand estimate --boxes detector`
-// uses them unless told otherwise). Chosen on 8 validation scenes (make-scenes --seed 3, not the
-// benchmark; 40 instances, detector boxes): under 2 cm 20 % at gamma 0.1 (tau 1.5) and at 0.5
-// (tau 1.8), 30-32.5 % at 1 (tau 1.5-2.3) and at 2 (tau 3). tau 2.3 asks of the fit terms what
-// 1.5 asks at gamma 0.1 when c is near 1; at 1.5 the filter stopped after about 34 iterations with
-// coarse poses (17.5 % under 1 cm against 30 %).
+// uses them with --weight paper unless told otherwise); chosen on the validation scenes
+// (docs/benchmarks.md).
 inline constexpr double k_graded_gamma = 1.0;
 inline constexpr double k_graded_tau = 2.3;
 // The presence threshold for graded boxes: at gamma 1 a poor fit in a box of c near 1 already
-// weighs about 1.5-2, so 0.6 never fires. Chosen on the same 8 validation scenes with every class
-// the detector proposes (84 objects, 40 present claims): 2.0 and 2.1 keep all 31 true claims and
-// drop 5 and 7 of the 9 false ones, 2.2 loses 2 true ones; 2.0 leaves that margin. On the
-// benchmark (30 scenes, not used to choose it) presence precision rose from 0.675 to 0.780 at the
-// same recall (0.789) and accuracy.
+// weighs about 1.5-2, so 0.6 never fires (docs/benchmarks.md).
 inline constexpr double k_graded_presence = 2.0;
-// Restarts for detector boxes (FilterParams::restarts). On benchmark scenes 0-9 (make-scenes
-// --seed 1, 59 instances, the other defaults) one restart put 35 of 59 objects under 2 cm against
-// 30 (AUC 0.632 against 0.571, presence P/R 0.746 / 0.847 against 0.731 / 0.831), at 255 s per
-// frame against 214 s on 2 cores with lavapipe; the choice came from the per-object disagreements
-// of earlier full runs (validation scenes and scenes 0-9), where the run with the higher best
-// weight was the right one in 8 of 9 cases. The second restart, on the best boxes only
-// (k_graded_restart_top_k), was added after all 30 benchmark scenes had been run with one.
+// Restarts for detector boxes with the paper weight (FilterParams::restarts; docs/benchmarks.md).
 inline constexpr uint32_t k_graded_restarts = 2;
 // restart_top_k for detector boxes: restart 2 searches the 20 most confident boxes per class
-// (FilterParams::restart_top_k). 20 from stage 1's recall on the validation scenes: a box with
-// IoU > 0.5 among the 20 best for 36 of 40 objects, 38 among the 100 best. With it and two
-// restarts (k_graded_restarts), all 30 benchmark scenes (make-scenes --seed 1, 166 instances)
-// put 101 objects under 2 cm against 97 with one restart (AUC 0.647 against 0.620), 63 of 107
-// against 60 on scenes 10-29, which played no part in choosing it, at 381 s per frame against
-// 288 s on 2 cores with lavapipe (the README has the rest).
+// (FilterParams::restart_top_k), with the paper weight (docs/benchmarks.md).
 inline constexpr uint32_t k_graded_restart_top_k = 20;
 
 // What to look for: one object with its model and its boxes.
