@@ -573,7 +573,7 @@ void ParticleFilter::propose(const Observation& obs, std::span<const ObjectQuery
     most = std::max(most, cand[o].size());
   }
   if (most == 0) return;
-  std::vector<gpu::Particle> start = particles();
+  std::vector<gpu::Particle> start = from_pool ? current : particles();  // one read of the generation
   std::vector<std::vector<std::pair<float, uint32_t>>> scored(n_obj);  // (weight, candidate) per object
   const std::vector<uint32_t> was_active = [&] {
     std::vector<uint32_t> a(n_obj);
