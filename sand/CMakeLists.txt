@@ -4,13 +4,11 @@ add_library(sand_core STATIC
   src/particle_filter.cpp
   src/boxes.cpp
   src/results.cpp
+  src/estimate_config.cpp
   src/eval.cpp
   src/eval_boxes.cpp
-  src/evidence.cpp
   src/observed_colour.cpp
   src/pose_scan.cpp
-  src/verify.cpp
-  src/flips.cpp
   src/near_symmetry.cpp
   src/filter_reference.cpp
   src/synth/object_set.cpp
@@ -38,7 +36,6 @@ add_executable(sand
   app/cmd_detect.cpp
   app/cmd_make_scenes.cpp
   app/cmd_eval.cpp
-  app/cmd_verify.cpp
   app/eval_plot.cpp)
 target_link_libraries(sand PRIVATE sand::core sand::engine sand::detector CLI11::CLI11 nlohmann_json::nlohmann_json sand::warnings)
 # The bundled real data the defaults of `sand bench` and the demo point at.

@@ -14,6 +14,7 @@ add_executable(sand_tests
   test_cli.cpp
   test_detector.cpp
   test_estimate.cpp
+  test_estimate_config.cpp
   test_eval.cpp
   test_filter_reference.cpp
   test_sand_weight.cpp
@@ -21,8 +22,6 @@ add_executable(sand_tests
   test_filter_e2e.cpp
   test_synth.cpp
   test_color_render.cpp
-  test_verify.cpp
-  test_flips.cpp
   test_near_symmetry.cpp
   test_rendered_symmetry.cpp
   ${PROJECT_SOURCE_DIR}/sand/app/eval_plot.cpp)

@@ -136,29 +136,12 @@ TEST_CASE("boxes: clipping to the image drops boxes entirely outside") {
   CHECK(sand::test::same_box(out[1], sand::Box{600, 400, 640, 480, 1.0}));
 }
 
-TEST_CASE("boxes: the fraction inside a region, and the boxes outside regions") {
+TEST_CASE("boxes: the area two boxes share") {
   const sand::Box region{100, 100, 200, 200, 1.0};
-  CHECK(sand::fraction_inside({120, 120, 180, 180, 1.0}, region) == doctest::Approx(1.0));
-  CHECK(sand::fraction_inside({150, 100, 250, 200, 1.0}, region) == doctest::Approx(0.5));
-  CHECK(sand::fraction_inside({0, 0, 400, 400, 1.0}, region) == doctest::Approx(1.0 / 16));
-  CHECK(sand::fraction_inside({200, 100, 300, 200, 1.0}, region) == 0.0);  // touching is not inside
-  CHECK(sand::fraction_inside({150, 150, 150, 160, 1.0}, region) == 0.0);  // no area
-  const std::vector<sand::Box> boxes = {{120, 120, 180, 180, 0.9}, {140, 100, 240, 200, 0.8}, {0, 0, 400, 400, 0.7},
-                                        {300, 300, 350, 350, 0.6}, {10, 10, 60, 60, 0.5}};
-  // 0.6 of the second box is inside the first region: left out at 0.5, kept at 0.6.
-  auto left = sand::indices_outside(boxes, {region}, 0.5);
-  REQUIRE(left.size() == 3);
-  CHECK(boxes[left[0]].c == 0.7);
-  CHECK(boxes[left[1]].c == 0.6);
-  CHECK(boxes[left[2]].c == 0.5);
-  CHECK(sand::indices_outside(boxes, {region}, 0.6).size() == 4);
-  // Every region counts on its own.
-  left = sand::indices_outside(boxes, {region, sand::Box{0, 0, 70, 70, 1.0}}, 0.5);
-  REQUIRE(left.size() == 2);
-  CHECK(boxes[left[0]].c == 0.7);
-  CHECK(boxes[left[1]].c == 0.6);
-  CHECK(sand::indices_outside(boxes, {}, 0.0).size() == boxes.size());
-  CHECK(error_of([&] { sand::indices_outside(boxes, {region}, 1.5); }).find("max_inside") != std::string::npos);
+  CHECK(sand::box_intersection({120, 120, 180, 180, 1.0}, region) == doctest::Approx(3600));
+  CHECK(sand::box_intersection({150, 100, 250, 200, 1.0}, region) == doctest::Approx(5000));
+  CHECK(sand::box_intersection({200, 100, 300, 200, 1.0}, region) == 0.0);  // touching is not sharing
+  CHECK(sand::box_intersection({150, 150, 150, 160, 1.0}, region) == 0.0);  // no area
 }
 
 TEST_CASE("boxes: JSON file round trip and validation naming the file and the entry") {
@@ -208,8 +191,6 @@ sand::FrameResult sample_result() {
   present.estimate.refined_box = {10, 20, 110, 220, 1.75};
   present.estimate.box_index = 3;
   present.estimate.box = {12, 18, 100, 230, 0.8};
-  present.estimate.island = 1;
-  present.estimate.restart = 2;
   present.error_m = 0.0123;
   present.metric = "ADD";
   sand::ObjectResult absent;
@@ -258,8 +239,6 @@ TEST_CASE("results: JSON round trip") {
   sand::FilterParams params;
   params.sharpness_ramp = 17;  // every parameter the run used is recorded (the tempering ones were missing)
   params.sharpness_start = 2;
-  params.restarts = 3;
-  params.restart_top_k = 20;
   sand::write_results_json(file, std::span(&f, 1), &params);
   CHECK(read_file(file).find("\"t_mm\"") != std::string::npos);
   const nlohmann::json pj = sand::read_json_file(file)["params"];
@@ -267,8 +246,6 @@ TEST_CASE("results: JSON round trip") {
   CHECK(pj["sharpness_start"] == 2);
   CHECK(pj["sharpness"] == params.sharpness);
   CHECK(pj["init_depth_quantile_min"] == params.init_depth_quantile_min);
-  CHECK(pj["restarts"] == 3);
-  CHECK(pj["restart_top_k"] == 20);
   const auto back = sand::read_results_json(file);
   REQUIRE(back.size() == 1);
   CHECK(back[0].scene_id == 3);
@@ -285,8 +262,6 @@ TEST_CASE("results: JSON round trip") {
   CHECK(sand::test::same_box(a.estimate.refined_box, b.estimate.refined_box));
   CHECK(sand::test::same_box(a.estimate.box, b.estimate.box));  // the box the estimate's particle carries
   CHECK(a.estimate.box_index == 3);
-  CHECK(a.estimate.island == 1);
-  CHECK(a.estimate.restart == 2);  // which search the estimate came from
   for (int c = 0; c < 4; ++c)
     for (int r = 0; r < 4; ++r) CHECK(a.estimate.T_cam_obj[c][r] == doctest::Approx(b.estimate.T_cam_obj[c][r]).epsilon(1e-6));
   REQUIRE(a.error_m);
@@ -350,7 +325,7 @@ TEST_CASE("metrics: model points from .xyz and PLY, with errors naming the file 
 TEST_CASE("estimate cli: bad input gives one clear error and exit code 2") {
   const std::string base = "estimate --quiet --dataset " + ycbv() + " --scene 0 --frame 1 ";
   const fs::path dir = sand::test::temp_dir("estbad");
-  SUBCASE("zero particles") { expect_sand_error(base + "--particles 0", "--particles must be at least 1"); }
+  SUBCASE("zero particles") { expect_sand_error(base + "--particles 0", "filter.particles must be at least 1, got 0"); }
   SUBCASE("an object id without a model") { expect_sand_error(base + "--objects 8,99", "object 99 has no model"); }
   SUBCASE("a malformed --objects list") { expect_sand_error(base + "--objects 8,x", "\"x\" is not an object id"); }
   SUBCASE("malformed boxes JSON") {
@@ -420,61 +395,44 @@ TEST_CASE("estimate cli: a box entirely outside the image makes the object absen
   CHECK_FALSE(back[0].objects[0].estimate.present);
 }
 
-TEST_CASE("estimate cli: --retries searches a rejected object again outside its rejected estimate") {
+TEST_CASE("estimate cli: the sand weight finds the foam brick whose most confident box lies on the desk") {
   // The foam brick (red) of real frame 1 with two boxes: one on the grey desk left of the gelatin
-  // box with c = 1, which draws every particle, and its ground-truth box with c = 0, which draws
-  // none. The first estimate lies on the desk and the colour check rejects it; the retry searches
-  // the boxes outside that estimate's footprint and box, which leaves the ground-truth box.
-  const fs::path dir = sand::test::temp_dir("retry");
+  // box with c = 1 and its ground-truth box with c = 0. The paper's weight puts the brick on the
+  // desk (the case the retries after a colour verification were built to repair, before they were
+  // retired); the sand weight's colour and free-space terms must prefer the true box by themselves.
+  const fs::path dir = sand::test::temp_dir("desk_box");
   write_file(dir / "b.json", R"({"21": [{"xmin": 30, "ymin": 160, "xmax": 170, "ymax": 300, "c": 1.0},)"
                              R"( {"xmin": 379, "ymin": 216, "xmax": 540, "ymax": 404, "c": 0.0}]})");
-  // The retries repair what the paper's weight gets wrong, so they are tested with it (and with the
-  // colour verification that decides them, off by default).
   const std::string run = "estimate --quiet --dataset " + ycbv() + " --frame 1 --boxes " + (dir / "b.json").string() +
-                          " --weight paper --search paper --verify-colour true --verify-exclusive true"
-                          " --particles 200 --iterations 60 --tile 32 --out-json ";
+                          " --presence 0 --out-json ";
   std::string out;
-  REQUIRE(run_sand(run + (dir / "r0.json").string() + " --retries 0", out) == 0);
+  REQUIRE(run_sand(run + (dir / "paper.json").string() + " --weight paper --search paper --particles 200" +
+                       sand::test::filter_config("\"max_iterations\": 60, \"tile_size\": 32"), out) == 0);
   INFO(out);
-  const nlohmann::json r0 = sand::read_json_file(dir / "r0.json")["frames"][0]["objects"][0];
-  CHECK_FALSE(r0["present"].get<bool>());
-  CHECK(r0["reason"].get<std::string>().find("verify: colour") == 0);
-  CHECK_FALSE(r0.contains("retry"));
-  CHECK(r0["error_mm"].get<double>() > 100);  // on the desk
-  CHECK(out.find("0 retry(ies), 0 kept") != std::string::npos);
-
-  REQUIRE(run_sand(run + (dir / "r1.json").string() + " --retries 1", out) == 0);  // one round (the default is none)
+  const nlohmann::json paper = sand::read_json_file(dir / "paper.json")["frames"][0]["objects"][0];
+  CHECK(paper["error_mm"].get<double>() > 100);  // on the desk
+  CHECK(paper["box_index"] == 0);
+  REQUIRE(run_sand(run + (dir / "sand.json").string(), out) == 0);  // the defaults
   INFO(out);
-  const nlohmann::json r1 = sand::read_json_file(dir / "r1.json")["frames"][0]["objects"][0];
-  CHECK(r1["present"].get<bool>());
-  CHECK(r1["error_mm"].get<double>() < 10);  // ADD-S (the brick is symmetric)
-  REQUIRE(r1.contains("retry"));
-  CHECK(r1["retry"]["rounds"] == 1);
-  CHECK(r1["retry"]["round"] == 1);
-  CHECK(r1["retry"]["boxes"] == nlohmann::json::array({1}));
-  CHECK(r1["box_index"] == 1);  // in the object's own box list (the retry searched only that box)
-  CHECK(r1["retry"]["rejected"][0].get<std::string>() == r0["reason"].get<std::string>());
-  CHECK(out.find("1 retry(ies), 1 kept") != std::string::npos);
-  // The box of the first estimate alone: nothing is left to search, so no retry runs.
-  write_file(dir / "one.json", R"({"21": [{"xmin": 30, "ymin": 160, "xmax": 170, "ymax": 300, "c": 1.0}]})");
-  REQUIRE(run_sand("estimate --quiet --dataset " + ycbv() + " --frame 1 --boxes " + (dir / "one.json").string() +
-                       " --weight paper --search paper --verify-colour true --verify-exclusive true --retries 1"
-                       " --particles 200 --iterations 60 --tile 32", out) == 0);
-  CHECK(out.find("0 retry(ies), 0 kept") != std::string::npos);
-  CHECK(run_sand(run + (dir / "x.json").string() + " --retries 9", out) != 0);  // a command-line error
-  CHECK(out.find("--retries: Value 9 not in range 0 to 8") != std::string::npos);
-  CHECK(run_sand(run + (dir / "x.json").string() + " --retry-max-inside 2", out) != 0);
-  CHECK(out.find("--retry-max-inside: Value 2 not in range") != std::string::npos);
+  const nlohmann::json sand_est = sand::read_json_file(dir / "sand.json")["frames"][0]["objects"][0];
+  CHECK(sand_est["error_mm"].get<double>() < 10);  // ADD-S (the brick is symmetric)
+  CHECK(sand_est["box_index"] == 1);
 }
 
-TEST_CASE("estimate cli: --help shows the filter defaults with units") {
+TEST_CASE("estimate cli: --help lists at most 30 options, with the defaults and units") {
   std::string out;
   REQUIRE(run_sand("estimate --help", out) == 0);
-  CHECK(out.find("625") != std::string::npos);
-  CHECK(out.find("200") != std::string::npos);
+  CHECK(out.find("625") != std::string::npos);  // the paper's particles
+  CHECK(out.find("256") != std::string::npos);  // ours
   CHECK(out.find("metres") != std::string::npos);
-  CHECK(out.find("degrees") != std::string::npos);
-  CHECK(out.find("--box-jitter") != std::string::npos);
+  CHECK(out.find("--config") != std::string::npos);
+  CHECK(out.find("--print-config") != std::string::npos);
+  // Issue 21: every other parameter lives in --config. An option line starts with "  -".
+  std::istringstream lines(out);
+  int options = 0;
+  for (std::string line; std::getline(lines, line);) options += line.rfind("  -", 0) == 0;
+  CHECK(options <= 30);
+  CHECK(options >= 20);  // the count itself works
 }
 
 TEST_CASE("estimate library: NaN or zero depth makes the objects absent with a reason, never a crash") {
@@ -512,7 +470,8 @@ TEST_CASE("estimate cli: all-zero depth is not an error: every object is absent 
   d.setTo(0);
   cv::imwrite(png.string(), d);
   std::string out;
-  const int rc = run_sand("estimate --quiet --dataset " + ds.string() + " --boxes gt --particles 8 --iterations 2 --tile 16", out);
+  const int rc = run_sand("estimate --quiet --dataset " + ds.string() + " --boxes gt --particles 8" +
+                              sand::test::filter_config("\"max_iterations\": 2, \"tile_size\": 16"), out);
   INFO(out);
   CHECK(rc == 0);
   size_t rows = 0;
@@ -538,13 +497,13 @@ std::vector<std::string> pose_columns(const std::string& csv) {
 }
 }  // namespace
 
-TEST_CASE("estimate cli: a small run writes CSV, JSON, boxes and overlay, and the explicit-file mode agrees") {
+TEST_CASE("estimate cli: a small run writes CSV, JSON and overlay, and the explicit-file mode agrees") {
   const fs::path dir = sand::test::temp_dir("estrun");
-  const std::string small = " --particles 16 --iterations 3 --tile 32 --seed 5 --presence 0";
+  const std::string small = " --particles 16 --seed 5 --presence 0" + sand::test::filter_config("\"max_iterations\": 3, \"tile_size\": 32");
   std::string out;
   const int rc = run_sand("estimate --dataset " + ycbv() + " --scene 0 --frame 1 --boxes gt" + small + " --out-csv " +
-                              (dir / "a.csv").string() + " --out-json " + (dir / "a.json").string() + " --out-boxes " +
-                              (dir / "boxes.json").string() + " --overlay " + (dir / "o.png").string(), out);
+                              (dir / "a.csv").string() + " --out-json " + (dir / "a.json").string() + " --overlay " +
+                              (dir / "o.png").string(), out);
   INFO(out);
   REQUIRE(rc == 0);
   CHECK(out.find("iteration    3/3") != std::string::npos);  // the progress line
@@ -558,19 +517,17 @@ TEST_CASE("estimate cli: a small run writes CSV, JSON, boxes and overlay, and th
   REQUIRE(json.size() == 1);
   CHECK(json[0].im_id == 1);
   CHECK(json[0].objects.size() == 3);
-  // --presence 0: every object present after the filter; the verification after it may still
-  // reject one of these 3-iteration estimates (with the turns, the mug's is taken for the
-  // brick's). The CSV has a row for each object present in the JSON, and the rest say why not.
-  size_t present = 0;
+  // --presence 0: every object is present, and the CSV has a row for each.
   for (const auto& o : json[0].objects) {
     CHECK(o.error_m);
-    present += o.estimate.present;
-    if (!o.estimate.present) CHECK(o.estimate.reason.rfind("verify: ", 0) == 0);
+    CHECK(o.estimate.present);
   }
-  CHECK(present >= 2);
-  CHECK(rows.size() == present);
+  CHECK(rows.size() == 3);
 
-  // The same frame and boxes through explicit files give the same poses (same seed, same device).
+  // The same frame and boxes (the ground truth's, written as a boxes file) through explicit files
+  // give the same poses (same seed, same device).
+  const sand::BopDataset ds(ycbv());
+  sand::write_boxes_json(dir / "boxes.json", sand::gt_boxes(ds.load_frame(0, 1), sand::read_gt_info_boxes(ds.scene_dir(0) / "scene_gt_info.json", 1)));
   std::string out2;
   const int rc2 = run_sand("estimate --quiet --rgb " + frame_dir() + "/rgb/000001.png --depth " + frame_dir() +
                                "/depth/000001.png --camera " + camera_file(dir).string() + " --models " + ycbv() +
@@ -590,7 +547,8 @@ TEST_CASE("estimate cli: --score-gt scores the ground-truth pose with the filter
   for (const auto& [weight, low, high] : {std::tuple{" --weight paper --search paper", 1.3, 2.1}, std::tuple{"", 1.8, 3.1}}) {
   CAPTURE(weight);
   std::string out;
-  REQUIRE(run_sand("estimate --quiet --dataset " + ycbv() + " --frame 1 --boxes gt --particles 8 --iterations 2 --proposals 64 --score-gt" +
+  REQUIRE(run_sand("estimate --quiet --dataset " + ycbv() + " --frame 1 --boxes gt --particles 8 --score-gt" +
+                       sand::test::filter_config("\"max_iterations\": 2, \"proposals\": 64") +
                        std::string(weight), out) == 0);
   std::istringstream lines(out);
   std::string line;
@@ -621,7 +579,7 @@ TEST_CASE("estimate cli: --all-frames runs every frame of a dataset into one CSV
                        (dir / "ds").string(), out) == 0);
   fs::create_directories(dir / "ov");
   REQUIRE(run_sand("estimate --quiet --all-frames --dataset " + (dir / "ds").string() +
-                       " --boxes gt --particles 8 --iterations 2 --tile 16 --out-csv " + (dir / "r.csv").string() + " --out-json " +
+                       " --boxes gt --particles 8" + sand::test::filter_config("\"max_iterations\": 2, \"tile_size\": 16") + " --out-csv " + (dir / "r.csv").string() + " --out-json " +
                        (dir / "r.json").string() + " --overlay " + (dir / "ov").string(), out) == 0);
   INFO(out);
   CHECK(out.find("all frames: 4 frames, 12 objects") != std::string::npos);
@@ -639,25 +597,6 @@ TEST_CASE("estimate cli: --all-frames runs every frame of a dataset into one CSV
   size_t rows = 0;
   while (std::getline(csv, line)) ++rows;
   CHECK(rows >= 2);  // header + present objects of all frames
-  // The flips' principal axes and turns are found once per model file and shared by the frames: the last frame's
-  // flip decisions in an --all-frames run (at --presence 0 every estimate reaches them) equal those of a run of that
-  // frame alone, so no frame gets another model's axes or turns.
-  const std::string small = " --quiet --dataset " + (dir / "ds").string() + " --boxes gt --particles 8 --iterations 2 --tile 16 --presence 0 --flips true";
-  REQUIRE(run_sand("estimate --all-frames" + small + " --out-json " + (dir / "all0.json").string(), out) == 0);
-  REQUIRE(run_sand("estimate --scene 1 --frame 1" + small + " --out-json " + (dir / "one0.json").string(), out) == 0);
-  const nlohmann::json all0 = sand::read_json_file(dir / "all0.json")["frames"];
-  const nlohmann::json one0 = sand::read_json_file(dir / "one0.json")["frames"][0];
-  REQUIRE(all0.size() == 4);
-  REQUIRE(all0[3]["scene_id"] == 1);
-  REQUIRE(all0[3]["im_id"] == 1);
-  REQUIRE(all0[3]["objects"].size() == one0["objects"].size());
-  for (size_t i = 0; i < one0["objects"].size(); ++i) {
-    const nlohmann::json& a = all0[3]["objects"][i];
-    const nlohmann::json& b = one0["objects"][i];
-    REQUIRE(a.contains("flip"));
-    CHECK(a["obj_id"] == b["obj_id"]);
-    CHECK(a["flip"] == b["flip"]);
-  }
   // Misuse is a clear error.
   CHECK(run_sand("estimate --quiet --all-frames --depth x.png --camera c.json --models m", out) == 2);
   CHECK(out.find("--all-frames needs --dataset") != std::string::npos);
@@ -667,53 +606,26 @@ TEST_CASE("estimate cli: --all-frames runs every frame of a dataset into one CSV
 
 TEST_CASE("estimate cli: --boxes detector (the default) runs stage 1 on the frame, then stage 2 on what it found") {
   const fs::path dir = sand::test::temp_dir("estdet");
-  const std::string small = " --particles 16 --iterations 3 --tile 32 --seed 5";
+  const std::string small = " --particles 16 --seed 5 --presence 0" + sand::test::filter_config("\"max_iterations\": 3, \"tile_size\": 32");
   std::string out;
   // Stage 1's boxes for the three objects, written by sand detect with the same model and options.
   REQUIRE(run_sand("detect --quiet --dataset " + ycbv() + " --scene 0 --frame 1 --objects 8,14,21 --top-k 100 --out " +
                        (dir / "det.json").string(), out) == 0);
   // The default --boxes is the detector; with --objects the listed classes are looked for.
-  // --presence 0: every estimate reaches the verification (on request: off by default),
-  // whatever 3 iterations reach; --min-colour-agreement 1: it rejects every estimate whose colour
-  // it measured.
-  int rc = run_sand("estimate --dataset " + ycbv() + " --scene 0 --frame 1 --objects 8,14,21 --presence 0 --min-colour-agreement 1"
-                    " --flips true --verify-colour true --verify-exclusive true" + small + " --out-boxes " +
-                        (dir / "used.json").string() + " --out-json " + (dir / "r.json").string(), out);
+  int rc = run_sand("estimate --dataset " + ycbv() + " --scene 0 --frame 1 --objects 8,14,21" + small + " --out-csv " +
+                        (dir / "a.csv").string() + " --out-json " + (dir / "r.json").string(), out);
   INFO(out);
   REQUIRE(rc == 0);
   CHECK(out.find("stage 1: ") != std::string::npos);
-  // The boxes stage 2 used are stage 1's (same model, same top-K), not ground truth.
-  const sand::BoxMap det = sand::read_boxes_json(dir / "det.json"), used = sand::read_boxes_json(dir / "used.json");
-  REQUIRE(used.size() == 3u);
-  for (int id : {8, 14, 21}) {
-    REQUIRE(det.count(id));
-    REQUIRE(used.at(id).size() == det.at(id).size());
-    for (size_t i = 0; i < det.at(id).size(); ++i) {
-      CHECK(used.at(id)[i].xmin == doctest::Approx(det.at(id)[i].xmin));
-      CHECK(used.at(id)[i].c == doctest::Approx(det.at(id)[i].c).epsilon(1e-5));
-    }
-  }
+  // The boxes stage 2 used are stage 1's (same model, same top-K), not ground truth: the same
+  // filter on sand detect's boxes file gives the same poses.
+  REQUIRE(run_sand("estimate --quiet --dataset " + ycbv() + " --scene 0 --frame 1 --objects 8,14,21 --boxes " +
+                       (dir / "det.json").string() + small + " --out-csv " + (dir / "b.csv").string(), out) == 0);
+  CHECK(pose_columns(read_file(dir / "a.csv")).size() >= 1);
+  CHECK(pose_columns(read_file(dir / "a.csv")) == pose_columns(read_file(dir / "b.csv")));
   const auto frames = sand::read_results_json(dir / "r.json");
   REQUIRE(frames.size() == 1u);
   CHECK(frames[0].objects.size() == 3u);
-  // The presence verification ran and is recorded for every object it checked, also for those it
-  // rejected (bug fixed: the block was written only for objects still present).
-  const auto j = nlohmann::json::parse(sand::test::read_file(dir / "r.json"));
-  CHECK(j["verify_params"]["max_shared"] == 0.5);
-  CHECK(j["flip_params"]["enabled"] == true);
-  int checked = 0, rejected = 0;
-  for (const auto& o : j["frames"][0]["objects"]) {
-    CAPTURE(o["obj_id"]);
-    CHECK(o.contains("flip"));  // --presence 0: every estimate reached the flip disambiguation
-    CHECK(o["flip"]["candidates"].size() == 4 + o["flip"]["turns"].get<size_t>());  // half turns + turns
-    checked += o.contains("verify");
-    rejected += o["present"] == false;
-    const bool rejected_by_verify = o["reason"].get<std::string>().rfind("verify: ", 0) == 0;
-    if (o["present"] == true || rejected_by_verify) CHECK(o.contains("verify"));
-    if (o.contains("verify")) CHECK(o["verify"]["footprint"].get<int>() > 0);
-  }
-  CHECK(checked == 3);
-  CHECK(rejected > 0);
   // Without --objects: the classes with a model whose best box reaches --min-peak. At 1.0 (above
   // every softmax output here) none does: nothing to look for is a result, not an error.
   rc = run_sand("estimate --dataset " + ycbv() + " --scene 0 --frame 1 --min-peak 1" + small, out);
@@ -730,11 +642,13 @@ TEST_CASE("estimate cli: --boxes detector (the default) runs stage 1 on the fram
 
 TEST_CASE("estimate cli: the sand weight and search by default, the paper's on request, and given values win") {
   const fs::path dir = sand::test::temp_dir("estgamma");
-  const std::string small = " --quiet --dataset " + ycbv() + " --scene 0 --frame 1 --objects 21 --particles 8 --iterations 2 --tile 32";
+  const std::string small = " --quiet --dataset " + ycbv() + " --scene 0 --frame 1 --objects 21 --particles 8";
   std::string out;
-  const auto run_json = [&](const std::string& args) {
+  // keys: more of the configuration's filter block than the small run's own.
+  const auto run_json = [&](const std::string& args, const std::string& keys = "") {
     const fs::path file = dir / "r.json";
-    REQUIRE(run_sand("estimate" + small + args + " --out-json " + file.string(), out) == 0);
+    const std::string config = sand::test::filter_config("\"max_iterations\": 2, \"tile_size\": 32" + keys);
+    REQUIRE(run_sand("estimate" + small + args + config + " --out-json " + file.string(), out) == 0);
     return nlohmann::json::parse(sand::test::read_file(file));
   };
   const sand::FilterParams paper;
@@ -751,9 +665,7 @@ TEST_CASE("estimate cli: the sand weight and search by default, the paper's on r
     CHECK(p["proposals"] == sand_lib.proposals);
     CHECK(p["stall_iterations"] == sand_lib.stall_iterations);
     CHECK(p["explain_away"] == true);
-    CHECK(p["restarts"] == 0);
     CHECK(p["sharpness_ramp"] == 0);
-    CHECK(j["flip_params"]["enabled"] == false);
   }
   CHECK(sand_lib.proposals > 0);
   CHECK(paper.proposals == 0);
@@ -772,17 +684,17 @@ TEST_CASE("estimate cli: the sand weight and search by default, the paper's on r
   CHECK(pd["gamma"] == sand::k_graded_gamma);
   CHECK(pd["tau"] == sand::k_graded_tau);
   CHECK(pd["presence_threshold"] == sand::k_graded_presence);
-  CHECK(pd["restarts"] == sand::k_graded_restarts);
-  // Given values win over every preset.
-  const auto given = run_json(" --boxes detector --weight paper --gamma 0.3 --tau 1.9 --presence 1.1 --restarts 0 --restart-top-k 7")["params"];
-  CHECK(given["restarts"] == 0);
-  CHECK(given["restart_top_k"] == 7);
+  // Given values win over every preset, and flags over --config.
+  const auto given = run_json(" --boxes detector --weight paper --presence 1.1", ", \"gamma\": 0.3, \"tau\": 1.9, \"presence_threshold\": 0.5")["params"];
   CHECK(given["gamma"] == 0.3);
   CHECK(given["tau"] == 1.9);
   CHECK(given["presence_threshold"] == 1.1);
-  const auto s2 = run_json(" --boxes gt --presence 0.9 --proposals 64 --stall 3 --tau 2.5")["params"];
+  const auto s2 = run_json(" --boxes gt", ", \"presence_threshold\": 0.9, \"proposals\": 64, \"stall_iterations\": 3, \"tau\": 2.5")["params"];
   CHECK(s2["presence_threshold"] == 0.9);
   CHECK(s2["proposals"] == 64);
   CHECK(s2["stall_iterations"] == 3);
   CHECK(s2["tau"] == 2.5);
+  CHECK(s2["weight"] == "sand");  // the rest keep the preset's values
+  CHECK(s2["proposal_boxes"] == sand_lib.proposal_boxes);
+  CHECK(s2["max_iterations"] == 2);
 }

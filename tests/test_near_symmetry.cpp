@@ -1,5 +1,4 @@
-// Near-symmetries of a model (sand/near_symmetry.hpp) on meshes whose symmetries are known (the
-// flip disambiguation's turns by them are tested in test_flips.cpp).
+// Near-symmetries of a model (sand/near_symmetry.hpp) on meshes whose symmetries are known.
 #include <doctest/doctest.h>
 
 #include <algorithm>

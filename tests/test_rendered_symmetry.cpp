@@ -15,7 +15,6 @@
 #include <nlohmann/json.hpp>
 
 #include "sand/bop.hpp"
-#include "sand/evidence.hpp"
 #include "sand/json_file.hpp"
 #include "sand/results.hpp"
 #include "sand/synth/object_set.hpp"
@@ -220,7 +219,7 @@ TEST_CASE("rendered symmetries: the uniformly coloured gelatin box and mustard b
   // about the same axis they do not.
   for (const int id : {5, 8}) {
     const Mesh m = load_mesh(id == 5 ? set[0].mesh_file : set[1].mesh_file);
-    CHECK(has_colours(m));  // a hue (its uniform factor) ...
+    CHECK((m.base_color_factor.r != m.base_color_factor.g || m.base_color_factor.g != m.base_color_factor.b));  // a hue ...
     CHECK_FALSE(colours_tell_poses_apart(m));  // ... that is the same everywhere
     for (const json& e : info[std::to_string(id)]["symmetries_discrete"]) {
       glm::dmat4 S = from_bop(e);

@@ -52,6 +52,13 @@ int run_sand(const std::string& args, std::string& output, const std::string& en
 
 void write_file(const std::filesystem::path& file, const std::string& text) { std::ofstream(file) << text; }
 
+std::string filter_config(const std::string& filter_keys) {
+  static int n = 0;
+  const std::filesystem::path file = temp_dir("config") / ("config_" + std::to_string(n++) + ".json");
+  write_file(file, "{\"filter\": {" + filter_keys + "}}\n");
+  return " --config " + file.string();
+}
+
 std::string read_file(const std::filesystem::path& file) {
   std::stringstream ss;
   ss << std::ifstream(file).rdbuf();

@@ -34,6 +34,10 @@ std::filesystem::path dataset_copy(const std::string& tag);
 void write_file(const std::filesystem::path& file, const std::string& text);
 std::string read_file(const std::filesystem::path& file);
 
+// " --config FILE" for `sand estimate`: writes {"filter": {<filter_keys>}} (e.g.
+// "\"max_iterations\": 2, \"tile_size\": 16", sand/estimate_config.hpp) to a fresh file.
+std::string filter_config(const std::string& filter_keys);
+
 // Runs `sand args` and CHECKs the contract of bad input: exit code 2, one "sand: error: "
 // message containing `needle`, no internal error.
 void expect_sand_error(const std::string& args, const std::string& needle, const std::string& env = "");

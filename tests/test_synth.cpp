@@ -332,7 +332,8 @@ TEST_CASE("synth cli: sand make-scenes writes a dataset that sand estimate runs 
   CHECK(fs::exists(out / "test_targets_bop19.json"));
   std::string est;
   const int rc = test::run_sand("estimate --quiet --dataset " + out.string() +
-                                    " --scene 1 --frame 0 --boxes gt --particles 40 --iterations 8", est);
+                                    " --scene 1 --frame 0 --boxes gt --particles 40" +
+                                    test::filter_config("\"max_iterations\": 8"), est);
   INFO(est);
   CHECK(rc == 0);
   CHECK(est.find("obj_id") != std::string::npos);

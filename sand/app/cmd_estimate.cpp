@@ -25,10 +25,10 @@
 #include "sand/boxes.hpp"
 #include "sand/detector/detector.hpp"
 #include "sand/engine/error.hpp"
+#include "sand/estimate_config.hpp"
 #include "sand/filter.hpp"
 #include "sand/observed_colour.hpp"
 #include "sand/results.hpp"
-#include "sand/verify.hpp"
 
 namespace sand::app {
 
@@ -37,19 +37,17 @@ namespace {
 namespace fs = std::filesystem;
 using Clock = std::chrono::steady_clock;
 
-// The post-filter stages are off by default: the sand weight decides what they were added to
-// repair (docs/benchmarks.md has the measurements); each can still be turned on.
-VerifyParams no_verification() {
-  VerifyParams v;
-  v.colour = false;
-  v.exclusive = false;
-  return v;
-}
-FlipParams no_flips() {
-  FlipParams f;
-  f.enabled = false;
-  return f;
-}
+// The flags that set configuration fields; applied in the callback over the preset and --config.
+struct EstimateFlags {
+  WeightKind weight = WeightKind::sand;
+  SearchKind search = SearchKind::sand;
+  uint32_t particles = 0;
+  double presence = 0, min_peak = 0;
+  size_t top_k = 0;
+  uint64_t seed = 1;
+  std::string config;
+  bool print_config = false;
+};
 
 struct EstimateArgs {
   DeviceFlags device;
@@ -57,23 +55,12 @@ struct EstimateArgs {
   int scene = 0, frame = 1;
   std::string rgb, depth, camera, models;
   std::string boxes = "detector", objects;
-  BoxNoise noise;
-  // --boxes detector: stage 1's model and options (sand detect's, with these defaults).
+  // --boxes detector: stage 1's model (its options are in cfg.detector).
   std::string detector_model = std::string(SAND_ASSETS_DIR) + "/detector/sand_fcn.onnx";
-  double det_min_box = 40, det_min_peak = 0.2;
-  size_t det_top_k = 100;
   std::shared_ptr<detector::Detector> detector;  // loaded once, shared by the frames of --all-frames
-  // The sand weight and search (SPEC 3b) unless --weight / --search paper; see the callback.
-  FilterParams params = sand_defaults();
-  SearchKind search = SearchKind::sand;
-  VerifyParams verify = no_verification();  // epsilon is taken from params
-  FlipParams flips = no_flips();            // evidence parameters taken from verify
-  // What the flips need of each model (sand/flips.hpp, model_flips), found once per model file and
-  // shared by the frames of --all-frames (and the retries).
-  std::shared_ptr<std::map<std::string, ModelFlips>> flip_models = std::make_shared<std::map<std::string, ModelFlips>>();
-  int retries = 0;                // rounds of re-search for objects whose estimate the verification rejected
-  double retry_max_inside = 0.5;  // a retry leaves out boxes more of whose area than this lies in a rejected footprint
-  std::string out_csv, out_json, overlay, out_boxes;
+  // What the run uses: the preset of --weight / --search, then --config, then the flags given.
+  EstimateConfig cfg;
+  std::string out_csv, out_json, overlay;
   bool quiet = false;
   bool score_gt = false;
   bool all_frames = false;
@@ -211,8 +198,8 @@ BoxMap detector_boxes(const EstimateArgs& a, const Input& in, double& stage1_s) 
       a.detector ? a.detector : std::make_shared<detector::Detector>(a.detector_model);
   detector::Detector& det = *loaded;
   detector::DetectOptions opt;
-  opt.min_box = a.det_min_box;
-  opt.decode.top_k = a.det_top_k;
+  opt.min_box = a.cfg.detector.min_box;
+  opt.decode.top_k = a.cfg.detector.top_k;
   std::vector<int> wanted = a.objects.empty() ? std::vector<int>{} : parse_id_list(a.objects, "--objects");
   std::set<int> classes;
   for (const auto& c : det.config().classes) classes.insert(c.obj_id);
@@ -220,7 +207,7 @@ BoxMap detector_boxes(const EstimateArgs& a, const Input& in, double& stage1_s) 
     opt.decode.obj_ids = detector::classes_with_models(det.config(), in.known_ids);
     if (opt.decode.obj_ids.empty())
       throw Error(a.detector_model + ": none of the detector's classes has a model in " + (in.dataset ? a.dataset + "/models" : a.models));
-    opt.min_peak = a.det_min_peak;
+    opt.min_peak = a.cfg.detector.min_peak;
   } else {
     for (int id : wanted) {
       if (!in.known_ids.count(id))
@@ -235,7 +222,7 @@ BoxMap detector_boxes(const EstimateArgs& a, const Input& in, double& stage1_s) 
   stage1_s = (d.network_ms + d.decode_ms) / 1000.0;
   std::printf("stage 1: %zu pyramid levels, %.2f s; %zu of %zu classes", d.pyramid.levels.size(), stage1_s,
               d.boxes.size(), opt.decode.obj_ids.size());
-  if (wanted.empty()) std::printf(" reach --min-peak %.2f", a.det_min_peak);
+  if (wanted.empty()) std::printf(" reach --min-peak %.2f", a.cfg.detector.min_peak);
   std::printf(":");
   for (const auto& [id, list] : d.boxes) std::printf(" %d (c %.2f)", id, list.empty() ? 0.0 : list.front().c);
   std::printf("\n");
@@ -255,7 +242,7 @@ BoxMap input_boxes(const EstimateArgs& a, const Input& in, double& stage1_s) {
   } else {
     boxes = read_boxes_json(a.boxes, in.known_ids);
   }
-  return perturb_boxes(boxes, a.noise, in.frame.K.width, in.frame.K.height);
+  return perturb_boxes(boxes, a.cfg.box_noise, in.frame.K.width, in.frame.K.height);
 }
 
 ObjectEstimate absent(int obj_id, std::string reason) {
@@ -301,21 +288,6 @@ Plan make_plan(const EstimateArgs& a, const Input& in, const BoxMap& boxes) {
 }
 
 // --- running and reporting --------------------------------------------------------------------
-
-void check_params(const FilterParams& p) {
-  const auto need = [](bool ok, const std::string& what) {
-    if (!ok) throw Error(what);
-  };
-  need(p.particles >= 1, "--particles must be at least 1, got " + std::to_string(p.particles));
-  need(p.max_iterations >= 1, "--iterations must be at least 1");
-  need(p.tile_size >= 1, "--tile must be at least 1");
-  need(p.lod_triangles >= 1, "--lod-triangles must be at least 1");
-  need(p.epsilon > 0, "--epsilon must be > 0 metres, got " + std::to_string(p.epsilon));
-  need(p.z_near > 0 && p.z_near < p.z_far, "need 0 < --z-near < --z-far");
-  need(p.noise.sigma_t0 >= 0 && p.noise.sigma_t_min >= 0 && p.noise.sigma_r0_deg >= 0 && p.noise.sigma_r_min_deg >= 0,
-       "noise sigmas must be >= 0");
-  need(p.noise.decay > 0 && p.noise.decay <= 1, "--decay must be in (0, 1]");
-}
 
 ProgressFn progress_line(bool quiet) {
   if (quiet) return {};
@@ -385,165 +357,35 @@ void print_gt_scores(ParticleFilter& filter, const Observation& obs, const Input
 }
 
 struct Timing {
-  double setup_s = 0, estimate_s = 0, flips_s = 0, verify_s = 0;
+  double setup_s = 0, estimate_s = 0;
 };
 
 double seconds_since(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
 
-// The flip disambiguation (sand/flips.hpp) of the present estimates, on the full models: an
-// estimate may be replaced by one of its half turns (its refined box becomes that pose's
-// full-model footprint). Per query, the decision (empty when it did not run: `frame` is empty
-// when the flips are off). With `only`, just the queries it marks.
-std::vector<std::optional<FlipDecision>> flips(const EstimateArgs& a, const std::optional<ObservedFrame>& frame, const Plan& p,
-                                               std::vector<ObjectEstimate>& est, const std::vector<bool>* only = nullptr) {
-  std::vector<std::optional<FlipDecision>> out(est.size());
-  if (!frame) return out;
-  for (size_t q = 0; q < est.size(); ++q) {
-    if (!est[q].present || (only && !(*only)[q])) continue;
-    const Mesh& mesh = p.meshes[p.queries[q].mesh];
-    const std::string& file = p.mesh_files[p.queries[q].mesh];
-    auto it = a.flip_models->find(file);
-    if (it == a.flip_models->end())
-      it = a.flip_models->emplace(file, model_flips(mesh, a.flips)).first;
-    out[q] = disambiguate_flips(*frame, mesh, it->second.axes, est[q].T_cam_obj, a.flips, it->second.turns);
-    apply_flip(*out[q], est[q]);
-  }
-  return out;
-}
-
-// The presence verification (sand/verify.hpp) of the present estimates, on the full models; an
-// estimate that fails it becomes absent with the reason. Empty when both checks are off.
-std::vector<Verification> verify(const EstimateArgs& a, const Input& in, const Plan& p, std::vector<ObjectEstimate>& est) {
-  if (est.empty() || (!a.verify.colour && !a.verify.exclusive)) return {};
-  std::vector<VerifyItem> items;
-  for (size_t q = 0; q < est.size(); ++q)
-    items.push_back({est[q].obj_id, &p.meshes[p.queries[q].mesh], est[q].T_cam_obj, est[q].best_weight, est[q].present});
-  std::vector<Verification> v = verify_estimates(in.frame.depth, in.frame.rgb, in.frame.K, items, a.verify);
-  for (size_t q = 0; q < est.size(); ++q)
-    if (est[q].present && !v[q].present) {
-      est[q].present = false;
-      est[q].reason = v[q].reason;
-    }
-  return v;
-}
-
 // What stage 2 made of the plan's queries (in query order).
 struct Stage2 {
-  std::vector<ObjectEstimate> est;                  // after the filter, the flips and the verification
-  std::vector<std::optional<FlipDecision>> flip;
-  std::vector<Verification> ver;
-  std::vector<std::optional<RetryRecord>> retry;
-  size_t retried = 0, kept = 0;                     // retries run, and of those kept
+  std::vector<ObjectEstimate> est;
   Timing t;
   std::string device;
 };
 
-// What a rejected estimate rules out for the next search: its footprint and the box it came from.
-void exclude(std::vector<Box>& regions, const ObjectEstimate& e) {
-  if (e.iterations == 0) return;
-  regions.push_back(e.refined_box);
-  regions.push_back(e.box);
-}
-
-// Stage 2: the filter, the flips, the verification, then up to `--retries` rounds in which every
-// object whose estimate the verification rejected is searched again by the same filter (same
-// seed) on its boxes outside the rejected estimates' footprints (sand/boxes.hpp indices_outside):
-// the particles of a rejected estimate went to a place that a wrong pose explains (another
-// object's surface, the table) and took the object's other boxes with them. A box is left out
-// when more than --retry-max-inside of its area lies inside a rejected estimate's footprint or
-// inside the box that estimate's particle carried. A retried estimate is
-// kept only if the verification, run on all estimates with it in place, lets it pass; otherwise
-// the object keeps its rejected estimate and the retry's footprint joins the excluded ones. An
-// object none of whose boxes the footprints exclude, or all of them, is not retried.
+// Stage 2: the filter on every query at once.
 Stage2 run_stage2(const EstimateArgs& a, const Input& in, const Plan& p) {
   Stage2 s;
   if (p.queries.empty()) return s;
   const Context ctx(context_options(a.device));
   s.device = ctx.chosen().name;
   auto t0 = Clock::now();
-  ParticleFilter filter(ctx, p.meshes, a.params);
+  ParticleFilter filter(ctx, p.meshes, a.cfg.filter);
   s.t.setup_s = seconds_since(t0);
   const std::vector<glm::vec4> colour =
-      a.params.weight == WeightKind::sand ? observed_colour(in.frame.rgb, in.frame.depth) : std::vector<glm::vec4>{};
+      a.cfg.filter.weight == WeightKind::sand ? observed_colour(in.frame.rgb, in.frame.depth) : std::vector<glm::vec4>{};
   const Observation obs{&in.frame.depth, in.frame.K, &colour};
   t0 = Clock::now();
-  std::vector<ObjectEstimate> pre = filter.estimate(obs, p.queries, progress_line(a.quiet));  // before verification
+  s.est = filter.estimate(obs, p.queries, progress_line(a.quiet));
   s.t.estimate_s = seconds_since(t0);
   if (!a.quiet) std::fprintf(stderr, "\n");
-  if (a.score_gt) print_gt_scores(filter, obs, in, p, pre);
-  t0 = Clock::now();
-  std::optional<ObservedFrame> observed;  // what the flips measure against, made once
-  if (a.flips.enabled) observed = observe(in.frame.depth, in.frame.rgb, in.frame.K, true, "flips");
-  s.flip = flips(a, observed, p, pre);
-  s.t.flips_s = seconds_since(t0);
-  t0 = Clock::now();
-  s.est = pre;
-  s.ver = verify(a, in, p, s.est);
-  s.t.verify_s = seconds_since(t0);
-  const size_t n = p.queries.size();
-  s.retry.resize(n);
-  // Per query: the footprints and boxes of its rejected estimates. A rejected estimate that stays
-  // is added again each round; the repeat excludes nothing more.
-  std::vector<std::vector<Box>> regions(n);
-  for (int round = 1; round <= a.retries && !s.ver.empty(); ++round) {
-    std::vector<size_t> which;               // the queries searched again
-    std::vector<ObjectQuery> rq;             // with their boxes left
-    std::vector<std::vector<size_t>> kept_index;  // those boxes' indices in the query's list
-    for (size_t q = 0; q < n; ++q) {
-      if (!s.ver[q].checked || s.ver[q].present) continue;
-      exclude(regions[q], s.est[q]);
-      std::vector<size_t> left = indices_outside(p.queries[q].boxes, regions[q], a.retry_max_inside);
-      if (left.empty() || left.size() == p.queries[q].boxes.size()) continue;
-      if (s.retry[q] && s.retry[q]->boxes.back() == left.size()) continue;  // the same boxes: the same search
-      if (!s.retry[q]) s.retry[q] = RetryRecord{};
-      s.retry[q]->rounds += 1;
-      s.retry[q]->boxes.push_back(left.size());
-      which.push_back(q);
-      rq.push_back({p.queries[q].obj_id, p.queries[q].mesh, {}});
-      for (size_t j : left) rq.back().boxes.push_back(p.queries[q].boxes[j]);
-      kept_index.push_back(std::move(left));
-    }
-    if (which.empty()) break;
-    if (!a.quiet) std::fprintf(stderr, "retry %d: %zu rejected object(s) searched again outside their rejected footprints\n", round, which.size());
-    t0 = Clock::now();
-    const std::vector<ObjectEstimate> again = filter.estimate(obs, rq, progress_line(a.quiet));
-    s.t.estimate_s += seconds_since(t0);
-    if (!a.quiet) std::fprintf(stderr, "\n");
-    std::vector<ObjectEstimate> trial_pre = pre;
-    std::vector<bool> only(n, false);
-    for (size_t k = 0; k < which.size(); ++k) {
-      trial_pre[which[k]] = again[k];
-      only[which[k]] = true;
-      if (again[k].iterations > 0) trial_pre[which[k]].box_index = static_cast<uint32_t>(kept_index[k][again[k].box_index]);  // in the object's own list
-    }
-    t0 = Clock::now();
-    std::vector<std::optional<FlipDecision>> trial_flip = flips(a, observed, p, trial_pre, &only);
-    s.t.flips_s += seconds_since(t0);
-    t0 = Clock::now();
-    std::vector<ObjectEstimate> trial = trial_pre;
-    verify(a, in, p, trial);  // marks the trial's rejected estimates absent
-    bool adopted = false;
-    for (size_t q : which) {
-      RetryRecord& r = *s.retry[q];
-      ++s.retried;
-      if (trial[q].present) {
-        r.rejected.push_back(s.est[q].reason);
-        r.round = round;
-        pre[q] = trial_pre[q];
-        s.flip[q] = trial_flip[q];
-        ++s.kept;
-        adopted = true;
-      } else {
-        r.rejected.push_back(trial[q].reason);
-        exclude(regions[q], trial[q]);
-      }
-    }
-    if (adopted) {  // otherwise pre, and so the verification, is unchanged
-      s.est = pre;
-      s.ver = verify(a, in, p, s.est);
-    }
-    s.t.verify_s += seconds_since(t0);
-  }
+  if (a.score_gt) print_gt_scores(filter, obs, in, p, s.est);
   if (ctx.validation_enabled() && ctx.validation_errors() > 0)
     throw Error(std::to_string(ctx.validation_errors()) + " Vulkan validation error(s)");
   return s;
@@ -578,10 +420,9 @@ void print_table(const FrameResult& f, const Input& in) {
   }
 }
 
-void write_outputs(const EstimateArgs& a, const Input& in, const Plan& p, const FrameResult& f, const BoxMap& boxes) {
+void write_outputs(const EstimateArgs& a, const Input& in, const Plan& p, const FrameResult& f) {
   if (!a.out_csv.empty()) write_bop_csv(a.out_csv, std::span(&f, 1));
-  if (!a.out_json.empty()) write_results_json(a.out_json, std::span(&f, 1), &a.params, &a.verify, &a.flips);
-  if (!a.out_boxes.empty()) write_boxes_json(a.out_boxes, boxes);
+  if (!a.out_json.empty()) write_results_json(a.out_json, std::span(&f, 1), &a.cfg.filter);
   if (a.overlay.empty()) return;
   std::vector<OverlayItem> items;
   for (const ObjectResult& r : f.objects) {
@@ -603,35 +444,25 @@ void write_outputs(const EstimateArgs& a, const Input& in, const Plan& p, const 
 }
 
 FrameResult estimate_frame(const EstimateArgs& a) {
-  check_params(a.params);
   const Input in = load_input(a);
   double stage1_s = 0;
   const BoxMap boxes = input_boxes(a, in, stage1_s);
   const Plan plan = make_plan(a, in, boxes);
   const Stage2 st = run_stage2(a, in, plan);
   const Timing& t = st.t;
-  FrameResult f{in.frame.scene, in.frame.im_id, stage1_s + t.estimate_s + t.flips_s + t.verify_s, {}};
+  FrameResult f{in.frame.scene, in.frame.im_id, stage1_s + t.estimate_s, {}};
   for (int id : plan.ids) {
     ObjectResult r;
     const auto q = plan.query_of.find(id);
     r.estimate = q != plan.query_of.end() ? st.est.at(q->second) : plan.skipped.at(id);
-    if (q != plan.query_of.end()) {
-      if (!st.ver.empty() && st.ver.at(q->second).checked) r.verify = st.ver.at(q->second);
-      r.flip = st.flip.at(q->second);
-      r.retry = st.retry.at(q->second);
-    }
     r.name = in.name(id);
     evaluate(r, in);
     f.objects.push_back(r);
   }
   print_table(f, in);
-  size_t flipped = 0;
-  for (const auto& d : st.flip) flipped += d && d->chosen > 0;
-  std::printf("stage 2: %.3f s for %zu object(s) x %u particles (setup %.3f s: LOD and pipelines)%s%s; flips %.3f s "
-              "(%zu estimate(s) replaced by a half turn or turn); verification %.3f s; %zu retry(ies), %zu kept\n",
-              t.estimate_s, plan.queries.size(), a.params.particles, t.setup_s, st.device.empty() ? "" : ", device ",
-              st.device.c_str(), t.flips_s, flipped, t.verify_s, st.retried, st.kept);
-  write_outputs(a, in, plan, f, boxes);
+  std::printf("stage 2: %.3f s for %zu object(s) x %u particles (setup %.3f s: LOD and pipelines)%s%s\n", t.estimate_s,
+              plan.queries.size(), a.cfg.filter.particles, t.setup_s, st.device.empty() ? "" : ", device ", st.device.c_str());
+  write_outputs(a, in, plan, f);
   return f;
 }
 
@@ -639,7 +470,6 @@ FrameResult estimate_frame(const EstimateArgs& a) {
 // filter, the same seed), one CSV and one JSON for all of them, overlays into a folder.
 void run_all_frames(const EstimateArgs& a) {
   if (a.dataset.empty()) throw Error("--all-frames needs --dataset");
-  if (!a.out_boxes.empty()) throw Error("--out-boxes writes one frame's boxes; it cannot be used with --all-frames");
   if (!a.overlay.empty() && !fs::is_directory(a.overlay))
     throw Error("--overlay " + a.overlay + ": with --all-frames it names an existing folder (one PNG per frame)");
   const BopDataset ds(a.dataset);
@@ -664,7 +494,7 @@ void run_all_frames(const EstimateArgs& a) {
     objects += frames.back().objects.size();
   }
   if (!a.out_csv.empty()) write_bop_csv(a.out_csv, frames);
-  if (!a.out_json.empty()) write_results_json(a.out_json, frames, &a.params, &a.verify, &a.flips);
+  if (!a.out_json.empty()) write_results_json(a.out_json, frames, &a.cfg.filter);
   std::printf("all frames: %zu frames, %zu objects, %s %.1f s in all, %.2f s per frame\n", frames.size(), objects,
               a.boxes == "detector" ? "stages 1 + 2" : "stage 2", total_s, total_s / static_cast<double>(frames.size()));
 }
@@ -679,52 +509,12 @@ void run_estimate(const EstimateArgs& a) {
   run_all_frames(b);
 }
 
-void add_filter_options(CLI::App& cmd, FilterParams& p, SearchKind& search) {
-  const char* g = "Filter parameters";
-  cmd.add_option("--particles", p.particles, "Particles per object (paper: 625)")->capture_default_str()->group(g);
-  static const std::map<std::string, WeightKind> weights{{"paper", WeightKind::paper}, {"sand", WeightKind::sand}};
-  cmd.add_option("--weight", p.weight, "paper: the paper's eq. 9 (depth inliers only, SPEC 3a). sand: also occluded samples (left out), free-space violations (against) and colour agreement on inliers (for), SPEC 3b; formula in shaders/include/filter_interface.h")->transform(CLI::CheckedTransformer(weights, CLI::ignore_case))->group(g);
-  static const std::map<std::string, SearchKind> searches{{"paper", SearchKind::paper}, {"sand", SearchKind::sand}};
-  cmd.add_option("--search", search, "paper: uniformly random initial rotations and the fixed iteration limit (SPEC 3a). sand: each object's population starts from the best of a grid of rotations scored at its most confident boxes, and an object stops when its best weight stops rising (or early, absent, when it stays far under the presence threshold), SPEC 3b; see sand/filter.hpp set_search")->transform(CLI::CheckedTransformer(searches, CLI::ignore_case))->group(g);
-  cmd.add_option("--proposals", p.proposals, "With --search sand: rotations per object scored before the filter (split over its --proposal-boxes most confident boxes)")->group(g);
-  cmd.add_option("--proposal-boxes", p.proposal_boxes, "With --search sand: boxes per object the proposals are placed at")->group(g);
-  cmd.add_option("--stall", p.stall_iterations, "An object stops when its best weight has not risen by 0.01 for this many iterations (0 = never)")->group(g);
-  cmd.add_option("--islands", p.islands, "Split each object's particles into this many independent populations (each initialised, resampled and converging on its own); the object's estimate is the island with the highest best weight. 1 = one population, as in the paper")->capture_default_str()->check(CLI::Range(1u, 64u))->group(g);
-  cmd.add_option("--restarts", p.restarts, "After the search, search every object found present this many times more with a fresh population (another seed, all of its boxes) and keep the estimate with the highest best weight; each restart costs another search of the present objects. 0 = one search, as in the paper. Default with --boxes detector: 2 (see sand/filter.hpp), else 0")->capture_default_str()->check(CLI::Range(0u, 8u))->group(g);
-  cmd.add_option("--restart-top-k", p.restart_top_k, "Restarts from the second on initialise their population from only the object's K most confident boxes (the first search and restart 1 see every box; 0 = every restart sees every box). Default with --boxes detector: 20 (see sand/filter.hpp), else 0")->capture_default_str()->group(g);
-  cmd.add_option("--iterations", p.max_iterations, "Iteration limit (paper: 200)")->capture_default_str()->group(g);
-  cmd.add_option("--min-iterations", p.min_iterations, "Convergence is not tested before this many iterations")->capture_default_str()->group(g);
-  cmd.add_option("--alpha", p.alpha, "Weight of N_in_box / N_b: how much of the box the pose explains")->capture_default_str()->group(g);
-  cmd.add_option("--beta", p.beta, "Weight of N_in / N_r: how much of the rendered pose the depth confirms")->capture_default_str()->group(g);
-  cmd.add_option("--gamma", p.gamma, "Weight of the box confidence c (c is in [0, 1]; the paper gives no value). Default with --boxes detector: 1 (graded confidences; see sand/filter.hpp), else 0.1")->capture_default_str()->group(g);
-  cmd.add_option("--epsilon", p.epsilon, "Inlier distance between rendered and observed 3-D points (metres)")->capture_default_str()->group(g);
-  cmd.add_option("--sharpness", p.sharpness, "Resample in proportion to W^sharpness (integer 1-16; 1 = the paper's W)")->capture_default_str()->check(CLI::Range(1, 16))->group(g);
-  cmd.add_option("--sharpness-start", p.sharpness_start, "Tempering: sharpness at iteration 0, rising linearly to --sharpness over --sharpness-ramp iterations")->capture_default_str()->check(CLI::Range(1, 16))->group(g);
-  cmd.add_option("--sharpness-ramp", p.sharpness_ramp, "Tempering: iterations from --sharpness-start to --sharpness (0 = no ramp)")->capture_default_str()->group(g);
-  cmd.add_option("--tau", p.tau, "Convergence: stop when an object's mean weight exceeds tau (W is at most alpha + beta + gamma). Default with --boxes detector: 2.3, else 1.5")->capture_default_str()->group(g);
-  cmd.add_option("--presence", p.presence_threshold, "Best weight under this: the object is reported absent. Default with --boxes detector: 2 (see sand/filter.hpp), else 0.6")->capture_default_str()->group(g);
-  cmd.add_option("--tile", p.tile_size, "Tile side T (samples) of each particle's window")->capture_default_str()->group(g);
-  cmd.add_option("--lod-triangles", p.lod_triangles, "Triangle budget of the rendered level of detail")->capture_default_str()->group(g);
-  cmd.add_option("--z-near", p.z_near, "Near clipping plane (metres)")->capture_default_str()->group(g);
-  cmd.add_option("--z-far", p.z_far, "Far clipping plane (metres)")->capture_default_str()->group(g);
-  cmd.add_option("--init-depth-qmin", p.init_depth_quantile_min, "Initial depth: a quantile of the box's valid depth, drawn per particle from [qmin, qmax]")->capture_default_str()->check(CLI::Range(0.0, 1.0))->group(g);
-  cmd.add_option("--init-depth-qmax", p.init_depth_quantile_max, "Initial depth: upper end of that quantile range")->capture_default_str()->check(CLI::Range(0.0, 1.0))->group(g);
-  cmd.add_option("--init-depth-offset", p.init_depth_offset, "Initial depth: ... plus this x model radius")->capture_default_str()->group(g);
-  cmd.add_option("--sigma-t0", p.noise.sigma_t0, "Perturbation: translation std-dev per axis at iteration 0 (metres)")->capture_default_str()->group(g);
-  cmd.add_option("--sigma-t-min", p.noise.sigma_t_min, "Perturbation: smallest translation std-dev (metres)")->capture_default_str()->group(g);
-  cmd.add_option("--sigma-r0", p.noise.sigma_r0_deg, "Perturbation: rotation std-dev per axis at iteration 0 (degrees)")->capture_default_str()->group(g);
-  cmd.add_option("--sigma-r-min", p.noise.sigma_r_min_deg, "Perturbation: smallest rotation std-dev (degrees)")->capture_default_str()->group(g);
-  cmd.add_option("--decay", p.noise.decay, "Perturbation: sigma(k) = max(sigma_min, sigma_0 x decay^k)")->capture_default_str()->group(g);
-}
-
 }  // namespace
 
 void register_estimate(CLI::App& app) {
   auto* cmd = app.add_subcommand("estimate",
-      "Stage 2 on one RGB-D frame: the GPU particle filter refines boxes into 6-DoF poses, a flip "
-      "disambiguation re-chooses each pose among its half turns about the model's principal axes, then a presence "
-      "verification (colour agreement, exclusive explanation of the depth) rejects estimates that do not show their "
-      "object. Prints per object the weights, iterations and, with ground truth, ADD (ADD-S for symmetric "
+      "Stage 2 on one RGB-D frame (stage 1 first with --boxes detector): the GPU particle filter refines boxes into "
+      "6-DoF poses and decides each object's presence by the weight of its best pose. Prints per object the weights, iterations and, with ground truth, ADD (ADD-S for symmetric "
       "objects) in mm; writes BOP CSV, JSON and an overlay PNG on request");
   auto a = std::make_shared<EstimateArgs>();
   const char* in = "Input";
@@ -739,57 +529,42 @@ void register_estimate(CLI::App& app) {
   cmd->add_option("--boxes", a->boxes, "detector (stage 1 on the RGB image: both stages from RGB-D alone), gt (ground-truth bbox_visib, or mask_visib: stage 2 alone) or a JSON file {\"<obj_id>\": [{xmin, ymin, xmax, ymax, c}]} (sand detect writes one); boxes are clipped to the image")->capture_default_str()->group(bx);
   cmd->add_option("--objects", a->objects, "Objects to look for, e.g. 8,14,21. Default: every object with boxes; with --boxes detector, every detector class with a model whose best confidence reaches --min-peak")->group(bx);
   cmd->add_option("--detector", a->detector_model, "With --boxes detector: the stage-1 model (NAME.onnx, configuration NAME.json beside it)")->capture_default_str()->group(bx);
-  cmd->add_option("--min-peak", a->det_min_peak, "With --boxes detector and no --objects: look for the classes whose best box confidence is at least this (0..1)")->capture_default_str()->check(CLI::Range(0.0, 1.0))->group(bx);
-  cmd->add_option("--top-k", a->det_top_k, "With --boxes detector: the K most confident boxes per class go to stage 2 (0 = every cell of every pyramid level)")->capture_default_str()->group(bx);
-  cmd->add_option("--min-box", a->det_min_box, "With --boxes detector: smallest object box the pyramid covers (pixels; the largest is the image height)")->capture_default_str()->group(bx);
-  cmd->add_option("--box-jitter", a->noise.jitter, "Move each box side by Gaussian noise of this x box size")->capture_default_str()->group(bx);
-  cmd->add_option("--distractors", a->noise.distractors, "Extra random boxes per object, confidence uniform in [0.1, 0.5]")->capture_default_str()->group(bx);
-  add_filter_options(*cmd, a->params, a->search);
-  add_flip_options(*cmd, a->flips);
-  add_verify_options(*cmd, a->verify);
-  const char* rt = "Retries (after the verification)";
-  cmd->add_option("--retries", a->retries, "Rounds in which each object whose estimate the verification rejected is searched again, by the same filter and seed, on its boxes outside the rejected estimates' footprints (refined boxes) and their own boxes; the new estimate is kept only if it passes the verification (0 = no retries)")->capture_default_str()->check(CLI::Range(0, 8))->group(rt);
-  cmd->add_option("--retry-max-inside", a->retry_max_inside, "A retry leaves out the boxes more of whose area than this fraction lies inside a rejected estimate's footprint or inside the box its particle carried (0..1)")->capture_default_str()->check(CLI::Range(0.0, 1.0))->group(rt);
-  cmd->add_option("--seed", a->params.seed, "Random seed of the filter and of the box noise")->capture_default_str();
+  auto flags = std::make_shared<EstimateFlags>();
+  cmd->add_option("--min-peak", flags->min_peak, "With --boxes detector and no --objects: look for the classes whose best box confidence is at least this (0..1; default 0.2)")->check(CLI::Range(0.0, 1.0))->group(bx);
+  cmd->add_option("--top-k", flags->top_k, "With --boxes detector: the K most confident boxes per class go to stage 2 (0 = every cell of every pyramid level; default 100)")->group(bx);
+  const char* g = "Filter (the rest of its parameters: --config)";
+  static const std::map<std::string, WeightKind> weights{{"paper", WeightKind::paper}, {"sand", WeightKind::sand}};
+  cmd->add_option("--weight", flags->weight, "sand (default): a hypothesis also loses where the camera sees through it and wins where its colour agrees, occluded samples count for little (SPEC 3b). paper: the paper's eq. 9, depth inliers only (SPEC 3a)")->transform(CLI::CheckedTransformer(weights, CLI::ignore_case))->group(g);
+  static const std::map<std::string, SearchKind> searches{{"paper", SearchKind::paper}, {"sand", SearchKind::sand}};
+  cmd->add_option("--search", flags->search, "sand (default): each object starts from the best of 4096 rotations scored at its 8 most confident boxes, 256 particles, and stops when its best weight stops rising (SPEC 3b). paper: 625 particles of uniformly random rotation, 200 iterations (SPEC 3a)")->transform(CLI::CheckedTransformer(searches, CLI::ignore_case))->group(g);
+  cmd->add_option("--particles", flags->particles, "Particles per object (default: 256 with --search sand, 625 with paper)")->group(g);
+  cmd->add_option("--presence", flags->presence, "An object whose best weight is under this is reported absent (default: 1.2 with --weight sand; 0.6 with paper, 2 with paper and --boxes detector)")->group(g);
+  cmd->add_option("--config", flags->config, "JSON file of parameters: {\"filter\": {...}, \"detector\": {...}, \"box_noise\": {...}}, the keys --print-config prints (any subset; sand/estimate_config.hpp). Applied over the --weight/--search preset; the flags above win over it")->group(g);
+  cmd->add_flag("--print-config", flags->print_config, "Print the configuration this run would use (JSON, every key) and exit")->group(g);
+  cmd->add_option("--seed", flags->seed, "Random seed of the filter and of the box noise (default 1)");
   cmd->add_option("--out-csv", a->out_csv, "BOP results CSV (present objects only; t in mm; time = seconds of stage 1 (with --boxes detector) plus stage 2)");
   cmd->add_option("--out-json", a->out_json, "JSON with every object's pose (t in m and mm), weights, reason, refined box");
-  cmd->add_option("--out-boxes", a->out_boxes, "Write the input boxes used (after jitter and distractors) as a boxes JSON");
   cmd->add_option("--overlay", a->overlay, "PNG of the estimated models' outlines and refined boxes on the RGB image");
   cmd->add_flag("--quiet", a->quiet, "No progress line on stderr");
   cmd->add_flag("--all-frames", a->all_frames, "With --dataset: every frame of every scene in turn (--scene/--frame ignored); --out-csv/--out-json hold all frames, --overlay names a folder (one PNG per frame)")->group(in);
   cmd->add_flag("--score-gt", a->score_gt, "Also score the ground-truth pose (needs --dataset) with the same weight as the estimate and print both: tells a search failure (W(gt) > W(est)) from a weight that prefers a wrong pose");
   add_device_flags(*cmd, a->device);
-  cmd->callback([a, cmd] {
-    // Detector boxes have graded confidences: unless given, gamma, tau and the presence threshold take the values chosen
-    // for them (sand/filter.hpp, k_graded_gamma), and the present objects are searched again (k_graded_restarts, k_graded_restart_top_k);
-    // ground-truth and file boxes keep the defaults.
-    // The search's fields (sand/filter.hpp set_search) unless given; the paper's weight and
-    // search come with the paper's parameters.
+  cmd->callback([a, cmd, flags] {
     const auto given = [&](const char* opt) { return cmd->get_option(opt)->count() > 0; };
-    {
-      FilterParams preset = a->params;
-      set_search(preset, a->search);
-      if (!given("--particles")) a->params.particles = preset.particles;
-      if (!given("--proposals")) a->params.proposals = preset.proposals;
-      if (!given("--proposal-boxes")) a->params.proposal_boxes = preset.proposal_boxes;
-      if (!given("--stall")) a->params.stall_iterations = preset.stall_iterations;
-      if (!given("--sharpness-ramp")) a->params.sharpness_ramp = preset.sharpness_ramp;
-      if (!given("--tau")) a->params.tau = preset.tau;
-      a->params.give_up_iterations = preset.give_up_iterations;
-      a->params.explain_away = preset.explain_away;
-      if (!given("--presence"))
-        a->params.presence_threshold = a->params.weight == WeightKind::sand ? k_sand_presence : FilterParams{}.presence_threshold;
+    a->cfg = preset_config(flags->weight, flags->search, a->boxes == "detector");
+    if (!flags->config.empty()) apply_config_file(flags->config, a->cfg);
+    if (given("--weight")) a->cfg.filter.weight = flags->weight;
+    if (given("--particles")) a->cfg.filter.particles = flags->particles;
+    if (given("--presence")) a->cfg.filter.presence_threshold = flags->presence;
+    if (given("--seed")) a->cfg.filter.seed = flags->seed;
+    if (given("--min-peak")) a->cfg.detector.min_peak = flags->min_peak;
+    if (given("--top-k")) a->cfg.detector.top_k = flags->top_k;
+    a->cfg.box_noise.seed = a->cfg.filter.seed;
+    validate(a->cfg);
+    if (flags->print_config) {
+      std::fputs(config_json(a->cfg).c_str(), stdout);
+      return;
     }
-    if (a->boxes == "detector" && a->params.weight == WeightKind::paper) {
-      if (cmd->get_option("--gamma")->count() == 0) a->params.gamma = k_graded_gamma;
-      if (cmd->get_option("--tau")->count() == 0) a->params.tau = k_graded_tau;
-      if (cmd->get_option("--presence")->count() == 0) a->params.presence_threshold = k_graded_presence;
-      if (cmd->get_option("--restarts")->count() == 0) a->params.restarts = k_graded_restarts;
-      if (cmd->get_option("--restart-top-k")->count() == 0) a->params.restart_top_k = k_graded_restart_top_k;
-    }
-    a->noise.seed = a->params.seed;
-    a->verify.epsilon = a->params.epsilon;  // the verification's inliers are the filter's
-    flip_params_from(a->verify, a->flips);
     run_estimate(*a);
   });
 }

@@ -7,8 +7,6 @@
 #include <opencv2/core.hpp>
 
 #include "sand/engine/context.hpp"
-#include "sand/flips.hpp"
-#include "sand/verify.hpp"
 
 namespace sand::app {
 
@@ -41,13 +39,5 @@ void register_make_train_data(CLI::App& app);
 void register_detect(CLI::App& app);
 void register_make_scenes(CLI::App& app);
 void register_eval(CLI::App& app);
-void register_verify(CLI::App& app);
-
-// The presence-verification options (--verify-colour, --colour-angle, ...) of estimate and verify.
-void add_verify_options(CLI::App& cmd, VerifyParams& params);
-// The flip disambiguation's options (sand/flips.hpp): --flips, --flip-min-gain. Its evidence
-// parameters are the verification's (flip_params_from).
-void add_flip_options(CLI::App& cmd, FlipParams& params);
-void flip_params_from(const VerifyParams& verify, FlipParams& flips);
 
 }  // namespace sand::app

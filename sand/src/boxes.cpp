@@ -188,20 +188,6 @@ double box_intersection(const Box& a, const Box& b) {
   return w > 0 && h > 0 ? w * h : 0.0;
 }
 
-double fraction_inside(const Box& b, const Box& region) {
-  const double area = (b.xmax - b.xmin) * (b.ymax - b.ymin);
-  return area > 0 ? box_intersection(b, region) / area : 0.0;
-}
-
-std::vector<size_t> indices_outside(const std::vector<Box>& boxes, const std::vector<Box>& regions, double max_inside) {
-  if (!(max_inside >= 0 && max_inside <= 1)) throw Error("indices_outside: max_inside must be in [0, 1]");
-  std::vector<size_t> out;
-  for (size_t j = 0; j < boxes.size(); ++j)
-    if (std::none_of(regions.begin(), regions.end(), [&](const Box& r) { return fraction_inside(boxes[j], r) > max_inside; }))
-      out.push_back(j);
-  return out;
-}
-
 BoxMap read_boxes_json(const fs::path& file, const std::set<int>& known_ids) {
   const json doc = parse_json_file(file);
   if (!doc.is_object()) throw Error(file.string() + ": must be an object {\"<obj_id>\": [boxes], ...}");

@@ -263,9 +263,7 @@ void ParticleFilter::Impl::record_and_run(bool resample, uint32_t iteration, boo
 
 ParticleFilter::ParticleFilter(const Context& ctx, std::span<const Mesh> meshes, const FilterParams& params)
     : impl_(std::make_unique<Impl>()) {
-  if (params.particles == 0) throw Error("the filter needs at least one particle per object (--particles)");
-  if (params.islands == 0 || params.islands > params.particles)
-    throw Error("islands must be between 1 and the particle count (--islands)");
+  if (params.particles == 0) throw Error("the filter needs at least one particle per object (FilterParams::particles)");
   if (params.tile_size == 0 || params.tile_size > 1024) throw Error("tile size must be between 1 and 1024");
   if (!(params.epsilon > 0)) throw Error("epsilon must be positive (metres)");
   if (params.sharpness < 1 || params.sharpness > 16) throw Error("sharpness must be an integer from 1 to 16");
@@ -451,19 +449,6 @@ Box footprint_box(const Mesh& mesh, const glm::mat4& T, const Intrinsics& K, con
 }
 }  // namespace
 
-namespace {
-// Puts the filter's parameters back as they were when the scope ends (the islands and restarts
-// change the particle count and the seed for a search).
-struct ParamsRestore {
-  FilterParams& params;
-  const FilterParams saved;
-  explicit ParamsRestore(FilterParams& p) : params(p), saved(p) {}
-  ~ParamsRestore() { params = saved; }
-  ParamsRestore(const ParamsRestore&) = delete;
-  ParamsRestore& operator=(const ParamsRestore&) = delete;
-};
-}  // namespace
-
 std::vector<uint32_t> top_boxes(std::span<const Box> boxes, uint32_t k) {
   std::vector<uint32_t> idx(boxes.size());
   for (uint32_t j = 0; j < idx.size(); ++j) idx[j] = j;
@@ -477,74 +462,6 @@ std::vector<uint32_t> top_boxes(std::span<const Box> boxes, uint32_t k) {
 glm::vec4 sand_push(const FilterParams& p) {
   return glm::vec4(static_cast<float>(p.violation_weight), static_cast<float>(p.occlusion_weight),
                    static_cast<float>(p.colour_weight), static_cast<float>(std::cos(p.colour_angle_deg * M_PI / 180.0)));
-}
-
-uint64_t restart_seed(uint64_t seed, uint32_t restart) {
-  return seed + 0x9E3779B97F4A7C15ull * restart;  // the golden-ratio step: restarts' Philox keys differ in both words
-}
-
-std::vector<ObjectEstimate> ParticleFilter::estimate(const Observation& obs, std::span<const ObjectQuery> queries,
-                                                     const ProgressFn& progress) {
-  Impl& m = *impl_;
-  std::vector<ObjectEstimate> out = estimate_islands(obs, queries, progress);
-  const uint64_t seed = m.params.seed;
-  for (uint32_t r = 1; r <= m.params.restarts; ++r) {
-    std::vector<size_t> which;  // the objects searched again: those present so far
-    std::vector<ObjectQuery> again;
-    std::vector<std::vector<uint32_t>> kept;  // per object searched again: its boxes' indices in the query
-    for (size_t o = 0; o < queries.size(); ++o)
-      if (out[o].present) {
-        which.push_back(o);
-        kept.push_back(top_boxes(queries[o].boxes, r >= 2 ? m.params.restart_top_k : 0));
-        ObjectQuery q = queries[o];
-        q.boxes.clear();
-        for (uint32_t j : kept.back()) q.boxes.push_back(queries[o].boxes[j]);
-        again.push_back(std::move(q));
-      }
-    if (which.empty()) break;
-    std::vector<ObjectEstimate> found;
-    {
-      ParamsRestore restore(m.params);
-      m.params.seed = restart_seed(seed, r);
-      found = estimate_islands(obs, again, progress);
-    }
-    for (size_t k = 0; k < which.size(); ++k)
-      if (found[k].best_weight > out[which[k]].best_weight) {
-        out[which[k]] = found[k];
-        out[which[k]].restart = r;
-        if (found[k].box_index < kept[k].size()) out[which[k]].box_index = kept[k][found[k].box_index];
-      }
-  }
-  return out;
-}
-
-std::vector<ObjectEstimate> ParticleFilter::estimate_islands(const Observation& obs, std::span<const ObjectQuery> queries,
-                                                             const ProgressFn& progress) {
-  Impl& m = *impl_;
-  const uint32_t n = m.params.islands;
-  if (n <= 1) return estimate_once(obs, queries, progress);
-  // Island i of object o is query o * n + i, with ceil(particles / n) particles.
-  std::vector<ObjectQuery> expanded;
-  expanded.reserve(queries.size() * n);
-  for (const ObjectQuery& q : queries)
-    for (uint32_t i = 0; i < n; ++i) expanded.push_back(q);
-  std::vector<ObjectEstimate> all;
-  {
-    ParamsRestore restore(m.params);
-    m.params.particles = (m.params.particles + n - 1) / n;
-    all = estimate_once(obs, expanded, progress);
-  }
-  std::vector<ObjectEstimate> out(queries.size());
-  for (size_t o = 0; o < queries.size(); ++o) {
-    // An object's islands share its boxes, so either all of them ran or none did (best weight 0,
-    // the same reason): then island 0 stands for the object.
-    size_t best = o * n;
-    for (size_t i = 1; i < n; ++i)
-      if (all[o * n + i].best_weight > all[best].best_weight) best = o * n + i;
-    out[o] = all[best];
-    out[o].island = static_cast<uint32_t>(best - o * n);
-  }
-  return out;
 }
 
 void ParticleFilter::propose(const Observation& obs, std::span<const ObjectQuery> queries, std::span<const uint32_t> first_box,
@@ -626,8 +543,8 @@ void ParticleFilter::propose(const Observation& obs, std::span<const ObjectQuery
   set_particles(start);
 }
 
-std::vector<ObjectEstimate> ParticleFilter::estimate_once(const Observation& obs, std::span<const ObjectQuery> queries,
-                                                          const ProgressFn& progress) {
+std::vector<ObjectEstimate> ParticleFilter::estimate(const Observation& obs, std::span<const ObjectQuery> queries,
+                                                     const ProgressFn& progress) {
   Impl& m = *impl_;
   load(obs, queries);
   const uint32_t n_obj = static_cast<uint32_t>(queries.size());

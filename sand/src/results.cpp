@@ -1,6 +1,8 @@
 #include "sand/results.hpp"
 #include "sand/json_file.hpp"
 
+#include "filter_params_json.hpp"
+
 #include <cmath>
 #include <cstdio>
 #include <fstream>
@@ -54,30 +56,6 @@ std::string csv_row(const FrameResult& f, const ObjectEstimate& e) {
 
 json box_json(const Box& b) { return {{"xmin", b.xmin}, {"ymin", b.ymin}, {"xmax", b.xmax}, {"ymax", b.ymax}, {"c", b.c}}; }
 
-json verification_obj(const Verification& v) {
-  return {{"footprint", v.footprint}, {"inliers", v.inliers}, {"occluded", v.occluded}, {"violations", v.violations},
-          {"colour_pixels", v.colour_pixels}, {"colour_agreement", v.colour_agreement}, {"shared", v.shared},
-          {"shared_with", v.shared_with}};
-}
-
-json flip_obj(const FlipDecision& d) {
-  json c = json::array();
-  for (size_t k = 0; k < d.candidates.size(); ++k)
-    c.push_back({{"score", d.score[k]}, {"inliers", d.evidence[k].inliers}, {"violations", d.evidence[k].violations},
-                 {"support", d.evidence[k].support()}, {"colour_agreement", d.colour_agreement[k]},
-                 {"texture_correlation", d.texture_correlation[k]}, {"R", rotation_row_major(d.candidates[k])},
-                 {"t_m", translation(d.candidates[k], 1.0)}});
-  return {{"chosen", d.chosen}, {"colour_used", d.colour_used}, {"texture_used", d.texture_used}, {"turns", d.turns},
-          {"candidates", c}};
-}
-
-json flip_params_obj(const FlipParams& p) {
-  return {{"enabled", p.enabled},         {"min_gain", p.min_gain},           {"texture", p.texture},
-          {"texture_window", p.evidence.texture_window}, {"texture_shift", p.evidence.texture_shift}, {"min_texture_std", p.min_texture_std},
-          {"texture_floor", p.texture_floor}, {"turns", p.turns}, {"turn_max_excess_m", p.symmetry.max_excess},
-          {"turn_step_deg", p.symmetry.step_deg}};
-}
-
 json pose_obj(const ObjectEstimate& e) {
   return {{"R", rotation_row_major(e.T_cam_obj)}, {"t_m", translation(e.T_cam_obj, 1.0)},
           {"t_mm", translation(e.T_cam_obj, 1000.0)}, {"refined_box", box_json(e.refined_box)}};
@@ -86,12 +64,6 @@ json pose_obj(const ObjectEstimate& e) {
 json error_obj(const ObjectResult& o) {
   if (!o.error_m) return json::object();
   return {{"error_mm", *o.error_m * 1000.0}, {"metric", o.metric}};
-}
-
-json verify_params_obj(const VerifyParams& p) {
-  return {{"colour", p.colour}, {"exclusive", p.exclusive}, {"epsilon_m", p.epsilon},
-          {"colour_angle_deg", p.colour_angle_deg}, {"min_colour_agreement", p.min_colour_agreement},
-          {"min_colour_pixels", p.min_colour_pixels}, {"dark", p.dark}, {"max_shared", p.max_shared}};
 }
 
 json object_json(const ObjectResult& o) {
@@ -103,35 +75,11 @@ json object_json(const ObjectResult& o) {
   if (e.iterations > 0) {
     j["box_index"] = e.box_index;
     j["box"] = box_json(e.box);
-    j["island"] = e.island;
-    j["restart"] = e.restart;
   }
   j.update(error_obj(o));
-  if (o.verify) j["verify"] = verification_obj(*o.verify);
-  if (o.flip) j["flip"] = flip_obj(*o.flip);
-  if (o.retry) j["retry"] = {{"rounds", o.retry->rounds}, {"round", o.retry->round}, {"rejected", o.retry->rejected},
-                             {"boxes", o.retry->boxes}};
   return j;
 }
 
-json params_json(const FilterParams& p) {
-  return {{"particles", p.particles}, {"max_iterations", p.max_iterations}, {"min_iterations", p.min_iterations},
-          {"alpha", p.alpha}, {"beta", p.beta}, {"gamma", p.gamma}, {"epsilon_m", p.epsilon}, {"tau", p.tau},
-          {"presence_threshold", p.presence_threshold}, {"tile_size", p.tile_size},
-          {"lod_triangles", p.lod_triangles}, {"z_near_m", p.z_near}, {"z_far_m", p.z_far},
-          {"init_depth_offset", p.init_depth_offset}, {"sigma_t0_m", p.noise.sigma_t0},
-          {"sigma_t_min_m", p.noise.sigma_t_min}, {"sigma_r0_deg", p.noise.sigma_r0_deg},
-          {"sigma_r_min_deg", p.noise.sigma_r_min_deg}, {"decay", p.noise.decay}, {"seed", p.seed},
-          {"sharpness", p.sharpness}, {"sharpness_start", p.sharpness_start}, {"sharpness_ramp", p.sharpness_ramp},
-          {"init_depth_quantile_min", p.init_depth_quantile_min}, {"init_depth_quantile_max", p.init_depth_quantile_max},
-          {"islands", p.islands}, {"restarts", p.restarts}, {"restart_top_k", p.restart_top_k},
-          {"weight", p.weight == WeightKind::sand ? "sand" : "paper"}, {"violation_weight", p.violation_weight},
-          {"occlusion_weight", p.occlusion_weight}, {"colour_weight", p.colour_weight},
-          {"colour_angle_deg", p.colour_angle_deg}, {"proposals", p.proposals}, {"proposal_boxes", p.proposal_boxes},
-          {"stall_iterations", p.stall_iterations}, {"stall_tolerance", p.stall_tolerance},
-          {"give_up_iterations", p.give_up_iterations}, {"give_up_fraction", p.give_up_fraction},
-          {"explain_away", p.explain_away}};
-}
 
 // Reading back: every access names the file and the entry on failure.
 struct Reader {
@@ -193,8 +141,6 @@ ObjectResult Reader::object(const json& j, const std::string& where) const {
     e.box = box(j, "box", where);
     e.box_index = static_cast<uint32_t>(num(j, "box_index", where));
   }
-  if (j.contains("island")) e.island = static_cast<uint32_t>(num(j, "island", where));
-  if (j.contains("restart")) e.restart = static_cast<uint32_t>(num(j, "restart", where));
   if (j.contains("error_mm")) {
     o.error_m = num(j, "error_mm", where) / 1000.0;
     const json& m = at(j, "metric", where);
@@ -226,23 +172,12 @@ std::string bop_csv(std::span<const FrameResult> frames) {
 
 void write_bop_csv(const fs::path& file, std::span<const FrameResult> frames) { write_text(file, bop_csv(frames)); }
 
-std::string verification_json(const Verification& v) { return verification_obj(v).dump(); }
-
-std::string verify_params_json(const VerifyParams& p) { return verify_params_obj(p).dump(); }
-
-std::string flip_json(const FlipDecision& d) { return flip_obj(d).dump(); }
-
-std::string flip_params_json(const FlipParams& p) { return flip_params_obj(p).dump(); }
-
 std::string pose_json(const ObjectEstimate& e) { return pose_obj(e).dump(); }
 std::string error_json(const ObjectResult& o) { return error_obj(o).dump(); }
 
-std::string results_json(std::span<const FrameResult> frames, const FilterParams* params, const VerifyParams* verify,
-                         const FlipParams* flips) {
+std::string results_json(std::span<const FrameResult> frames, const FilterParams* params) {
   json doc = json::object();
-  if (params) doc["params"] = params_json(*params);
-  if (verify) doc["verify_params"] = verify_params_obj(*verify);
-  if (flips) doc["flip_params"] = flip_params_obj(*flips);
+  if (params) doc["params"] = detail::filter_params_to_json(*params);
   json arr = json::array();
   for (const FrameResult& f : frames) {
     json objs = json::array();
@@ -253,9 +188,8 @@ std::string results_json(std::span<const FrameResult> frames, const FilterParams
   return doc.dump(1) + "\n";
 }
 
-void write_results_json(const fs::path& file, std::span<const FrameResult> frames, const FilterParams* params,
-                        const VerifyParams* verify, const FlipParams* flips) {
-  write_text(file, results_json(frames, params, verify, flips));
+void write_results_json(const fs::path& file, std::span<const FrameResult> frames, const FilterParams* params) {
+  write_text(file, results_json(frames, params));
 }
 
 std::vector<FrameResult> read_results_json(const fs::path& file) {

@@ -54,12 +54,6 @@ std::vector<Box> clip_boxes(const std::vector<Box>& boxes, int width, int height
 
 // The area two boxes share (continuous; xmax, ymax exclusive; 0 when they do not overlap).
 double box_intersection(const Box& a, const Box& b);
-// The fraction of box b's area that lies inside `region` (0 when b has no area).
-double fraction_inside(const Box& b, const Box& region);
-// The indices, in order, of the boxes of which no more than `max_inside` of the area lies inside
-// any one of `regions`: what is left to search once the regions hold rejected estimates (sand
-// estimate --retries). Throws sand::Error for max_inside outside [0, 1].
-std::vector<size_t> indices_outside(const std::vector<Box>& boxes, const std::vector<Box>& regions, double max_inside);
 
 // Box files: {"<obj_id>": [{"xmin": .., "ymin": .., "xmax": .., "ymax": .., "c": ..}, ...], ...}.
 // "c" may be omitted (1). Checks: finite numbers, xmin < xmax, ymin < ymax, 0 <= c <= 1, keys

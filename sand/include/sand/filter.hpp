@@ -115,31 +115,6 @@ struct FilterParams {
   // then count those pixels as occluded, not as inliers, and restart from their best proposals re-scored (their
   // best so far may have used them).
   bool explain_away = false;
-  // Islands: each object's particles are split into this many independent sub-populations of
-  // ceil(particles / islands) particles, each initialised from the object's boxes, resampled
-  // and tested for convergence on its own (as if the object were queried this many times); the
-  // object's estimate is the island whose best weight is the highest. The same number of
-  // hypotheses is scored per iteration. Why: with a detector's boxes (up to 100 per class,
-  // spread over the object and elsewhere) one population locks onto whichever roughly fitting
-  // mode it finds first, and which one that is varies from run to run. Default 1 (measurements:
-  // docs/benchmarks.md, paper-weight era).
-  uint32_t islands = 1;
-  // Restarts: after the search, every object whose estimate is present is searched this many
-  // times more, each time by a fresh, independent population (all of its particles, islands as
-  // above, initialised from all of its boxes, seed restart_seed(seed, r) for restart r); the
-  // estimate with the highest best weight is kept. Unlike islands this costs more: each restart
-  // runs the present objects again (absent ones, which run to the iteration limit, are not
-  // searched again). Why: a full population locks onto one roughly fitting mode, which mode
-  // varies with the seed, and the weight mostly prefers the true pose (issue notes).
-  uint32_t restarts = 0;
-  // Boxes of the later restarts: restart r >= 2 initialises its population from only the
-  // object's restart_top_k most confident boxes (ties: the earlier box); the first search and
-  // restart 1 see every box. 0 = every restart sees every box. Why: a detector passes up to 100
-  // boxes per class, so a search gives each box about 6 particles of uniformly random rotation;
-  // where it locked onto a wrong box, the true pose often weighs more in a box near the top of the
-  // list, and a restart over the same 100 boxes gives that box no more particles. 0 here;
-  // the paper weight with detector boxes uses k_graded_restart_top_k (docs/benchmarks.md).
-  uint32_t restart_top_k = 0;
 };
 
 // The two searches. The paper's (FilterParams{}): 625 particles from uniformly random
@@ -159,11 +134,8 @@ inline constexpr double k_sand_presence = 1.2;
 // the paper's method (SPEC 3a): its weight, 625 particles, uniform initialisation, 200 iterations.
 FilterParams sand_defaults();  // presence_threshold = k_sand_presence
 
-// The seed of restart r (r >= 1) of a filter seeded with `seed` (FilterParams::restarts).
-uint64_t restart_seed(uint64_t seed, uint32_t restart);
-
 // The indices of the k most confident boxes (ties: the earlier box), in list order; every index
-// when k is 0 or at least the number of boxes (FilterParams::restart_top_k).
+// when k is 0 or at least the number of boxes (the proposals' boxes, FilterParams::proposal_boxes).
 std::vector<uint32_t> top_boxes(std::span<const Box> boxes, uint32_t k);
 
 // gamma and tau for boxes of graded confidence (a detector's; `sand estimate --boxes detector`
@@ -174,11 +146,6 @@ inline constexpr double k_graded_tau = 2.3;
 // The presence threshold for graded boxes: at gamma 1 a poor fit in a box of c near 1 already
 // weighs about 1.5-2, so 0.6 never fires (docs/benchmarks.md).
 inline constexpr double k_graded_presence = 2.0;
-// Restarts for detector boxes with the paper weight (FilterParams::restarts; docs/benchmarks.md).
-inline constexpr uint32_t k_graded_restarts = 2;
-// restart_top_k for detector boxes: restart 2 searches the 20 most confident boxes per class
-// (FilterParams::restart_top_k), with the paper weight (docs/benchmarks.md).
-inline constexpr uint32_t k_graded_restart_top_k = 20;
 
 // What to look for: one object with its model and its boxes.
 struct ObjectQuery {
@@ -200,8 +167,6 @@ struct ObjectEstimate {
   // query's box list, and the box. Meaningful when iterations > 0.
   uint32_t box_index = 0;
   Box box;
-  uint32_t island = 0;        // which island the estimate came from (FilterParams::islands)
-  uint32_t restart = 0;       // which search it came from: 0 the first, r restart r (FilterParams::restarts)
 };
 
 struct Progress {
@@ -238,11 +203,7 @@ class ParticleFilter {
 
   // The whole filter: initialise from the boxes, iterate to convergence or the limit, estimate.
   // Objects whose boxes hold no valid depth come back absent with the reason, without running.
-  // With params.islands > 1 each object runs as that many independent islands (see
-  // FilterParams::islands) and its estimate is the best island's; iterations and converged are
-  // that island's. With params.restarts > 0 the objects found present are searched again (see
-  // FilterParams::restarts); an estimate from a restart records it in `restart`. Throws sand::Error for a depth image of the wrong size, an unknown mesh, or
-  // no boxes.
+  // Throws sand::Error for a depth image of the wrong size, an unknown mesh, or no boxes.
   std::vector<ObjectEstimate> estimate(const Observation& obs, std::span<const ObjectQuery> objects,
                                        const ProgressFn& progress = {});
 
@@ -280,15 +241,11 @@ class ParticleFilter {
   struct Impl;
 
  private:
-  std::vector<ObjectEstimate> estimate_islands(const Observation& obs, std::span<const ObjectQuery> objects,
-                                               const ProgressFn& progress);
   // The proposal search (FilterParams::proposals) on the loaded frame: replaces each active
   // object's current generation by its best candidates. from_pool: re-scores only the best
   // eighth of the object's first proposals (after a claim changed what the frame shows).
   void propose(const Observation& obs, std::span<const ObjectQuery> queries, std::span<const uint32_t> first_box,
                bool from_pool = false);
-  std::vector<ObjectEstimate> estimate_once(const Observation& obs, std::span<const ObjectQuery> objects,
-                                            const ProgressFn& progress);
   std::unique_ptr<Impl> impl_;
 };
 

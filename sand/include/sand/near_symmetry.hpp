@@ -2,13 +2,9 @@
 // Near-symmetries of a model: rigid motions that map its surface almost onto itself while moving
 // its points far (what ADD counts), found once per model from the mesh alone.
 //
-// Why: the filter's weight counts depth inliers within epsilon (about 1 cm), so a pose turned by
-// such a motion renders almost the same depth and the particles keep whichever of them they found.
-// The half turns about the principal axes (sand/flips.hpp) catch boxes, cans and bottles; they
-// miss the turns of a body of revolution with a handle about its axis, by any angle (the mug:
-// on the 30-scene benchmark, 7 of its 12 estimates with a wrong handle were turned by 44-138
-// degrees about the body axis, at an ADD-S of 3 mm), and the half turns whose pivot is not the
-// surface centroid.
+// Used by `sand scan-turns` (sand/pose_scan.hpp: the turns a frame cannot decide) and by the
+// generator (sand/synth/rendered_symmetry: the candidates for symmetries_discrete). A mug has
+// them about its body axis by any angle, boxes and cans by half turns.
 //
 // Search: the motion M(p) = R (p - c) + c + t about the surface centroid c, for R over axes u
 // (`directions` over a half sphere, a Fibonacci lattice) and angles k * step_deg (k != 0, over
@@ -31,19 +27,6 @@
 // half turn about its long axis is exact to 0.09 mm: the untextured model cannot be told from
 // it), the glue 3, the LM-O can 2, the banana and the egg box 1, the ape, cat, driller, duck and
 // hole puncher none.
-//
-// Measured as turns of the flip disambiguation (sand/flips.hpp; `sand verify` over the stored
-// estimates of the 30-scene benchmark's default run, `sand make-scenes --seed 1 --scenes 30`,
-// whose filter is unchanged): 94 -> 97 of 166 instances under 2 cm (AUC 0.610 -> 0.620), all
-// three gains mugs (1 -> 4 of 12), no estimate under 2 cm lost; scenes 0-9 35 -> 37 of 59,
-// scenes 10-29 59 -> 60 of 107. On the 8 validation scenes (`--seed 3`, run with --flip-turns
-// false, then verified) 18 -> 19 of 40 (a potted-meat can). Tried and not kept, on the validation
-// scenes first: choosing the turns by depth alone with a 3% gain (the handle's share; 18 of 40,
-// and on the benchmark it lost a potted-meat can to a wrong turn), and a 5-degree step (19 of 40;
-// on the benchmark 98 of 166). Where the image's texture correlation is noise (the bundled real
-// frames: 0.01-0.07 at every turn, the true pose too) the texture factor can prefer a wrong turn:
-// the real mug on frame 1 goes from ADD 75 to 65 mm, not to its true pose.
-#include <vector>
 
 #include <glm/glm.hpp>
 

@@ -16,19 +16,8 @@
 
 #include "sand/bop.hpp"
 #include "sand/filter.hpp"
-#include "sand/flips.hpp"
-#include "sand/verify.hpp"
 
 namespace sand {
-
-// Retries after a rejected estimate (sand estimate --retries): the filter runs again on the
-// object's boxes that lie outside the footprints of its rejected estimates.
-struct RetryRecord {
-  int rounds = 0;                     // retries run for this object
-  int round = 0;                      // the run whose estimate is reported (0 = the first)
-  std::vector<std::string> rejected;  // per run that was not kept, why its estimate was rejected
-  std::vector<size_t> boxes;          // per retry, the boxes it searched
-};
 
 struct ObjectResult {
   ObjectEstimate estimate;
@@ -36,9 +25,6 @@ struct ObjectResult {
   std::optional<double> error_m;  // pose error against ground truth (metres), if it exists
   std::string metric;             // "ADD" or "ADD-S" when error_m is set
   std::optional<double> adds_m;   // ADD-S whatever the symmetry (shows pose ambiguities), metres
-  std::optional<Verification> verify;  // the presence verification, when it ran on this estimate
-  std::optional<FlipDecision> flip;    // the flip disambiguation, when it ran on this estimate
-  std::optional<RetryRecord> retry;    // when a retry ran for this object
 };
 
 struct FrameResult {
@@ -57,30 +43,15 @@ void write_bop_csv(const std::filesystem::path& file, std::span<const FrameResul
 // JSON: {"params": {...} (if given), "frames": [{"scene_id", "im_id", "time_s", "objects": [
 //   {"obj_id", "name", "present", "reason", "best_weight", "mean_weight", "iterations",
 //    "converged", "R" (9, row-major), "t_m" (3), "t_mm" (3), "refined_box" {xmin, ymin, xmax,
-//    ymax, c}, "box_index", "box", "island" and "restart" when the filter ran, "error_mm" + "metric" when ground truth exists, and "verify" {footprint, inliers,
-//    occluded, violations, colour_pixels, colour_agreement (-1 = not measured), shared, shared_with} when it ran,
-//    and "flip" {chosen (0 = the filter's estimate kept, 1-3 = the half turn about principal axis
-//    0-2, 4 + k = near-symmetry k), colour_used, texture_used, turns (near-symmetry candidates),
-//    candidates [(4 + turns) x {score, inliers, violations, support, colour_agreement,
-//    texture_correlation, R, t_m}]}
-//    when the flip disambiguation ran, and "retry" {rounds, round (0 = the first run's estimate is
-//    reported), rejected [reasons of the runs not kept], boxes [boxes per retry]} when a retry ran}]}]}.
-// With `verify`, a top-level "verify_params" block records the verification's parameters; with
-// `flips`, a "flip_params" block {enabled, min_gain} those of the flip disambiguation.
-std::string results_json(std::span<const FrameResult> frames, const FilterParams* params = nullptr,
-                         const VerifyParams* verify = nullptr, const FlipParams* flips = nullptr);
+//    ymax, c}, "box_index", "box" when the filter ran, "error_mm" + "metric" when ground truth
+//    exists}]}]}.
+std::string results_json(std::span<const FrameResult> frames, const FilterParams* params = nullptr);
 void write_results_json(const std::filesystem::path& file, std::span<const FrameResult> frames,
-                        const FilterParams* params = nullptr, const VerifyParams* verify = nullptr,
-                        const FlipParams* flips = nullptr);
-// The "verify" block of one object and the "verify_params" block, as JSON text.
-std::string verification_json(const Verification& v);
-// The "flip" block of one object, and its pose entries ("R", "t_m", "t_mm", "refined_box").
-std::string flip_json(const FlipDecision& d);
+                        const FilterParams* params = nullptr);
+// One object's pose entries ("R", "t_m", "t_mm", "refined_box"), as JSON text.
 std::string pose_json(const ObjectEstimate& e);
 // The error entries of one object ("error_mm", "metric"); {} where it has no error_m.
 std::string error_json(const ObjectResult& o);
-std::string verify_params_json(const VerifyParams& p);
-std::string flip_params_json(const FlipParams& p);
 // Reads what write_results_json wrote (poses from "R" and "t_m"); throws sand::Error naming the
 // file and the entry for anything else.
 std::vector<FrameResult> read_results_json(const std::filesystem::path& file);

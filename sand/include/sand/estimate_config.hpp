@@ -1,0 +1,50 @@
+#pragma once
+// What `sand estimate` runs with, as one value a run can be repeated from: the filter's
+// parameters, stage 1's options for detector boxes, and the noise made on given boxes.
+//
+// JSON (`sand estimate --config FILE`, `--print-config`):
+//   {"filter": {the keys of a results JSON's "params" block (sand/results.hpp), units in the
+//               names: "epsilon_m", "sigma_r0_deg", ...},
+//    "detector": {"min_peak", "top_k", "min_box"},
+//    "box_noise": {"jitter", "distractors"}}
+// A file may give any subset of the keys: the others keep the value they had (the preset's).
+// An unknown key, a value of the wrong type (a string for a number, a negative or fractional
+// count) is an error naming the file and the key; validate() then checks the ranges.
+#include <cstddef>
+#include <filesystem>
+#include <string>
+
+#include "sand/boxes.hpp"
+#include "sand/filter.hpp"
+
+namespace sand {
+
+// Stage 1 for `--boxes detector` (sand/detector/detector.hpp DetectOptions).
+struct DetectorBoxOptions {
+  double min_peak = 0.2;  // classes whose best box confidence is under this are not looked for (0..1)
+  size_t top_k = 100;     // boxes per class passed to stage 2 (0 = every cell of every level)
+  double min_box = 40;    // pixels: the smallest object box the pyramid covers
+};
+
+struct EstimateConfig {
+  FilterParams filter = sand_defaults();
+  DetectorBoxOptions detector;
+  BoxNoise box_noise;  // its seed is the filter's (filter.seed)
+};
+
+// The defaults of a run: the filter with `weight` and the search `search` (set_search); the
+// sand weight's presence threshold k_sand_presence; with the paper's weight and detector boxes
+// (graded confidences) gamma, tau and the presence threshold k_graded_*.
+EstimateConfig preset_config(WeightKind weight, SearchKind search, bool detector_boxes);
+
+// Every key, pretty-printed (what --print-config prints and --config reads back exactly).
+std::string config_json(const EstimateConfig& config);
+// The keys `text` gives replace those fields of `config`; `where` names the source in errors.
+void apply_config_json(const std::string& text, const std::string& where, EstimateConfig& config);
+void apply_config_file(const std::filesystem::path& file, EstimateConfig& config);
+
+// Throws sand::Error naming the field (e.g. "filter.particles must be at least 1, got 0") for
+// a value the pipeline cannot run with.
+void validate(const EstimateConfig& config);
+
+}  // namespace sand
