@@ -160,3 +160,67 @@ TEST_CASE("filter: top_boxes keeps the k most confident boxes in list order, tie
   CHECK(top_boxes(b, 9) == std::vector<uint32_t>{0, 1, 2, 3, 4});
   CHECK(top_boxes({}, 3).empty());
 }
+
+TEST_CASE("filter: so3_grid gives n unit rotations that cover SO(3)") {
+  // A set of n rotations covers SO(3) to angle r at best when n (r - sin r) / pi >= 1 (the
+  // fraction of SO(3) within angle r of a rotation): r >= 9.5 degrees for 4096. A spread grid
+  // stays within twice that of any rotation, and the distance shrinks as n^(-1/3) (64 -> 4096: 4x).
+  const auto farthest = [](uint32_t n) {
+    const std::vector<glm::vec4> g = so3_grid(n);
+    REQUIRE(g.size() == n);
+    for (const glm::vec4& q : g) CHECK(glm::length(q) == doctest::Approx(1.0f).epsilon(1e-5));
+    std::mt19937 rng(3);
+    std::uniform_real_distribution<float> u(0.0f, 1.0f);
+    double worst = 0;
+    for (int k = 0; k < 300; ++k) {
+      // A uniformly random rotation (Shoemake), as (x, y, z, w).
+      const float u1 = u(rng), u2 = u(rng), u3 = u(rng);
+      const float a = std::sqrt(1 - u1), b = std::sqrt(u1), t2 = 2 * float(M_PI) * u2, t3 = 2 * float(M_PI) * u3;
+      const glm::vec4 r(a * std::sin(t2), a * std::cos(t2), b * std::sin(t3), b * std::cos(t3));
+      double best = 180;
+      for (const glm::vec4& q : g)
+        best = std::min(best, 2.0 * std::acos(std::min(1.0, std::abs(double(glm::dot(q, r))))) * 180.0 / M_PI);
+      worst = std::max(worst, best);
+    }
+    return worst;
+  };
+  const double w4096 = farthest(4096), w64 = farthest(64);
+  MESSAGE("farthest random rotation from the grid: ", w4096, " degrees (4096), ", w64, " (64)");
+  CHECK(w4096 < 19.0);
+  CHECK(w64 > 2.5 * w4096);
+}
+
+TEST_CASE("filter: proposal candidates sit at the box's depth quantiles, rotations in each") {
+  // A box whose left half sees a surface at 0.5 m (an occluder) and right half one at 1.0 m: the
+  // quantiles 0.25 and 0.75 are those two depths. With two proposal depths over [0.25, 0.75]
+  // every rotation is placed at both; with one, at the midpoint quantile 0.5 (the far surface).
+  const Intrinsics K{{500, 500, 80, 60}, 160, 120};
+  DepthImage depth{160, 120, std::vector<float>(160 * 120, 0.0f)};
+  for (int y = 0; y < 120; ++y)
+    for (int x = 0; x < 160; ++x) depth.depth[static_cast<size_t>(y) * 160 + x] = x < 80 ? 0.5f : 1.0f;
+  const Mesh cube = test::box_mesh(glm::vec3(0.02f));
+  const BoundingSphere sphere = bounding_sphere(cube);
+  const ObjectQuery q{3, 0, {Box{40, 30, 120, 90, 1.0}}};
+  FilterParams p;
+  p.init_depth_quantile_min = 0.25;
+  p.init_depth_quantile_max = 0.75;
+  p.proposal_depths = 2;
+  const std::vector<glm::vec4> rotations = so3_grid(5);
+  const auto centre_z = [&](const gpu::Particle& c) {
+    const glm::mat4 T = particle_pose(c);
+    return (T * glm::vec4(sphere.centre, 1.0f)).z;
+  };
+  const std::vector<gpu::Particle> two = proposal_candidates({&depth, K}, q, cube, 0, 7, rotations, p);
+  REQUIRE(two.size() == 10);
+  const float offset = static_cast<float>(p.init_depth_offset) * sphere.radius;
+  for (size_t i = 0; i < two.size(); ++i) {
+    CAPTURE(i);
+    CHECK(centre_z(two[i]) == doctest::Approx((i < 5 ? 0.5f : 1.0f) + offset).epsilon(1e-5));
+    CHECK(two[i].rotation == rotations[i % 5]);
+    CHECK(two[i].meta.x == 7);  // the object's first box, globally
+  }
+  p.proposal_depths = 1;
+  const std::vector<gpu::Particle> one = proposal_candidates({&depth, K}, q, cube, 0, 7, rotations, p);
+  REQUIRE(one.size() == 5);
+  for (const gpu::Particle& c : one) CHECK(centre_z(c) == doctest::Approx(1.0f + offset).epsilon(1e-5));
+}

@@ -53,6 +53,7 @@ void visit_filter(P& p, F&& f) {
   f("seed", p.seed);
   f("proposals", p.proposals);
   f("proposal_boxes", p.proposal_boxes);
+  f("proposal_depths", p.proposal_depths);
   f("stall_iterations", p.stall_iterations);
   f("stall_tolerance", p.stall_tolerance);
   f("give_up_iterations", p.give_up_iterations);
@@ -209,6 +210,7 @@ void validate(const EstimateConfig& c) {
        "filter.sigma_t0_m, sigma_t_min_m, sigma_r0_deg and sigma_r_min_deg must be >= 0");
   need(p.noise.decay > 0 && p.noise.decay <= 1, "filter.decay must be in (0, 1]" + got(p.noise.decay));
   need(p.proposals == 0 || p.proposal_boxes >= 1, "filter.proposal_boxes must be at least 1 when filter.proposals > 0");
+  need(p.proposals == 0 || p.proposal_depths >= 1, "filter.proposal_depths must be at least 1 when filter.proposals > 0");
   need(p.stall_tolerance >= 0, "filter.stall_tolerance must be >= 0" + got(p.stall_tolerance));
   need(p.give_up_fraction >= 0, "filter.give_up_fraction must be >= 0" + got(p.give_up_fraction));
   need(c.detector.min_peak >= 0 && c.detector.min_peak <= 1, "detector.min_peak must be in [0, 1]" + got(c.detector.min_peak));

@@ -201,23 +201,27 @@ std::vector<gpu::Particle> proposal_candidates(const Observation& obs, const Obj
                                                const FilterParams& params) {
   const BoundingSphere sphere = bounding_sphere(lod);
   const auto& K = obs.K.cam;
-  const double qd = 0.5 * (params.init_depth_quantile_min + params.init_depth_quantile_max);
+  const double q0 = params.init_depth_quantile_min, q1 = params.init_depth_quantile_max;
+  const uint32_t n_depths = std::max<uint32_t>(1, params.proposal_depths);
   std::vector<gpu::Particle> out;
   for (const uint32_t j : top_boxes(q.boxes, params.proposal_boxes)) {
     const Box& b = q.boxes[j];
     const std::vector<float> depths = box_depths(*obs.depth, b);
     if (depths.empty()) continue;
-    const double z = quantile_of(depths, qd) + params.init_depth_offset * sphere.radius;
-    const double uc = 0.5 * (b.xmin + b.xmax - 1.0), vc = 0.5 * (b.ymin + b.ymax - 1.0);
-    const glm::vec3 centre(static_cast<float>((uc - K.cx) / K.fx * z), static_cast<float>((vc - K.cy) / K.fy * z),
-                           static_cast<float>(z));
-    for (const glm::vec4& r : rotations) {
-      gpu::Particle p{};
-      p.rotation = r;
-      const glm::mat3 R = glm::mat3(particle_pose(p));
-      p.translation = glm::vec4(centre - R * sphere.centre, 0.0f);
-      p.meta = glm::uvec4(first_box + j, object, 0u, 0u);
-      out.push_back(p);
+    for (uint32_t d = 0; d < n_depths; ++d) {
+      const double qd = n_depths == 1 ? 0.5 * (q0 + q1) : q0 + (q1 - q0) * d / (n_depths - 1);
+      const double z = quantile_of(depths, qd) + params.init_depth_offset * sphere.radius;
+      const double uc = 0.5 * (b.xmin + b.xmax - 1.0), vc = 0.5 * (b.ymin + b.ymax - 1.0);
+      const glm::vec3 centre(static_cast<float>((uc - K.cx) / K.fx * z), static_cast<float>((vc - K.cy) / K.fy * z),
+                             static_cast<float>(z));
+      for (const glm::vec4& r : rotations) {
+        gpu::Particle p{};
+        p.rotation = r;
+        const glm::mat3 R = glm::mat3(particle_pose(p));
+        p.translation = glm::vec4(centre - R * sphere.centre, 0.0f);
+        p.meta = glm::uvec4(first_box + j, object, 0u, 0u);
+        out.push_back(p);
+      }
     }
   }
   return out;

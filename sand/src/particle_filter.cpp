@@ -485,7 +485,8 @@ void ParticleFilter::propose(const Observation& obs, std::span<const ObjectQuery
     }
     const uint32_t boxes = std::min<uint32_t>(m.params.proposal_boxes ? m.params.proposal_boxes : UINT32_MAX,
                                               static_cast<uint32_t>(queries[o].boxes.size()));
-    const std::vector<glm::vec4> grid = so3_grid(std::max<uint32_t>(1, m.params.proposals / std::max<uint32_t>(boxes, 1)));
+    const uint32_t places = std::max<uint32_t>(boxes, 1) * std::max<uint32_t>(m.params.proposal_depths, 1);
+    const std::vector<glm::vec4> grid = so3_grid(std::max<uint32_t>(1, m.params.proposals / places));
     cand[o] = proposal_candidates(obs, queries[o], m.lods[queries[o].mesh], o, first_box[o], grid, m.params);
     most = std::max(most, cand[o].size());
   }

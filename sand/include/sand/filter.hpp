@@ -96,12 +96,16 @@ struct FilterParams {
   double init_depth_offset = 0.5;   // ... plus this x model radius (the visible surface is in front)
   NoiseSchedule noise;
   uint64_t seed = 1;
-  // The search (SPEC 3b). Proposals: before the filter runs, each object's `proposals` rotations
-  // (so3_grid, split evenly over its proposal_boxes most confident boxes) are scored at the boxes'
-  // places (proposal_candidates), and its population starts from the best `particles` of them
-  // instead of uniformly random rotations. 0 = the paper's initialisation.
+  // The search (SPEC 3b). Proposals: before the filter runs, each object's `proposals` candidates
+  // (so3_grid rotations, split evenly over its proposal_boxes most confident boxes and
+  // proposal_depths depths in each) are scored at the boxes' places (proposal_candidates), and its
+  // population starts from the best `particles` of them instead of uniformly random rotations.
+  // 0 = the paper's initialisation. The depths: proposal_depths quantiles of the box's valid
+  // depth spread evenly over [init_depth_quantile_min, init_depth_quantile_max] (one: their
+  // midpoint), so that an object behind an occluder inside its box gets candidates at its depth.
   uint32_t proposals = 0;
   uint32_t proposal_boxes = 8;
+  uint32_t proposal_depths = 1;
   // Stopping: an object whose best weight has not risen by more than stall_tolerance over the
   // last stall_iterations iterations is done (0 = never: the paper's fixed iteration count); one
   // whose best weight is still under give_up_fraction x presence_threshold after give_up_iterations
@@ -272,9 +276,9 @@ std::vector<glm::vec4> so3_grid(uint32_t n);
 
 // The proposal search's candidates for one object (FilterParams::proposals): at each of its
 // params.proposal_boxes most confident boxes with valid depth (top_boxes), every rotation of
-// `rotations`, placed as initialize_particles places a particle (the box centre back-projected
-// at the midpoint of the depth quantile range plus init_depth_offset x radius). Boxes are global
-// indices from first_box (the object's first box in the flattened list); meta.z is 0.
+// `rotations` at each of params.proposal_depths depths (FilterParams::proposals: the box centre
+// back-projected at a depth quantile plus init_depth_offset x radius), box by box, depth by depth.
+// Boxes are global indices from first_box (the object's first box in the flattened list); meta.z is 0.
 std::vector<gpu::Particle> proposal_candidates(const Observation& obs, const ObjectQuery& q, const Mesh& lod, uint32_t object,
                                                uint32_t first_box, std::span<const glm::vec4> rotations,
                                                const FilterParams& params);
