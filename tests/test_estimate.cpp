@@ -31,16 +31,10 @@ using sand::test::run_sand;
 using sand::test::write_file;
 using sand::test::ycbv;
 
+using sand::test::error_of;
+
 namespace {
 
-std::string error_of(const std::function<void()>& f) {
-  try {
-    f();
-  } catch (const sand::Error& e) {
-    return e.what();
-  }
-  return "";
-}
 
 bool same(const sand::BoxMap& a, const sand::BoxMap& b) {
   if (a.size() != b.size()) return false;

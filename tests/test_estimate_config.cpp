@@ -15,16 +15,7 @@
 namespace fs = std::filesystem;
 using sand::EstimateConfig;
 
-namespace {
-std::string error_of(const std::function<void()>& f) {
-  try {
-    f();
-  } catch (const sand::Error& e) {
-    return e.what();
-  }
-  return "";
-}
-}  // namespace
+using sand::test::error_of;
 
 TEST_CASE("config: presets are the sand defaults, the paper's method, and the paper's with detector boxes") {
   const EstimateConfig s = sand::preset_config(sand::WeightKind::sand, sand::SearchKind::sand, false);

@@ -1,5 +1,7 @@
 #include "test_support.hpp"
 
+#include "sand/engine/error.hpp"
+
 #include <doctest/doctest.h>
 
 #include <algorithm>
@@ -51,6 +53,15 @@ int run_sand(const std::string& args, std::string& output, const std::string& en
 }
 
 void write_file(const std::filesystem::path& file, const std::string& text) { std::ofstream(file) << text; }
+
+std::string error_of(const std::function<void()>& f) {
+  try {
+    f();
+  } catch (const sand::Error& e) {
+    return e.what();
+  }
+  return "";
+}
 
 std::string filter_config(const std::string& filter_keys) {
   static int n = 0;

@@ -1,6 +1,7 @@
 #pragma once
 // Shared helpers of the test suite.
 #include <filesystem>
+#include <functional>
 #include <string>
 
 #include <opencv2/core.hpp>
@@ -33,6 +34,9 @@ std::filesystem::path dataset_copy(const std::string& tag);
 // Whole-file text I/O for fixtures (write truncates; read returns "" for a missing file).
 void write_file(const std::filesystem::path& file, const std::string& text);
 std::string read_file(const std::filesystem::path& file);
+
+// The message of the sand::Error f throws ("" when it throws none).
+std::string error_of(const std::function<void()>& f);
 
 // " --config FILE" for `sand estimate`: writes {"filter": {<filter_keys>}} (e.g.
 // "\"max_iterations\": 2, \"tile_size\": 16", sand/estimate_config.hpp) to a fresh file.
