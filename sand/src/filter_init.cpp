@@ -161,6 +161,10 @@ void set_search(FilterParams& p, SearchKind kind) {
   p.particles = sand ? 256 : paper.particles;
   p.proposals = sand ? 4096 : 0;
   p.proposal_boxes = 8;
+  // Two depths per box, its 0.25 and 0.5 quantiles: an occluder inside the box (the foam brick in
+  // front of the real mug) fills the low quantiles (docs/benchmarks.md).
+  p.proposal_depths = sand ? 2 : 1;
+  p.init_depth_quantile_max = sand ? 0.5 : paper.init_depth_quantile_max;
   p.stall_iterations = sand ? 20 : 0;
   p.stall_tolerance = 0.01;
   p.give_up_iterations = sand ? 30 : 0;

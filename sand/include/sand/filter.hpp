@@ -124,7 +124,7 @@ struct FilterParams {
 // The two searches. The paper's (FilterParams{}): 625 particles from uniformly random
 // rotations, tempering over 40 iterations, stopping only at tau or the iteration limit. Ours
 // (SPEC 3b): 256 particles started from the best of 4096 proposals over the 8 most confident
-// boxes, no tempering, an object stops after 20 iterations without its best weight rising by
+// boxes at two depths each (the 0.25 and 0.5 quantiles of the box's depth), no tempering, an object stops after 20 iterations without its best weight rising by
 // 0.01 (tau 3 is out of reach), is given up after 30 under 0.7 x the presence threshold, and
 // explains away what it found (FilterParams::explain_away). set_search sets exactly these fields.
 enum class SearchKind { paper, sand };
