@@ -212,10 +212,10 @@ std::vector<gpu::Particle> proposal_candidates(const Observation& obs, const Obj
     const Box& b = q.boxes[j];
     const std::vector<float> depths = box_depths(*obs.depth, b);
     if (depths.empty()) continue;
+    const double uc = 0.5 * (b.xmin + b.xmax - 1.0), vc = 0.5 * (b.ymin + b.ymax - 1.0);
     for (uint32_t d = 0; d < n_depths; ++d) {
       const double qd = n_depths == 1 ? 0.5 * (q0 + q1) : q0 + (q1 - q0) * d / (n_depths - 1);
       const double z = quantile_of(depths, qd) + params.init_depth_offset * sphere.radius;
-      const double uc = 0.5 * (b.xmin + b.xmax - 1.0), vc = 0.5 * (b.ymin + b.ymax - 1.0);
       const glm::vec3 centre(static_cast<float>((uc - K.cx) / K.fx * z), static_cast<float>((vc - K.cy) / K.fy * z),
                              static_cast<float>(z));
       for (const glm::vec4& r : rotations) {

@@ -61,18 +61,16 @@ struct FilterParams {
   uint32_t min_iterations = 5;      // convergence is not tested before this many iterations
   double alpha = 1.0;               // weight of N_in_box / N_b (how much of the box is explained)
   double beta = 1.0;                // weight of N_in / N_r (how much of the hypothesis is confirmed)
-  // Weight of the box confidence c (the paper gives no value). 0.1 suits boxes of equal
-  // confidence (ground truth): there gamma c only adds a constant to every W, which weakens the
-  // selection of W^sharpness (at 1: 57.6 % under 2 cm on benchmark scenes 0-9 from ground-truth
-  // boxes against 61.0 %, and a synthetic driller missed). With a detector's graded confidences it
-  // must count as much as a fit term, or hypotheses in low-confidence boxes that a wrong pose
-  // explains almost fully win (e.g. a flat face flush with the table): see k_graded_gamma.
+  // Weight of the box confidence c (the paper gives no value). With boxes of equal confidence
+  // (ground truth) gamma c only adds a constant to every W, which weakens the selection of
+  // W^sharpness; with a detector's graded confidences it must count as much as a fit term (see
+  // k_graded_gamma). Measurements: docs/benchmarks.md.
   double gamma = 0.1;
   double epsilon = 0.01;            // metres: inlier distance (sensor resolution)
   // Resampling draws children in proportion to W^sharpness. 1 is the paper's rule read
   // literally; with W in [0, alpha + beta + gamma] its selection pressure is too weak for 625
-  // particles to concentrate in 200 iterations (measured on the real YCB-Video frames: see
-  // the issue notes). Integer, 1..16, so the GPU and the CPU reference agree bit for bit.
+  // particles to concentrate in 200 iterations (docs/benchmarks.md). Integer, 1..16, so the GPU
+  // and the CPU reference agree bit for bit.
   uint32_t sharpness = 8;
   // Tempering: the sharpness used for the generation scored in a submission of iteration k is
   // sharpness_at(k), rising linearly from sharpness_start to sharpness over sharpness_ramp
