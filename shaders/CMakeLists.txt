@@ -7,6 +7,7 @@ sand_add_shaders(TARGET sand_shaders SOURCES
   make_instances.comp
   score_tiles.comp
   reduce_weights.comp
-  resample_perturb.comp)
+  resample_perturb.comp
+  raster_tiles.comp)
 add_library(sand::shaders ALIAS sand_shaders)
 target_link_libraries(sand_shaders PUBLIC glm::glm)
