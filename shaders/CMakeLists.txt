@@ -7,7 +7,6 @@ sand_add_shaders(TARGET sand_shaders SOURCES
   make_instances.comp
   score_tiles.comp
   reduce_weights.comp
-  resample_perturb.comp
-  raster_tiles.comp)
+  resample_perturb.comp)
 add_library(sand::shaders ALIAS sand_shaders)
 target_link_libraries(sand_shaders PUBLIC glm::glm)

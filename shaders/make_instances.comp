@@ -15,10 +15,7 @@ void main() {
   if (k >= pc.image.w) return;
   Particle p = particles[k];
   ObjectData obj = objects[p.meta.y];
-  if (obj.range.z == 0u) {  // frozen object: not rendered (the compute back end skips tile.w = 1)
-    instances[k].tile = uvec4(0u, 0u, 0u, 1u);
-    return;
-  }
+  if (obj.range.z == 0u) return;  // frozen object: not rendered
   mat3 R = quat_to_mat3(p.rotation);
   mat4 T = mat4(vec4(R[0], 0.0), vec4(R[1], 0.0), vec4(R[2], 0.0), vec4(p.translation.xyz, 1.0));
 

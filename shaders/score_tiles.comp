@@ -9,9 +9,6 @@
 #include "filter_common.glsl"
 
 layout(constant_id = 0) const uint k_group = 256;
-// 1: the compute back end (raster_tiles.comp) has written the tiles' depth and ids into the tile
-// buffers; 0: they come from the graphics back end's atlases and are copied there.
-layout(constant_id = 1) const uint k_tiles_in_buffers = 0;
 layout(local_size_x_id = 0) in;
 
 shared uvec4 partial[k_group];
@@ -37,19 +34,12 @@ void main() {
   uvec4 classes = uvec4(0);  // n_occ, n_viol, n_col, n_agree
   for (uint i = gl_LocalInvocationID.x; i < T * T; i += k_group) {
     uint a = i % T, b = i / T;
-    float r;
-    uint id;
-    if (k_tiles_in_buffers != 0u) {
-      r = tile_depth[k * T * T + i];
-      id = colour ? tile_ids[k * T * T + i] : 0u;  // not written without the colour pass
-    } else {
-      float d = texelFetch(depth_atlas, origin + ivec2(a, b), 0).r;
-      id = colour ? texelFetch(id_atlas, origin + ivec2(a, b), 0).r : 0u;  // stale without the colour pass
-      r = d >= 1.0 ? 0.0 : n * f / (f - d * (f - n));
-      if (r == 0.0) id = 0u;
-      tile_depth[k * T * T + i] = r;
-      tile_ids[k * T * T + i] = id;
-    }
+    float d = texelFetch(depth_atlas, origin + ivec2(a, b), 0).r;
+    uint id = colour ? texelFetch(id_atlas, origin + ivec2(a, b), 0).r : 0u;  // stale without the colour pass
+    float r = d >= 1.0 ? 0.0 : n * f / (f - d * (f - n));
+    if (r == 0.0) id = 0u;
+    tile_depth[k * T * T + i] = r;
+    tile_ids[k * T * T + i] = id;
     float u = win.x + (float(a) + 0.5) * win.z / float(T);
     float v = win.y + (float(b) + 0.5) * win.w / float(T);
     int px = int(floor(u + 0.5)), py = int(floor(v + 0.5));

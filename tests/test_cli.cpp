@@ -6,6 +6,7 @@
 #include <fstream>
 #include <regex>
 
+#include "sand/json_file.hpp"
 #include "test_support.hpp"
 
 namespace fs = std::filesystem;
@@ -56,14 +57,35 @@ TEST_CASE("cli: sand bench --render-only runs (a smoke test; speed is reported, 
   CHECK(out.find("full") != std::string::npos);
 }
 
-TEST_CASE("cli: sand bench (the filter) runs, and times the paper's configuration at --paper-tile (a smoke test)") {
+TEST_CASE("cli: sand bench (the filter) runs, times the paper's configuration at --paper-tile and writes --json (a smoke test)") {
+  const fs::path json = sand::test::temp_dir("bench") / "bench.json";
   std::string out;
-  REQUIRE(run_sand("bench --tiles 16 --objects 1 --particles 8 --iterations 1 --cpu-iterations 1 --lod-triangles 100 "
-                   "--paper-objects 1 --paper-tile 16", out) == 0);
+  REQUIRE(run_sand("bench --validation --tiles 16 --objects 1 --particles 8 --iterations 1 --cpu-iterations 1 "
+                   "--lod-triangles 100 --paper-objects 1 --paper-tile 16 --json " + json.string(), out) == 0);
   INFO(out);
+  CHECK(out.find("[vulkan]") == std::string::npos);
   CHECK(out.find("hyp/s") != std::string::npos);
   CHECK(out.find("paper configuration (625 x 200), object 8, T=16,") != std::string::npos);
   CHECK(out.find("(200 iterations)") != std::string::npos);
+  // The JSON says what the table and the paper-configuration line say.
+  const nlohmann::json j = sand::read_json_file(json);
+  CHECK(j.at("device").get<std::string>().find("llvmpipe") != std::string::npos);
+  CHECK(j.at("cpu_device").get<bool>());
+  CHECK_FALSE(j.at("stage_ms_reliable").get<bool>());  // lavapipe's timestamps (see bench_filter.cpp)
+  CHECK(j.at("rows").size() == 2);                      // T 16, the paper and the sand weight
+  const auto& g = j.at("backends").at("graphics");
+  CHECK(g.at("tile_size") == 16);
+  CHECK(g.at("weight") == "paper");
+  const double ms = g.at("iteration_ms").get<double>();
+  CHECK(ms > 0.0);
+  CHECK(g.at("hypotheses_per_s").get<double>() == doctest::Approx(1000.0 * 8 / ms));
+  CHECK(g.at("cpu_over_device").get<double>() == doctest::Approx(g.at("cpu_iteration_ms").get<double>() / ms));
+  std::smatch m;
+  REQUIRE(std::regex_search(out, m, std::regex(R"(LOD triangles: ([\d.]+) s wall)")));
+  CHECK(g.at("paper_config_s_per_object").get<double>() == doctest::Approx(std::stod(m[1])).epsilon(0.01));
+  // --json belongs to the filter bench: asking it of --render-only is a usage error naming it.
+  CHECK(run_sand("bench --render-only --json " + json.string(), out) != 0);
+  CHECK(out.find("--json") != std::string::npos);
 }
 
 TEST_CASE("cli: bad input gives a clear error and exit code 2") {

@@ -54,7 +54,6 @@ struct Case {
   uint32_t tile = 64;
   bool sand = false;        // the sand weight with the frame's colour
   bool claim = false;       // object 0's ground-truth pose claims its pixels (explaining away)
-  RasterChoice raster = RasterChoice::graphics;  // run() does every case with both back ends
 };
 
 // Particles around the ground truth: 1/4 at it within 2 mm / 1 degree, 1/2 within 2 cm / 15
@@ -90,7 +89,6 @@ struct Harness {
     const RealScene& s = scene();
     params.particles = c.particles;
     params.tile_size = c.tile;
-    params.raster = c.raster;
     params.seed = 0xC0FFEE'0000'0042ull;
     if (c.zero_weights) params.alpha = params.beta = params.gamma = params.colour_weight = 0.0;
     if (c.sand) {
@@ -253,7 +251,7 @@ void check_resampled(const Harness& h, const std::vector<gpu::Particle>& parents
   CHECK(max_q <= 1e-5);
 }
 
-void run_one(const Case& c) {
+void run(const Case& c) {
   Harness h(c);
   h.filter->score();
   check_scored(h);
@@ -279,15 +277,6 @@ void run_one(const Case& c) {
     check_scored(h, k);
   }
   CHECK(test::gpu().validation_errors() == 0);
-}
-
-void run(Case c) {
-  for (const RasterChoice r : {RasterChoice::graphics, RasterChoice::compute}) {
-    const std::string backend = to_string(r);
-    CAPTURE(backend);
-    c.raster = r;
-    run_one(c);
-  }
 }
 
 }  // namespace

@@ -109,39 +109,23 @@ TileDiff compare_tile(std::span<const float> gpu, std::span<const float> cpu, in
 }
 
 // Renders `hyps` on the GPU and on the CPU and checks every tile.
-// With the compute back end the triangle ids are compared too: where both cover a sample, at
-// most 2 % may differ (a sample on the edge between two triangles, or a tie in depth).
 void check_against_cpu(const std::vector<Hypothesis>& hyps, uint32_t T,
-                       Confinement confinement = Confinement::clip_distances, bool cull_closed = false,
-                       RasterBackend raster = RasterBackend::graphics) {
+                       Confinement confinement = Confinement::clip_distances, bool cull_closed = false) {
   const auto& meshes = lod_meshes();
   TileRendererOptions opt;
   opt.tile_size = T;
   opt.max_tiles = static_cast<uint32_t>(std::max<size_t>(hyps.size(), 1));
   opt.confinement = confinement;
   opt.cull_closed_meshes = cull_closed;
-  opt.raster = raster;
-  opt.primitive_ids = raster == RasterBackend::compute;
   TileRenderer renderer(test::gpu(), meshes, opt);
   renderer.render(k_ycbv.cam, hyps);
   REQUIRE(renderer.last_count() == hyps.size());
   TileDiff total;
-  size_t cpu_covered = 0, id_compared = 0, id_differ = 0;
+  size_t cpu_covered = 0;
   for (uint32_t k = 0; k < hyps.size(); ++k) {
-    std::vector<uint32_t> cpu_ids;
     const auto cpu = cpu_render_tile(meshes[hyps[k].mesh], hyps[k].T_cam_obj, k_ycbv, hyps[k].window,
-                                     static_cast<int>(T), RasterOptions{opt.z_near, opt.z_far}, &cpu_ids);
+                                     static_cast<int>(T), RasterOptions{opt.z_near, opt.z_far});
     const TileDiff d = compare_tile(renderer.tile(k), cpu, static_cast<int>(T));
-    if (opt.primitive_ids) {
-      const auto gpu_ids = renderer.tile_ids(k);
-      const auto gpu_depth = renderer.tile(k);
-      for (size_t i = 0; i < cpu.size(); ++i) {
-        CHECK((gpu_ids[i] == 0) == (gpu_depth[i] == 0.0f));  // an id exactly where there is depth
-        if (gpu_ids[i] == 0 || cpu_ids[i] == 0) continue;
-        ++id_compared;
-        if (gpu_ids[i] != cpu_ids[i]) ++id_differ;
-      }
-    }
     cpu_covered += d.both + d.cpu_only;
     total.both += d.both;
     total.gpu_only += d.gpu_only;
@@ -162,10 +146,6 @@ void check_against_cpu(const std::vector<Hypothesis>& hyps, uint32_t T,
   const double covered = static_cast<double>(std::max<size_t>(cpu_covered, 100));
   CHECK(static_cast<double>(mismatch) <= 0.01 * covered);
   CHECK(static_cast<double>(total.depth_edge) <= 0.01 * covered);
-  if (opt.primitive_ids) {
-    MESSAGE(id_differ, " of ", id_compared, " triangle ids differ");
-    CHECK(static_cast<double>(id_differ) <= 0.02 * static_cast<double>(std::max<size_t>(id_compared, 100)));
-  }
   CHECK(test::gpu().validation_errors() == 0);
 }
 
@@ -227,59 +207,6 @@ TEST_CASE("tile renderer: GPU tiles equal the CPU reference") {
   }
   SUBCASE("scissor confinement gives the same tiles") {
     check_against_cpu(random_hypotheses(30, 9), 64, Confinement::scissor);
-  }
-}
-
-TEST_CASE("tile renderer: the compute back end equals the CPU reference") {
-  constexpr auto C = RasterBackend::compute;
-  constexpr auto clip = Confinement::clip_distances;
-  SUBCASE("1 hypothesis") { check_against_cpu(random_hypotheses(1, 1), 64, clip, false, C); }
-  SUBCASE("37 hypotheses of 3 interleaved meshes, T=32") { check_against_cpu(random_hypotheses(37, 2), 32, clip, false, C); }
-  SUBCASE("300 hypotheses, T=64") { check_against_cpu(random_hypotheses(300, 3), 64, clip, false, C); }
-  SUBCASE("tiles of 20 (not a power of two)") { check_against_cpu(random_hypotheses(30, 4), 20, clip, false, C); }
-  SUBCASE("partly outside the image") { check_against_cpu(random_hypotheses(40, 5, 1.25), 64, clip, false, C); }
-  SUBCASE("behind the camera and straddling the near plane (the clipping path)") {
-    std::mt19937 rng(7);
-    std::vector<Hypothesis> hyps;
-    for (uint32_t i = 0; i < 10; ++i) {
-      const double z = i < 5 ? -0.5 : 0.02 + 0.02 * i;  // behind, then crossing z_near = 0.05
-      hyps.push_back({i % 3, random_pose(rng, {0.01 * i, -0.01, z}), Window{120, 80, 400, 320}});
-    }
-    check_against_cpu(hyps, 64, clip, false, C);
-  }
-  SUBCASE("corners far outside the tile (the guard-band path)") {
-    std::mt19937 rng(17);
-    std::vector<Hypothesis> hyps;
-    for (uint32_t i = 0; i < 12; ++i) {
-      const glm::mat4 T = pose_at(rng, 320, 240, 0.3);
-      hyps.push_back({i % 3, T, Window{318.0 + 0.1 * i, 238.0, 0.05, 0.05}});  // 0.05 px window: 1280 samples per px
-    }
-    check_against_cpu(hyps, 64, clip, false, C);
-  }
-  SUBCASE("windows smaller than the object: each instance stays in its tile") {
-    std::mt19937 rng(8);
-    std::vector<Hypothesis> hyps;
-    for (uint32_t i = 0; i < 25; ++i) {
-      const glm::mat4 T = pose_at(rng, 320, 240, 0.5);
-      hyps.push_back({i % 3, T, Window{300.0 + i, 220.0, 40, 40}});
-    }
-    check_against_cpu(hyps, 32, clip, false, C);
-  }
-  SUBCASE("culling the back faces of closed meshes gives the same tiles") {
-    check_against_cpu(random_hypotheses(60, 15), 64, clip, true, C);
-  }
-  SUBCASE("tiles of 128") { check_against_cpu(random_hypotheses(20, 4), 128, clip, false, C); }
-  SUBCASE("what it cannot take is refused with the reason") {
-    TileRendererOptions opt;
-    opt.raster = C;
-    opt.tile_size = 129;
-    CHECK_THROWS_WITH_AS(TileRenderer(test::gpu(), lod_meshes(), opt), doctest::Contains("up to 128"), Error);
-    opt.tile_size = 64;
-    const std::vector<Mesh> full{load_mesh(test::assets() / "ycbv-real/models/obj_000014.glb")};
-    REQUIRE(full[0].triangle_count() > 1365);
-    CHECK_THROWS_WITH_AS(TileRenderer(test::gpu(), full, opt), doctest::Contains("lower the LOD"), Error);
-    CHECK(TileRenderer::compute_unsupported(test::gpu(), 64, 1365).empty());
-    CHECK_FALSE(TileRenderer::compute_unsupported(test::gpu(), 64, 1366).empty());
   }
 }
 
@@ -386,24 +313,19 @@ TEST_CASE("tile renderer: closedness decides culling per mesh") {
   std::vector<Mesh> meshes{lod_meshes()[0], lod_meshes()[1]};
   meshes[1].indices.erase(meshes[1].indices.begin(), meshes[1].indices.begin() + 3 * 60);
   REQUIRE_FALSE(is_closed(meshes[1]));
+  TileRendererOptions opt;
+  opt.tile_size = 64;
+  opt.max_tiles = 40;
+  opt.cull_closed_meshes = true;
+  TileRenderer renderer(test::gpu(), meshes, opt);
   auto hyps = random_hypotheses(40, 16);
   for (auto& h : hyps) h.mesh %= 2;
-  for (const RasterBackend raster : {RasterBackend::graphics, RasterBackend::compute}) {
-    const std::string backend = to_string(raster);
-    CAPTURE(backend);
-    TileRendererOptions opt;
-    opt.tile_size = 64;
-    opt.max_tiles = 40;
-    opt.cull_closed_meshes = true;
-    opt.raster = raster;
-    TileRenderer renderer(test::gpu(), meshes, opt);
-    renderer.render(k_ycbv.cam, hyps);
-    for (uint32_t k = 0; k < hyps.size(); ++k) {
-      const auto cpu = cpu_render_tile(meshes[hyps[k].mesh], hyps[k].T_cam_obj, k_ycbv, hyps[k].window, 64);
-      const TileDiff d = compare_tile(renderer.tile(k), cpu, 64);
-      CHECK(d.depth_interior == 0);
-      CHECK(d.interior_mismatch == 0);
-    }
+  renderer.render(k_ycbv.cam, hyps);
+  for (uint32_t k = 0; k < hyps.size(); ++k) {
+    const auto cpu = cpu_render_tile(meshes[hyps[k].mesh], hyps[k].T_cam_obj, k_ycbv, hyps[k].window, 64);
+    const TileDiff d = compare_tile(renderer.tile(k), cpu, 64);
+    CHECK(d.depth_interior == 0);
+    CHECK(d.interior_mismatch == 0);
   }
   CHECK(test::gpu().validation_errors() == 0);
 }

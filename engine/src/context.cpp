@@ -220,9 +220,6 @@ Context::Context(const ContextOptions& options) : options_(options), counters_(s
   // gl_PrimitiveID in a fragment shader (the tile renderer's triangle ids) needs geometryShader.
   feats.geometryShader = physical_.getFeatures().geometryShader;
   geometry_shader_ = feats.geometryShader == VK_TRUE;
-  // Doubles: the compute rasterizer's exact edge functions (raster_tiles.comp).
-  feats.shaderFloat64 = physical_.getFeatures().shaderFloat64;
-  float64_ = feats.shaderFloat64 == VK_TRUE;
   vk::DeviceCreateInfo dinfo{{}, qinfo, {}, {}, &feats};
   device_ = std::make_unique<vk::raii::Device>(physical_, dinfo);
   queue_ = std::make_unique<vk::raii::Queue>(*device_, queue_family_, 0);

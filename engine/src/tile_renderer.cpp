@@ -32,8 +32,6 @@ struct MeshRange {
 struct TileRenderer::Impl {
   const Context* ctx = nullptr;
   Buffer vertices, indices, instances, tiles;
-  Buffer corners, tile_ids;                 // the compute back end's triangles (uniform buffer), ids out
-  std::vector<vk::DeviceSize> corner_offset;  // per mesh: its first corner's byte offset in `corners`
   std::vector<MeshRange> ranges;
   Image atlas;
   Image ids;  // with primitive_ids: the triangle-id atlas (colour attachment 0)
@@ -48,9 +46,9 @@ struct TileRenderer::Impl {
   vk::raii::DescriptorSetLayout render_set_layout{nullptr};
   vk::raii::PipelineLayout render_layout{nullptr};
   std::vector<bool> cull;  // per mesh: draw with back faces culled
-  ComputePipeline linearize, raster;
-  vk::raii::DescriptorPool descriptor_pool{nullptr}, raster_pool{nullptr};
-  vk::raii::DescriptorSet render_set{nullptr}, linearize_set{nullptr}, raster_set{nullptr};
+  ComputePipeline linearize;
+  vk::raii::DescriptorPool descriptor_pool{nullptr};
+  vk::raii::DescriptorSet render_set{nullptr}, linearize_set{nullptr};
   vk::raii::CommandBuffer cb{nullptr};
   Timestamps timestamps;
   std::vector<uint32_t> order;  // hypothesis indices sorted by mesh (draw order)
@@ -86,23 +84,6 @@ void upload_meshes(const Context& ctx, std::span<const Mesh> meshes, TileRendere
     v += mesh.positions.size();
     k += mesh.indices.size();
   }
-}
-
-// The compute back end reads triangles as three corners each from a uniform buffer (uniform
-// loads are scalar on lavapipe), each mesh at an offset aligned for a dynamic uniform binding of
-// SAND_RASTER_MAX_CORNERS corners (the buffer is padded so that every binding stays inside).
-void upload_corners(const Context& ctx, std::span<const Mesh> meshes, TileRenderer::Impl& m) {
-  const vk::DeviceSize align = std::max<vk::DeviceSize>(ctx.physical_device().getProperties().limits.minUniformBufferOffsetAlignment, 16);
-  std::vector<glm::vec4> corners;
-  for (const Mesh& mesh : meshes) {
-    while ((corners.size() * sizeof(glm::vec4)) % align) corners.emplace_back(0.0f);
-    m.corner_offset.push_back(corners.size() * sizeof(glm::vec4));
-    for (size_t t = 0; t + 2 < mesh.indices.size(); t += 3)
-      for (size_t j = 0; j < 3; ++j) corners.emplace_back(mesh.positions.at(mesh.indices[t + j]), 1.0f);
-  }
-  corners.resize(static_cast<size_t>(m.corner_offset.back() / sizeof(glm::vec4)) + SAND_RASTER_MAX_CORNERS, glm::vec4(0.0f));
-  m.corners = Buffer(ctx, corners.size() * sizeof(glm::vec4), vk::BufferUsageFlagBits::eUniformBuffer, "tiles.corners");
-  m.corners.write(corners.data(), corners.size() * sizeof(glm::vec4));
 }
 
 // Depth only, or (with_ids) the triangle-id colour attachment 0 and depth attachment 1.
@@ -202,27 +183,6 @@ void make_descriptors(const Context& ctx, TileRenderer::Impl& m) {
   vk::raii::DescriptorSets sets(ctx.device(), vk::DescriptorSetAllocateInfo{*m.descriptor_pool, layouts});
   m.render_set = std::move(sets[0]);
   m.linearize_set = std::move(sets[1]);
-  if (*m.raster.pipeline) {
-    // A pool of its own: the graphics pool's sizes stay as they were.
-    static const vk::DescriptorPoolSize raster_sizes[] = {{vk::DescriptorType::eStorageBuffer, 3},
-                                                          {vk::DescriptorType::eUniformBufferDynamic, 1}};
-    m.raster_pool = vk::raii::DescriptorPool(
-        ctx.device(), vk::DescriptorPoolCreateInfo{vk::DescriptorPoolCreateFlagBits::eFreeDescriptorSet, 1, raster_sizes});
-    const vk::DescriptorSetLayout rl = *m.raster.set_layout;
-    vk::raii::DescriptorSets rs(ctx.device(), vk::DescriptorSetAllocateInfo{*m.raster_pool, rl});
-    m.raster_set = std::move(rs[0]);
-    const vk::DescriptorBufferInfo inst{m.instances.handle(), 0, VK_WHOLE_SIZE};
-    const vk::DescriptorBufferInfo corners{m.corners.handle(), 0, SAND_RASTER_MAX_CORNERS * sizeof(glm::vec4)};
-    const vk::DescriptorBufferInfo tiles{m.tiles.handle(), 0, VK_WHOLE_SIZE};
-    const vk::DescriptorBufferInfo ids{m.tile_ids.handle(), 0, VK_WHOLE_SIZE};
-    const vk::WriteDescriptorSet writes[] = {
-        {*m.raster_set, SAND_RASTER_INSTANCES, 0, vk::DescriptorType::eStorageBuffer, {}, inst},
-        {*m.raster_set, SAND_RASTER_CORNERS, 0, vk::DescriptorType::eUniformBufferDynamic, {}, corners},
-        {*m.raster_set, SAND_RASTER_TILES, 0, vk::DescriptorType::eStorageBuffer, {}, tiles},
-        {*m.raster_set, SAND_RASTER_IDS, 0, vk::DescriptorType::eStorageBuffer, {}, ids},
-    };
-    ctx.device().updateDescriptorSets(writes, {});
-  }
   const vk::DescriptorBufferInfo inst{m.instances.handle(), 0, VK_WHOLE_SIZE};
   const vk::DescriptorBufferInfo out{m.tiles.handle(), 0, VK_WHOLE_SIZE};
   const vk::DescriptorImageInfo img{*m.sampler, m.atlas.view(), vk::ImageLayout::eShaderReadOnlyOptimal};
@@ -243,30 +203,15 @@ TileRenderer::TileRenderer(const Context& ctx, std::span<const Mesh> meshes, con
   if (options.max_tiles == 0) throw Error("the tile renderer needs room for at least one tile");
   if (!(options.z_near > 0.0f) || !(options.z_far > options.z_near))
     throw Error("need 0 < z_near < z_far (metres)");
-  const bool compute = options.raster == RasterBackend::compute;
-  if (compute) {
-    size_t most = 0;
-    for (const Mesh& mesh : meshes) most = std::max(most, mesh.triangle_count());
-    const std::string why = compute_unsupported(ctx, T, most);
-    if (!why.empty()) throw Error("the compute rasterizer cannot run on " + ctx.chosen().name + ": " + why);
-    const uint64_t bytes = static_cast<uint64_t>(options.max_tiles) * T * T * sizeof(float);
-    if (bytes > ctx.chosen().max_storage_buffer_range)
-      throw Error(std::to_string(options.max_tiles) + " tiles of " + std::to_string(T) + "x" + std::to_string(T) +
-                  " exceed the device's storage buffer range (" + std::to_string(ctx.chosen().max_storage_buffer_range) +
-                  " bytes) on " + ctx.chosen().name);
-    max_tiles_ = options.max_tiles;
-    columns_ = rows_ = 1;  // no atlas: the placeholder images hold one tile
-  } else {
-    const uint32_t cap = capacity(ctx, T, options.max_framebuffer_dim);
-    if (options.max_tiles > cap)
-      throw Error(std::to_string(options.max_tiles) + " tiles of " + std::to_string(T) + "x" + std::to_string(T) +
-                  " do not fit the framebuffer: at most " + std::to_string(cap) + " on " + ctx.chosen().name);
-    max_tiles_ = options.max_tiles;
-    columns_ = static_cast<uint32_t>(std::ceil(std::sqrt(static_cast<double>(max_tiles_))));
-    rows_ = (max_tiles_ + columns_ - 1) / columns_;
-    const uint32_t side_limit = static_cast<uint32_t>(std::sqrt(static_cast<double>(cap)));
-    if (columns_ > side_limit) { columns_ = side_limit; rows_ = (max_tiles_ + columns_ - 1) / columns_; }
-  }
+  const uint32_t cap = capacity(ctx, T, options.max_framebuffer_dim);
+  if (options.max_tiles > cap)
+    throw Error(std::to_string(options.max_tiles) + " tiles of " + std::to_string(T) + "x" + std::to_string(T) +
+                " do not fit the framebuffer: at most " + std::to_string(cap) + " on " + ctx.chosen().name);
+  max_tiles_ = options.max_tiles;
+  columns_ = static_cast<uint32_t>(std::ceil(std::sqrt(static_cast<double>(max_tiles_))));
+  rows_ = (max_tiles_ + columns_ - 1) / columns_;
+  const uint32_t side_limit = static_cast<uint32_t>(std::sqrt(static_cast<double>(cap)));
+  if (columns_ > side_limit) { columns_ = side_limit; rows_ = (max_tiles_ + columns_ - 1) / columns_; }
 
   Impl& m = *impl_;
   m.ctx = &ctx;
@@ -274,68 +219,42 @@ TileRenderer::TileRenderer(const Context& ctx, std::span<const Mesh> meshes, con
   m.instances = Buffer(ctx, max_tiles_ * sizeof(gpu::InstanceData), vk::BufferUsageFlagBits::eStorageBuffer, "tiles.instances");
   m.tiles = Buffer(ctx, static_cast<vk::DeviceSize>(max_tiles_) * T * T * sizeof(float),
                    vk::BufferUsageFlagBits::eStorageBuffer, "tiles.depth_m");
-  m.with_ids = options.primitive_ids;
-  // Graphics: the atlas. Compute: one tile's placeholder, so that descriptor sets may name it.
-  const vk::Extent2D atlas_size = compute ? vk::Extent2D{T, T} : vk::Extent2D{columns_ * T, rows_ * T};
-  m.atlas = Image(ctx, k_depth_format, atlas_size,
+  m.atlas = Image(ctx, k_depth_format, {columns_ * T, rows_ * T},
                   vk::ImageUsageFlagBits::eDepthStencilAttachment | vk::ImageUsageFlagBits::eSampled,
                   vk::ImageAspectFlagBits::eDepth, "tiles.atlas");
   vk::SamplerCreateInfo sampler{};
   sampler.magFilter = sampler.minFilter = vk::Filter::eNearest;
   sampler.addressModeU = sampler.addressModeV = sampler.addressModeW = vk::SamplerAddressMode::eClampToEdge;
   m.sampler = vk::raii::Sampler(ctx.device(), sampler);
+  m.with_ids = options.primitive_ids;
   if (m.with_ids) {
-    if (!compute && !ctx.has_geometry_shader())
+    if (!ctx.has_geometry_shader())
       throw Error(ctx.chosen().name + " lacks the geometryShader feature that triangle ids (gl_PrimitiveID) need");
-    m.ids = Image(ctx, k_id_format, atlas_size,
+    m.ids = Image(ctx, k_id_format, {columns_ * T, rows_ * T},
                   vk::ImageUsageFlagBits::eColorAttachment | vk::ImageUsageFlagBits::eSampled,
                   vk::ImageAspectFlagBits::eColor, "tiles.ids");
   }
-  // Id buffer: written by the compute back end; with the graphics back end, the caller's.
-  m.tile_ids = Buffer(ctx, static_cast<vk::DeviceSize>(m.with_ids ? max_tiles_ : 1) * T * T * sizeof(uint32_t),
-                      vk::BufferUsageFlagBits::eStorageBuffer, "tiles.ids_buffer");
   for (const Mesh& mesh : meshes) m.cull.push_back(options.cull_closed_meshes && is_closed(mesh));
   const bool any_cull = std::find(m.cull.begin(), m.cull.end(), true) != m.cull.end();
-  if (!compute) {
-    for (int k = 0; k < (m.with_ids ? 2 : 1); ++k) {
-      Impl::Pass& pass = m.passes[k];
-      pass.render_pass = make_render_pass(ctx, k == 1);
-      std::vector<vk::ImageView> views;
-      if (k == 1) views.push_back(m.ids.view());
-      views.push_back(m.atlas.view());
-      pass.framebuffer = vk::raii::Framebuffer(ctx.device(), vk::FramebufferCreateInfo{{}, *pass.render_pass, views,
-                                                                                    columns_ * T, rows_ * T, 1});
-      pass.pipeline = make_render_pipeline(ctx, m, options.confinement, false, k == 1);
-      if (any_cull) pass.pipeline_culled = make_render_pipeline(ctx, m, options.confinement, true, k == 1);
-    }
-  } else {
-    // The render set layout is still made (make_descriptors allocates its set).
-    const vk::DescriptorSetLayoutBinding binding{SAND_BINDING_INSTANCES, vk::DescriptorType::eStorageBuffer, 1,
-                                                 vk::ShaderStageFlagBits::eVertex};
-    m.render_set_layout = vk::raii::DescriptorSetLayout(ctx.device(), vk::DescriptorSetLayoutCreateInfo{{}, binding});
-    upload_corners(ctx, meshes, m);
-    const vk::DescriptorSetLayoutBinding rb[] = {
-        {SAND_RASTER_INSTANCES, vk::DescriptorType::eStorageBuffer, 1, vk::ShaderStageFlagBits::eCompute},
-        {SAND_RASTER_CORNERS, vk::DescriptorType::eUniformBufferDynamic, 1, vk::ShaderStageFlagBits::eCompute},
-        {SAND_RASTER_TILES, vk::DescriptorType::eStorageBuffer, 1, vk::ShaderStageFlagBits::eCompute},
-        {SAND_RASTER_IDS, vk::DescriptorType::eStorageBuffer, 1, vk::ShaderStageFlagBits::eCompute}};
-    const uint32_t spec[] = {T};
-    m.raster = make_compute_pipeline(ctx, "raster_tiles.comp", rb, sizeof(gpu::RenderPush), spec);
+  for (int k = 0; k < (m.with_ids ? 2 : 1); ++k) {
+    Impl::Pass& pass = m.passes[k];
+    pass.render_pass = make_render_pass(ctx, k == 1);
+    std::vector<vk::ImageView> views;
+    if (k == 1) views.push_back(m.ids.view());
+    views.push_back(m.atlas.view());
+    pass.framebuffer = vk::raii::Framebuffer(ctx.device(), vk::FramebufferCreateInfo{{}, *pass.render_pass, views,
+                                                                                  columns_ * T, rows_ * T, 1});
+    pass.pipeline = make_render_pipeline(ctx, m, options.confinement, false, k == 1);
+    if (any_cull) pass.pipeline_culled = make_render_pipeline(ctx, m, options.confinement, true, k == 1);
   }
-  if (m.with_ids || compute) {
-    // Images a compute pass may bind start in shader-read layout: the id atlas after a depth-only
-    // pass (its contents are then stale and must not be used), the compute back end's placeholders.
+  if (m.with_ids) {
+    // The id atlas starts in shader-read layout, so that a compute pass may bind it after a
+    // depth-only pass too (its contents are then stale and must not be used).
     const vk::raii::CommandBuffer init = ctx.allocate_command_buffer();
     init.begin(vk::CommandBufferBeginInfo{vk::CommandBufferUsageFlagBits::eOneTimeSubmit});
-    std::vector<vk::ImageMemoryBarrier> to_read;
-    if (m.with_ids)
-      to_read.push_back({{}, vk::AccessFlagBits::eShaderRead, vk::ImageLayout::eUndefined,
-                         vk::ImageLayout::eShaderReadOnlyOptimal, VK_QUEUE_FAMILY_IGNORED, VK_QUEUE_FAMILY_IGNORED,
-                         m.ids.handle(), vk::ImageSubresourceRange{vk::ImageAspectFlagBits::eColor, 0, 1, 0, 1}});
-    if (compute)
-      to_read.push_back({{}, vk::AccessFlagBits::eShaderRead, vk::ImageLayout::eUndefined,
-                         vk::ImageLayout::eShaderReadOnlyOptimal, VK_QUEUE_FAMILY_IGNORED, VK_QUEUE_FAMILY_IGNORED,
-                         m.atlas.handle(), vk::ImageSubresourceRange{vk::ImageAspectFlagBits::eDepth, 0, 1, 0, 1}});
+    const vk::ImageMemoryBarrier to_read{{}, vk::AccessFlagBits::eShaderRead, vk::ImageLayout::eUndefined,
+                                         vk::ImageLayout::eShaderReadOnlyOptimal, VK_QUEUE_FAMILY_IGNORED, VK_QUEUE_FAMILY_IGNORED,
+                                         m.ids.handle(), vk::ImageSubresourceRange{vk::ImageAspectFlagBits::eColor, 0, 1, 0, 1}};
     init.pipelineBarrier(vk::PipelineStageFlagBits::eTopOfPipe, vk::PipelineStageFlagBits::eComputeShader, {}, {}, {}, to_read);
     init.end();
     ctx.submit_and_wait(init);
@@ -348,50 +267,6 @@ TileRenderer::TileRenderer(const Context& ctx, std::span<const Mesh> meshes, con
   make_descriptors(ctx, m);
   m.cb = ctx.allocate_command_buffer();
   m.timestamps = Timestamps(ctx, 3);
-}
-
-const char* to_string(RasterBackend b) { return b == RasterBackend::compute ? "compute" : "graphics"; }
-
-std::string TileRenderer::compute_unsupported(const Context& ctx, uint32_t T, size_t triangles) {
-  if (!ctx.has_float64()) return "the device lacks shaderFloat64 (exact edge functions in double)";
-  if (T > 128) return "tiles of " + std::to_string(T) + " samples: the compute rasterizer keeps a tile in its 8 lanes' private arrays, up to 128";
-  if (triangles * 3 > SAND_RASTER_MAX_CORNERS)
-    return "a mesh of " + std::to_string(triangles) + " triangles: the compute rasterizer reads at most " +
-           std::to_string(SAND_RASTER_MAX_CORNERS / 3) + " per mesh from one uniform buffer binding (lower the LOD)";
-  return {};
-}
-
-void TileRenderer::record_compute_pass(const vk::raii::CommandBuffer& cb, std::span<const DrawRange> draws, bool ids) const {
-  const Impl& m = *impl_;
-  if (options_.raster != RasterBackend::compute) throw std::logic_error("record_compute_pass needs the compute back end");
-  if (ids && !m.with_ids) throw std::logic_error("record_compute_pass: the renderer was made without primitive_ids");
-  cb.bindPipeline(vk::PipelineBindPoint::eCompute, *m.raster.pipeline);
-  for (const auto& d : draws) {
-    if (d.mesh >= m.ranges.size() || d.first_instance + d.count > max_tiles_)
-      throw std::out_of_range("draw range outside the renderer's meshes or capacity");
-    if (d.count == 0) continue;
-    gpu::RenderPush push{};
-    push.fb = glm::vec4(0.0f, 0.0f, options_.z_near, options_.z_far);
-    push.grid = glm::uvec4(m.ranges[d.mesh].index_count / 3 | (m.cull[d.mesh] ? 0x80000000u : 0u), ids ? 1u : 0u,
-                           d.first_instance, d.count);
-    const auto offset = static_cast<uint32_t>(m.corner_offset[d.mesh]);
-    cb.bindDescriptorSets(vk::PipelineBindPoint::eCompute, *m.raster.layout, 0, *m.raster_set, offset);
-    cb.pushConstants<gpu::RenderPush>(*m.raster.layout, vk::ShaderStageFlagBits::eCompute, 0, push);
-    cb.dispatch(d.count, 1, 1);
-  }
-}
-
-const Buffer& TileRenderer::tile_id_buffer() const {
-  if (!impl_->with_ids) throw std::logic_error("tile_id_buffer: the renderer was made without primitive_ids");
-  return impl_->tile_ids;
-}
-
-std::span<const uint32_t> TileRenderer::tile_ids(uint32_t k) const {
-  if (options_.raster != RasterBackend::compute || !impl_->with_ids)
-    throw std::logic_error("tile_ids: only the compute back end with primitive_ids renders ids into a buffer");
-  if (k >= last_count_) throw std::out_of_range("tile index out of range");
-  const size_t tt = static_cast<size_t>(options_.tile_size) * options_.tile_size;
-  return {static_cast<const uint32_t*>(impl_->tile_ids.mapped()) + k * tt, tt};
 }
 
 TileRenderer::~TileRenderer() = default;
@@ -463,7 +338,6 @@ gpu::RenderPush TileRenderer::push_constants(uint32_t count) const {
 }
 
 void TileRenderer::record_depth_pass(const vk::raii::CommandBuffer& cb, std::span<const DrawRange> draws, bool ids) const {
-  if (options_.raster != RasterBackend::graphics) throw std::logic_error("record_depth_pass needs the graphics back end");
   if (options_.confinement != Confinement::clip_distances)
     throw std::logic_error("record_depth_pass needs clip-distance confinement");
   const Impl& m = *impl_;
@@ -536,7 +410,7 @@ void TileRenderer::render(const PinholeCamera& cam, std::span<const Hypothesis> 
   cb.pipelineBarrier(vk::PipelineStageFlagBits::eComputeShader | vk::PipelineStageFlagBits::eHost,
                      vk::PipelineStageFlagBits::eComputeShader, {}, prior, {}, {});
   m.timestamps.write(cb, 0, vk::PipelineStageFlagBits::eTopOfPipe);
-  if (options_.raster == RasterBackend::compute || options_.confinement == Confinement::clip_distances) {
+  if (options_.confinement == Confinement::clip_distances) {
     std::vector<DrawRange> draws;
     for (uint32_t j = 0; j < n;) {
       const uint32_t mesh = hyps[m.order[j]].mesh;
@@ -545,13 +419,12 @@ void TileRenderer::render(const PinholeCamera& cam, std::span<const Hypothesis> 
       draws.push_back({mesh, j, end - j});
       j = end;
     }
-    if (options_.raster == RasterBackend::compute) record_compute_pass(cb, draws, m.with_ids);
-    else record_depth_pass(cb, draws, m.with_ids);
+    record_depth_pass(cb, draws, m.with_ids);
   } else {
     record_scissor_pass(cb, hyps);
   }
   m.timestamps.write(cb, 1, vk::PipelineStageFlagBits::eBottomOfPipe);
-  if (n > 0 && options_.raster == RasterBackend::graphics) {
+  if (n > 0) {
     cb.bindPipeline(vk::PipelineBindPoint::eCompute, *m.linearize.pipeline);
     cb.bindDescriptorSets(vk::PipelineBindPoint::eCompute, *m.linearize.layout, 0, *m.linearize_set, {});
     cb.pushConstants<gpu::RenderPush>(*m.linearize.layout, vk::ShaderStageFlagBits::eCompute, 0, push);

@@ -17,7 +17,6 @@ struct FilterBenchArgs {
   uint32_t iterations = 10;              // timed GPU iterations per configuration (median)
   uint32_t cpu_iterations = 1;           // CPU reference iterations per configuration (0 = skip)
   uint32_t paper_objects = 3;            // objects timed in the paper's configuration (0 = skip)
-  std::vector<RasterBackend> rasters{RasterBackend::graphics, RasterBackend::compute};  // side by side
   FilterParams params;
   std::string json;                      // --json FILE: the figures as JSON besides the table (empty: none)
 };

@@ -4,7 +4,6 @@
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
-#include <map>
 
 #include "bench.hpp"
 #include "sand/bop.hpp"
@@ -47,19 +46,16 @@ Scene load_scene(const FilterBenchArgs& a) {
 struct Row {
   uint32_t objects = 0, T = 0;
   WeightKind weight = WeightKind::paper;
-  RasterBackend raster = RasterBackend::graphics;
   StageTimings gpu;
   double cpu_ms = 0;
 };
 
 // Median GPU stage times over `a.iterations` steps, and the CPU reference of one iteration.
 // `weight`: the sand weight scores colour too (the frame's RGB), which renders the triangle ids.
-Row bench_config(const Context& ctx, const Scene& s, uint32_t n_obj, uint32_t T, WeightKind weight, RasterBackend raster,
-                 const FilterBenchArgs& a) {
+Row bench_config(const Context& ctx, const Scene& s, uint32_t n_obj, uint32_t T, WeightKind weight, const FilterBenchArgs& a) {
   FilterParams p = a.params;
   p.tile_size = T;
   p.weight = weight;
-  p.raster = raster == RasterBackend::compute ? RasterChoice::compute : RasterChoice::graphics;
   const std::span<const ObjectQuery> queries(s.queries.data(), n_obj);
   ParticleFilter pf(ctx, s.meshes, p);
   const std::vector<glm::vec4> colour =
@@ -77,7 +73,7 @@ Row bench_config(const Context& ctx, const Scene& s, uint32_t n_obj, uint32_t T,
     for (const auto& r : runs) v.push_back(r.*f);
     return median_of(v);
   };
-  Row row{n_obj, T, weight, raster, {}, 0};
+  Row row{n_obj, T, weight, {}, 0};
   row.gpu = {med(&StageTimings::resample_ms), med(&StageTimings::instances_ms), med(&StageTimings::render_ms),
              med(&StageTimings::score_ms), med(&StageTimings::reduce_ms), med(&StageTimings::wall_ms)};
   if (a.cpu_iterations > 0) {
@@ -108,7 +104,7 @@ Row bench_config(const Context& ctx, const Scene& s, uint32_t n_obj, uint32_t T,
 void print_row(const Row& r, uint32_t particles) {
   const StageTimings& g = r.gpu;
   const double hyps = static_cast<double>(r.objects) * particles;
-  std::printf("%8s %6s %7u %4u | %8.2f %8.2f %8.2f %8.2f %8.2f | %8.2f %10.0f |", to_string(r.raster),
+  std::printf("%6s %7u %4u | %8.2f %8.2f %8.2f %8.2f %8.2f | %8.2f %10.0f |",
               r.weight == WeightKind::sand ? "sand" : "paper", r.objects, r.T, g.resample_ms, g.instances_ms,
               g.render_ms, g.score_ms, g.reduce_ms, g.wall_ms, 1000.0 * hyps / g.wall_ms);
   if (r.cpu_ms > 0)
@@ -119,10 +115,9 @@ void print_row(const Row& r, uint32_t particles) {
 }
 
 // The paper's configuration for one object: 625 particles, 200 iterations, no early stop. Returns
-// the wall seconds per object (mean over the objects timed).
-double paper_config(const Context& ctx, const Scene& s, RasterBackend raster, const FilterBenchArgs& a) {
+// the wall seconds per object, the mean over the objects timed.
+double paper_config(const Context& ctx, const Scene& s, const FilterBenchArgs& a) {
   FilterParams p = a.params;
-  p.raster = raster == RasterBackend::compute ? RasterChoice::compute : RasterChoice::graphics;
   p.particles = 625;
   p.max_iterations = 200;
   p.tau = 1e9;  // never converges early: all 200 iterations run
@@ -133,8 +128,8 @@ double paper_config(const Context& ctx, const Scene& s, RasterBackend raster, co
     const auto t0 = Clock::now();
     const auto est = pf.estimate({&s.frame.depth, s.frame.K}, std::span<const ObjectQuery>(&s.queries[i], 1));
     total_s += ms_since(t0) / 1000.0;
-    std::printf("paper configuration (625 x 200), %s rasterizer, object %d, T=%u, %zu LOD triangles: %.2f s wall (%u iterations)\n",
-                to_string(raster), s.queries[i].obj_id, p.tile_size, pf.lod(s.queries[i].mesh).triangle_count(), ms_since(t0) / 1000.0,
+    std::printf("paper configuration (625 x 200), object %d, T=%u, %zu LOD triangles: %.2f s wall (%u iterations)\n",
+                s.queries[i].obj_id, p.tile_size, pf.lod(s.queries[i].mesh).triangle_count(), ms_since(t0) / 1000.0,
                 est[0].iterations);
     std::fflush(stdout);
   }
@@ -143,22 +138,48 @@ double paper_config(const Context& ctx, const Scene& s, RasterBackend raster, co
 
 nlohmann::json row_json(const Row& r, uint32_t particles) {
   const double hyps = static_cast<double>(r.objects) * particles;
-  nlohmann::json j{{"raster", to_string(r.raster)},
-                   {"weight", r.weight == WeightKind::sand ? "sand" : "paper"},
-                   {"objects", r.objects},
-                   {"tile_size", r.T},
-                   {"iteration_ms", r.gpu.wall_ms},
-                   {"hypotheses_per_s", 1000.0 * hyps / r.gpu.wall_ms},
-                   {"stage_ms", {{"resample", r.gpu.resample_ms}, {"instances", r.gpu.instances_ms}, {"render", r.gpu.render_ms},
-                                 {"score", r.gpu.score_ms}, {"reduce", r.gpu.reduce_ms}}}};
-  if (r.cpu_ms > 0) {
-    j["cpu_iteration_ms"] = r.cpu_ms;
-    j["cpu_over_device"] = r.cpu_ms / r.gpu.wall_ms;
-  } else {
-    j["cpu_iteration_ms"] = nullptr;
-    j["cpu_over_device"] = nullptr;
+  const auto opt = [](bool has, double v) { return has ? nlohmann::json(v) : nlohmann::json(nullptr); };
+  return {{"weight", r.weight == WeightKind::sand ? "sand" : "paper"},
+          {"objects", r.objects},
+          {"tile_size", r.T},
+          {"iteration_ms", r.gpu.wall_ms},
+          {"hypotheses_per_s", 1000.0 * hyps / r.gpu.wall_ms},
+          {"stage_ms", {{"resample", r.gpu.resample_ms}, {"instances", r.gpu.instances_ms}, {"render", r.gpu.render_ms},
+                        {"score", r.gpu.score_ms}, {"reduce", r.gpu.reduce_ms}}},
+          {"cpu_iteration_ms", opt(r.cpu_ms > 0, r.cpu_ms)},
+          {"cpu_over_device", opt(r.cpu_ms > 0, r.cpu_ms / r.gpu.wall_ms)}};
+}
+
+// --json: the run's rows, and per back end (the graphics pipeline is the only one) the
+// one-object row at the default tile size and weight with the paper configuration's time.
+void write_bench_json(const Context& ctx, const FilterBenchArgs& a, const std::vector<Row>& rows, double paper_s) {
+  nlohmann::json j{{"device", ctx.chosen().name},
+                   {"driver", ctx.chosen().driver_info},
+                   {"cpu_device", ctx.is_cpu_device()},
+                   {"dataset", a.dataset},
+                   {"scene", a.scene},
+                   {"frame", a.frame},
+                   {"particles", a.params.particles},
+                   {"lod_triangles", a.params.lod_triangles},
+                   {"default_tile_size", a.params.tile_size},
+                   {"default_weight", a.params.weight == WeightKind::sand ? "sand" : "paper"},
+                   {"timed_iterations", a.iterations},
+                   {"cpu_iterations", a.cpu_iterations},
+                   // Lavapipe runs a command buffer's dispatches on worker threads while its queue
+                   // thread writes the timestamps: there the stage times are not where the time
+                   // went (scoring 2.5 M samples 'in 0.5 ms'); iteration_ms, the host's wall, is.
+                   {"stage_ms_reliable", !ctx.is_cpu_device()},
+                   {"rows", nlohmann::json::array()}};
+  const Row* pick = nullptr;
+  for (const Row& r : rows) {
+    j["rows"].push_back(row_json(r, a.params.particles));
+    if (r.objects == 1 && r.T == a.params.tile_size && r.weight == a.params.weight) pick = &r;
   }
-  return j;
+  nlohmann::json g = pick ? row_json(*pick, a.params.particles) : nlohmann::json::object();
+  g["paper_config_s_per_object"] = a.paper_objects > 0 ? nlohmann::json(paper_s) : nlohmann::json(nullptr);
+  j["backends"] = {{"graphics", g}};
+  write_json_file(a.json, j);
+  std::printf("wrote %s\n", a.json.c_str());
 }
 
 }  // namespace
@@ -171,70 +192,22 @@ void run_filter_bench(const FilterBenchArgs& a) {
               "CPU reference: %u iteration(s)\n",
               a.dataset.c_str(), a.frame, a.scene, a.params.particles, a.params.lod_triangles, a.iterations, a.cpu_iterations);
   std::printf("device: %s (%s)\n", ctx.chosen().name.c_str(), ctx.chosen().driver_info.c_str());
-  std::printf("%8s %6s %7s %4s | %8s %8s %8s %8s %8s | %8s %10s | %9s %10s %7s\n", "raster", "weight", "objects", "T", "resample", "instanc", "render",
+  std::printf("%6s %7s %4s | %8s %8s %8s %8s %8s | %8s %10s | %9s %10s %7s\n", "weight", "objects", "T", "resample", "instanc", "render",
               "score", "reduce", "wall ms", "hyp/s", "CPU ms", "CPU hyp/s", "CPU/GPU");
   std::vector<Row> rows;
   for (uint32_t n : a.object_counts) {
     if (n == 0 || n > s.queries.size()) throw Error("the frame has " + std::to_string(s.queries.size()) + " objects, asked for " + std::to_string(n));
     for (uint32_t T : a.tiles)
-      for (const WeightKind w : {WeightKind::paper, WeightKind::sand})
-        for (const RasterBackend r : a.rasters) {
-          if (r == RasterBackend::compute && !TileRenderer::compute_unsupported(ctx, T, a.params.lod_triangles).empty()) {
-            std::printf("%8s %6s %7u %4u | skipped: %s\n", to_string(r), w == WeightKind::sand ? "sand" : "paper", n, T,
-                        TileRenderer::compute_unsupported(ctx, T, a.params.lod_triangles).c_str());
-            continue;
-          }
-          rows.push_back(bench_config(ctx, s, n, T, w, r, a));
-          print_row(rows.back(), a.params.particles);
-        }
+      for (const WeightKind w : {WeightKind::paper, WeightKind::sand}) {
+        rows.push_back(bench_config(ctx, s, n, T, w, a));
+        print_row(rows.back(), a.params.particles);
+      }
   }
-  std::printf("raster: who renders the tiles (graphics: instanced draws into an atlas; compute: raster_tiles.comp,\n"
-              "one workgroup per tile; its 'render' column is the raster dispatch).\n");
   std::printf("weight: paper (depth only) or sand (occlusion, violations and colour; renders triangle ids too).\n"
               "stage columns: GPU timestamps (ms); wall: record + submit + wait of one iteration; CPU: the scalar\n"
               "single-thread reference (sand/src/filter_reference.cpp) of the same iteration; CPU/GPU > 1: the device is faster.\n");
-  std::map<RasterBackend, double> paper_s;
-  if (a.paper_objects > 0)
-    for (const RasterBackend r : a.rasters)
-      if (r == RasterBackend::graphics || TileRenderer::compute_unsupported(ctx, a.params.tile_size, a.params.lod_triangles).empty())
-        paper_s[r] = paper_config(ctx, s, r, a);
-  if (a.json.empty()) return;
-  const RasterBackend default_raster = resolve_raster(ctx, RasterChoice::automatic, a.params.tile_size, a.params.lod_triangles);
-  nlohmann::json j{{"device", ctx.chosen().name},
-                   {"driver", ctx.chosen().driver_info},
-                   {"cpu_device", ctx.is_cpu_device()},
-                   {"dataset", a.dataset},
-                   {"scene", a.scene},
-                   {"frame", a.frame},
-                   {"particles", a.params.particles},
-                   {"lod_triangles", a.params.lod_triangles},
-                   {"default_tile_size", a.params.tile_size},
-                   {"default_weight", a.params.weight == WeightKind::sand ? "sand" : "paper"},
-                   {"default_raster", to_string(default_raster)},
-                   {"timed_iterations", a.iterations},
-                   {"cpu_iterations", a.cpu_iterations},
-                   // Lavapipe runs a command buffer's dispatches on worker threads while the queue
-                   // thread writes timestamps, so its stage times of compute work are not where the
-                   // time went; iteration_ms (host wall of record + submit + wait) is.
-                   {"stage_ms_reliable", !ctx.is_cpu_device()},
-                   {"rows", nlohmann::json::array()},
-                   {"backends", nlohmann::json::object()}};
-  for (const Row& r : rows) j["rows"].push_back(row_json(r, a.params.particles));
-  // Per back end: the one-object row at the default tile size and weight (the paper's
-  // configuration's iteration), or the first row of that back end when that was not measured.
-  for (const RasterBackend b : a.rasters) {
-    const Row* pick = nullptr;
-    for (const Row& r : rows)
-      if (r.raster == b && r.objects == 1 && r.T == a.params.tile_size && r.weight == a.params.weight) pick = &r;
-    for (const Row& r : rows)
-      if (pick == nullptr && r.raster == b) pick = &r;
-    nlohmann::json e = pick ? row_json(*pick, a.params.particles) : nlohmann::json::object();
-    e["paper_config_s_per_object"] = paper_s.count(b) ? nlohmann::json(paper_s.at(b)) : nlohmann::json(nullptr);
-    if (!pick && !paper_s.count(b)) e["skipped"] = TileRenderer::compute_unsupported(ctx, a.params.tile_size, a.params.lod_triangles);
-    j["backends"][to_string(b)] = e;
-  }
-  write_json_file(a.json, j);
-  std::printf("wrote %s\n", a.json.c_str());
+  const double paper_s = a.paper_objects > 0 ? paper_config(ctx, s, a) : 0.0;
+  if (!a.json.empty()) write_bench_json(ctx, a, rows, paper_s);
 }
 
 }  // namespace sand::app

@@ -26,7 +26,6 @@ struct BenchArgs {
   std::vector<uint32_t> tiles{32, 64, 128};
   size_t lod_triangles = 1000;
   bool both_confinements = true;
-  std::vector<RasterBackend> rasters;
 };
 
 const Intrinsics k_camera{{1066.778, 1067.487, 312.9869, 241.3109}, 640, 480};  // YCB-Video Xtion
@@ -61,14 +60,13 @@ struct Row {
 };
 
 Row bench_one(const Context& ctx, const Mesh& mesh, const std::string& label, uint32_t T, Confinement conf,
-              bool cull, RasterBackend raster, const BenchArgs& a, bool with_cpu) {
+              bool cull, const BenchArgs& a, bool with_cpu) {
   const auto hyps = scattered(mesh, a.hypotheses, a.seed);
   TileRendererOptions opt;
   opt.tile_size = T;
   opt.max_tiles = a.hypotheses;
   opt.confinement = conf;
   opt.cull_closed_meshes = cull;
-  opt.raster = raster;
   TileRenderer r(ctx, std::span<const Mesh>(&mesh, 1), opt);
   r.render(k_camera.cam, hyps);  // warm-up: pipeline caches, first-touch of the atlas
   std::vector<double> render, lin, wall;
@@ -78,8 +76,7 @@ Row bench_one(const Context& ctx, const Mesh& mesh, const std::string& label, ui
     lin.push_back(r.last_timings().linearize_ms);
     wall.push_back(r.last_timings().wall_ms);
   }
-  Row row{label, raster == RasterBackend::compute ? "compute" : conf == Confinement::clip_distances ? "clip" : "scissor",
-          mesh.triangle_count(), T,
+  Row row{label, conf == Confinement::clip_distances ? "clip" : "scissor", mesh.triangle_count(), T,
           median(render), median(lin), median(wall), 0};
   if (with_cpu) {
     std::vector<double> cpu;
@@ -110,30 +107,15 @@ void run_bench(const BenchArgs& a) {
   struct Variant {
     Confinement confinement;
     bool cull;
-    RasterBackend raster;
   };
-  const auto has = [&](RasterBackend b) { return std::find(a.rasters.begin(), a.rasters.end(), b) != a.rasters.end(); };
   for (const auto* m : {&lod, &full}) {
-    std::vector<Variant> variants;
-    if (has(RasterBackend::graphics)) {
-      variants.push_back({Confinement::clip_distances, false, RasterBackend::graphics});
-      if (a.both_confinements) variants.push_back({Confinement::scissor, false, RasterBackend::graphics});
-      if (is_closed(*m)) variants.push_back({Confinement::clip_distances, true, RasterBackend::graphics});
-    }
-    if (has(RasterBackend::compute)) {
-      variants.push_back({Confinement::clip_distances, false, RasterBackend::compute});
-      if (is_closed(*m)) variants.push_back({Confinement::clip_distances, true, RasterBackend::compute});
-    }
+    std::vector<Variant> variants{{Confinement::clip_distances, false}};
+    if (a.both_confinements) variants.push_back({Confinement::scissor, false});
+    if (is_closed(*m)) variants.push_back({Confinement::clip_distances, true});
     for (uint32_t T : a.tiles)
       for (const Variant& v : variants) {
-        if (v.raster == RasterBackend::compute && !TileRenderer::compute_unsupported(ctx, T, m->triangle_count()).empty()) {
-          std::printf("%-5s %-12s %9zu %5u | skipped: %s\n", m == &lod ? "LOD" : "full", "compute", m->triangle_count(), T,
-                      TileRenderer::compute_unsupported(ctx, T, m->triangle_count()).c_str());
-          continue;
-        }
-        // The CPU reference runs once per mesh and T (beside the first variant).
-        const bool cpu = &v == &variants.front();
-        Row r = bench_one(ctx, *m, m == &lod ? "LOD" : "full", T, v.confinement, v.cull, v.raster, a, cpu);
+        const bool cpu = v.confinement == Confinement::clip_distances && !v.cull;  // the CPU does one of them
+        Row r = bench_one(ctx, *m, m == &lod ? "LOD" : "full", T, v.confinement, v.cull, a, cpu);
         if (v.cull) r.confinement += "+cull";
         const double hps = 1000.0 * a.hypotheses / r.gpu_wall;
         if (cpu)
@@ -146,7 +128,6 @@ void run_bench(const BenchArgs& a) {
         std::fflush(stdout);
       }
   }
-  std::printf("compute: the compute rasterizer (raster_tiles.comp, one workgroup per tile; no linearize pass).\n");
   std::printf("render/linear ms: GPU timestamps; wall ms: record + submit + wait on the host; CPU: the scalar\n"
               "single-thread reference rasterizer (engine/src/cpu_raster.cpp) on the same tiles; CPU/GPU > 1 means\n"
               "the device is faster. +cull: back faces culled, done for meshes closed by index (is_closed), where\n"
@@ -169,10 +150,6 @@ void register_bench(CLI::App& app) {
   cmd->add_option("--passes", a->passes, "--render-only: timed GPU passes per configuration")->capture_default_str()->check(CLI::PositiveNumber);
   cmd->add_option("--cpu-passes", a->cpu_passes, "--render-only: timed CPU reference passes per configuration")->capture_default_str()->check(CLI::PositiveNumber);
   cmd->add_option("--tiles", f->tiles, "Tile sizes T to measure")->capture_default_str();
-  auto rasters = std::make_shared<std::vector<std::string>>(std::vector<std::string>{"graphics", "compute"});
-  cmd->add_option("--raster", *rasters, "Rasterizers to measure side by side: graphics, compute (compute is skipped where "
-                                        "the device cannot run it, e.g. T > 64 with 32 KiB of shared memory)")
-      ->capture_default_str()->check(CLI::IsMember({"graphics", "compute"}));
   cmd->add_option("--lod-triangles", f->params.lod_triangles, "Triangle budget of the LOD")->capture_default_str();
   cmd->add_option("--seed", f->params.seed, "Random seed")->capture_default_str();
   cmd->add_option("--dataset", f->dataset, "Filter: BOP dataset of the benchmark frame (boxes from its ground truth)")->capture_default_str();
@@ -183,15 +160,12 @@ void register_bench(CLI::App& app) {
   cmd->add_option("--iterations", f->iterations, "Filter: timed iterations per configuration (median)")->capture_default_str()->check(CLI::PositiveNumber);
   cmd->add_option("--cpu-iterations", f->cpu_iterations, "Filter: CPU reference iterations per configuration (0 = skip)")->capture_default_str();
   cmd->add_option("--paper-objects", f->paper_objects, "Filter: objects to time in the paper's configuration, 625 particles x 200 iterations (0 = skip)")->capture_default_str();
-  cmd->add_option("--json", f->json, "Filter: also write the figures as JSON to FILE: per back end iteration_ms (median wall), "
-                                     "hypotheses_per_s, paper_config_s_per_object, the CPU reference's ms and the ratio; every row")
+  cmd->add_option("--json", f->json, "Filter: also write the figures as JSON to FILE: iteration_ms (median wall), "
+                                     "hypotheses_per_s, paper_config_s_per_object, the CPU reference's ms and the ratio, every row")
       ->type_name("FILE");
   cmd->add_option("--paper-tile", f->params.tile_size, "Filter: tile size T of the paper's-configuration timing (the filter's default)")->capture_default_str();
   add_device_flags(*cmd, a->device);
-  cmd->callback([a, f, rasters] {
-    a->rasters.clear();
-    for (const auto& r : *rasters) a->rasters.push_back(r == "compute" ? RasterBackend::compute : RasterBackend::graphics);
-    f->rasters = a->rasters;
+  cmd->callback([a, f] {
     a->tiles = f->tiles;
     a->lod_triangles = f->params.lod_triangles;
     a->seed = static_cast<uint32_t>(f->params.seed);

@@ -40,7 +40,6 @@ void visit_filter(P& p, F&& f) {
   f("presence_threshold", p.presence_threshold);
   f("tile_size", p.tile_size);
   f("lod_triangles", p.lod_triangles);
-  f("raster", p.raster);
   f("z_near_m", p.z_near);
   f("z_far_m", p.z_far);
   f("init_depth_quantile_min", p.init_depth_quantile_min);
@@ -63,7 +62,6 @@ void visit_filter(P& p, F&& f) {
 }
 
 json to_json_value(WeightKind w) { return w == WeightKind::sand ? "sand" : "paper"; }
-json to_json_value(RasterChoice r) { return to_string(r); }
 template <class T>
 json to_json_value(const T& v) {
   return v;
@@ -77,11 +75,6 @@ void read_value(const json& j, const std::string& name, T& out) {
     if (j == "sand") out = WeightKind::sand;
     else if (j == "paper") out = WeightKind::paper;
     else bad("\"sand\" or \"paper\"");
-  } else if constexpr (std::is_same_v<T, RasterChoice>) {
-    if (j == "auto") out = RasterChoice::automatic;
-    else if (j == "graphics") out = RasterChoice::graphics;
-    else if (j == "compute") out = RasterChoice::compute;
-    else bad("\"auto\", \"graphics\" or \"compute\"");
   } else if constexpr (std::is_same_v<T, bool>) {
     if (!j.is_boolean()) bad("true or false");
     out = j.get<bool>();

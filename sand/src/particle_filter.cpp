@@ -37,7 +37,6 @@ struct ParticleFilter::Impl {
   std::vector<Mesh> lods;
   std::vector<std::vector<glm::vec4>> albedo;  // per LOD: per-triangle albedo (triangle_albedo)
   std::unique_ptr<TileRenderer> renderer;
-  RasterBackend raster = RasterBackend::graphics;  // params.raster resolved on this device
   uint32_t capacity = 0;  // particles the buffers hold
 
   // Frame state.
@@ -48,7 +47,7 @@ struct ParticleFilter::Impl {
   uint32_t total = 0;
   uint32_t current = 0;  // which particle buffer holds the current generation
   Buffer particles[2], box_buf, object_buf, windows, scores, reductions, cumsum, depth, ancestors;
-  Buffer colour, albedo_buf, mesh_buf, claim_buf;
+  Buffer tile_ids, colour, albedo_buf, mesh_buf, claim_buf;
   std::vector<uint32_t> claims;  // per pixel: 0 or 1 + the object whose estimate explains it
   std::vector<std::vector<gpu::Particle>> proposal_pool;  // per object: the best proposals, for re-proposals
   DepthImage observed;           // the cleaned observed depth of the loaded frame
@@ -84,19 +83,17 @@ void ParticleFilter::Impl::create_pipelines() {
   const vk::PushConstantRange range{vk::ShaderStageFlagBits::eCompute, 0, sizeof(gpu::FilterPush)};
   const vk::DescriptorSetLayout sl = *set_layout;
   layout = vk::raii::PipelineLayout(dev, vk::PipelineLayoutCreateInfo{{}, sl, range});
-  auto make = [&](const char* name, uint32_t group, uint32_t constant1 = 0) {
+  auto make = [&](const char* name, uint32_t group) {
     const auto module = make_shader_module(*ctx, name);
-    const uint32_t values[] = {group, constant1};
-    const vk::SpecializationMapEntry entries[] = {{0, 0, 4}, {1, 4, 4}};
-    const vk::SpecializationInfo spec{2, entries, 8, values};
+    const vk::SpecializationMapEntry entry{0, 0, 4};
+    const vk::SpecializationInfo spec{1, &entry, 4, &group};
     const vk::PipelineShaderStageCreateInfo stage{{}, vk::ShaderStageFlagBits::eCompute, *module, "main", &spec};
     vk::raii::Pipeline p(dev, nullptr, vk::ComputePipelineCreateInfo{{}, stage, *layout});
     ctx->set_name(*p, name);
     return p;
   };
   make_instances = make("make_instances.comp", k_instances_group);
-  // Constant 1: the tiles come from the compute back end's buffers (1), or from the atlas (0).
-  score_tiles = make("score_tiles.comp", k_score_group, raster == RasterBackend::compute ? 1u : 0u);
+  score_tiles = make("score_tiles.comp", k_score_group);
   reduce_weights = make("reduce_weights.comp", k_reduce_group);
   resample_perturb = make("resample_perturb.comp", k_resample_group);
   vk::SamplerCreateInfo si{};
@@ -124,8 +121,9 @@ void ParticleFilter::Impl::allocate(uint32_t n, uint32_t box_count, uint32_t obj
     ro.z_far = params.z_far;
     ro.cull_closed_meshes = true;
     ro.primitive_ids = true;
-    ro.raster = raster;
     renderer = std::make_unique<TileRenderer>(*ctx, lods, ro);
+    tile_ids = Buffer(*ctx, static_cast<vk::DeviceSize>(n) * params.tile_size * params.tile_size * sizeof(uint32_t), storage,
+                      "filter.tile_ids");
     for (int i = 0; i < 2; ++i) particles[i] = Buffer(*ctx, n * sizeof(gpu::Particle), storage, "filter.particles" + std::to_string(i));
     windows = Buffer(*ctx, n * sizeof(glm::vec4), storage, "filter.windows");
     scores = Buffer(*ctx, n * sizeof(gpu::TileScore), storage, "filter.scores");
@@ -160,7 +158,7 @@ void ParticleFilter::Impl::write_sets() {
   for (uint32_t s = 0; s < 2; ++s) {
     const Buffer* bufs[k_bindings] = {&particles[s], &particles[1 - s], &box_buf, &object_buf, &renderer->instance_buffer(),
                                       &windows, &scores, &reductions, &cumsum, &depth, nullptr, &ancestors,
-                                      &renderer->tile_buffer(), nullptr, &renderer->tile_id_buffer(), &colour, &albedo_buf, &mesh_buf, &claim_buf};
+                                      &renderer->tile_buffer(), nullptr, &tile_ids, &colour, &albedo_buf, &mesh_buf, &claim_buf};
     std::vector<vk::DescriptorBufferInfo> infos(k_bindings);
     std::vector<vk::WriteDescriptorSet> writes;
     const vk::DescriptorImageInfo img{*sampler, renderer->depth_atlas().view(), vk::ImageLayout::eShaderReadOnlyOptimal};
@@ -238,15 +236,7 @@ void ParticleFilter::Impl::record_and_run(bool resample, uint32_t iteration, boo
                     vk::AccessFlagBits::eShaderRead);
   }
   stamps.write(cb, t_instances, vk::PipelineStageFlagBits::eBottomOfPipe);
-  if (score && raster == RasterBackend::compute) {
-    renderer->record_compute_pass(cb, draws, colour_pass());
-    compute_barrier(cb, vk::PipelineStageFlagBits::eComputeShader, vk::AccessFlagBits::eShaderRead);
-    // The raster pass bound the renderer's own set and push constants: the filter's again.
-    cb.bindDescriptorSets(vk::PipelineBindPoint::eCompute, *layout, 0, *sets[current], {});
-    cb.pushConstants<gpu::FilterPush>(*layout, vk::ShaderStageFlagBits::eCompute, 0, pc);
-  } else if (score) {
-    renderer->record_depth_pass(cb, draws, colour_pass());
-  }
+  if (score) renderer->record_depth_pass(cb, draws, colour_pass());
   stamps.write(cb, t_rendered, vk::PipelineStageFlagBits::eBottomOfPipe);
   if (score) {
     cb.bindPipeline(vk::PipelineBindPoint::eCompute, *score_tiles);
@@ -303,16 +293,13 @@ ParticleFilter::ParticleFilter(const Context& ctx, std::span<const Mesh> meshes,
   Impl& m = *impl_;
   m.ctx = &ctx;
   m.params = params;
+  if (!ctx.has_geometry_shader())
+    throw Error(ctx.chosen().name + " lacks the geometryShader feature, which the filter's triangle ids need");
   for (const Mesh& mesh : meshes) {
     if (mesh.triangle_count() == 0) throw Error("model '" + mesh.name + "' has no triangles");
     m.lods.push_back(simplify_mesh(mesh, LodOptions{params.lod_triangles}));
     m.albedo.push_back(triangle_albedo(mesh, m.lods.back()));
   }
-  size_t most = 0;
-  for (const Mesh& lod : m.lods) most = std::max(most, lod.triangle_count());
-  m.raster = resolve_raster(ctx, params.raster, params.tile_size, most);
-  if (m.raster == RasterBackend::graphics && !ctx.has_geometry_shader())
-    throw Error(ctx.chosen().name + " lacks the geometryShader feature, which the graphics rasterizer's triangle ids need");
   m.create_pipelines();
 }
 
@@ -410,7 +397,7 @@ std::vector<uint32_t> ParticleFilter::ancestors() const { return read_all<uint32
 std::span<const uint32_t> ParticleFilter::tile_ids(uint32_t particle) const {
   const size_t tt = static_cast<size_t>(impl_->params.tile_size) * impl_->params.tile_size;
   if (particle >= impl_->total) throw std::out_of_range("particle index out of range");
-  return {static_cast<const uint32_t*>(impl_->renderer->tile_id_buffer().mapped()) + particle * tt, tt};
+  return {static_cast<const uint32_t*>(impl_->tile_ids.mapped()) + particle * tt, tt};
 }
 const std::vector<glm::vec4>& ParticleFilter::albedo(uint32_t mesh) const { return impl_->albedo.at(mesh); }
 const std::vector<uint32_t>& ParticleFilter::claims() const { return impl_->claims; }
@@ -446,26 +433,6 @@ const std::vector<gpu::BoxData>& ParticleFilter::boxes() const { return impl_->b
 const std::vector<gpu::ObjectData>& ParticleFilter::objects() const { return impl_->objects; }
 const StageTimings& ParticleFilter::last_timings() const { return impl_->timings; }
 const FilterParams& ParticleFilter::params() const { return impl_->params; }
-RasterBackend ParticleFilter::raster() const { return impl_->raster; }
-
-const char* to_string(RasterChoice r) {
-  switch (r) {
-    case RasterChoice::graphics: return "graphics";
-    case RasterChoice::compute: return "compute";
-    default: return "auto";
-  }
-}
-
-RasterBackend resolve_raster(const Context& ctx, RasterChoice choice, uint32_t T, size_t triangles) {
-  const std::string why = TileRenderer::compute_unsupported(ctx, T, triangles);
-  switch (choice) {
-    case RasterChoice::graphics: return RasterBackend::graphics;
-    case RasterChoice::compute:
-      if (!why.empty()) throw Error("the compute rasterizer cannot run on " + ctx.chosen().name + ": " + why);
-      return RasterBackend::compute;
-    default: return ctx.is_cpu_device() && why.empty() ? RasterBackend::compute : RasterBackend::graphics;
-  }
-}
 const Mesh& ParticleFilter::lod(uint32_t mesh) const { return impl_->lods.at(mesh); }
 uint32_t ParticleFilter::atlas_columns() const { return impl_->renderer ? impl_->renderer->grid_columns() : 0; }
 

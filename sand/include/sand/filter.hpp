@@ -19,7 +19,6 @@
 #include "sand/engine/context.hpp"
 #include "sand/engine/cpu_raster.hpp"
 #include "sand/engine/mesh.hpp"
-#include "sand/engine/tile_renderer.hpp"
 
 #include <filter_interface.h>
 
@@ -47,16 +46,6 @@ struct NoiseSchedule {
 // weight (SPEC 3b: occlusion, free-space violations and colour as well; gpu::sand_weight in
 // filter_interface.h has its formula).
 enum class WeightKind { paper, sand };
-
-// Who rasterizes the particles' tiles (sand/engine/tile_renderer.hpp, RasterBackend): automatic
-// is the compute back end on a CPU device (lavapipe) where it can run (tiles up to 128, LODs up to
-// 1365 triangles), the graphics pipeline elsewhere. Results agree within the renderer's
-// tolerances (tests/test_tile_renderer.cpp), not bit for bit.
-enum class RasterChoice { automatic, graphics, compute };
-const char* to_string(RasterChoice r);
-// The back end `choice` means on this device for tiles of T and LODs of up to `triangles`;
-// throws sand::Error where compute is asked for and cannot run (the reason named).
-RasterBackend resolve_raster(const Context& ctx, RasterChoice choice, uint32_t T, size_t triangles);
 
 struct FilterParams {
   uint32_t particles = 625;         // per object (paper: 625)
@@ -95,7 +84,6 @@ struct FilterParams {
   double presence_threshold = 0.6;  // best weight below this: the object is reported absent (see k_graded_presence)
   uint32_t tile_size = 64;          // T: tile side in samples
   size_t lod_triangles = 1000;      // triangle budget of the rendered level of detail
-  RasterChoice raster = RasterChoice::automatic;
   float z_near = 0.05f, z_far = 20.0f;  // metres
   // Initial translation: a quantile of the box's valid depth, drawn per particle uniformly in
   // [min, max]. Default: the 0.25 quantile for all (a box holds more background behind the
@@ -249,7 +237,6 @@ class ParticleFilter {
   const std::vector<gpu::ObjectData>& objects() const;
   const StageTimings& last_timings() const;
   const FilterParams& params() const;
-  RasterBackend raster() const;  // the back end params.raster resolved to
   const Mesh& lod(uint32_t mesh) const;
   uint32_t atlas_columns() const;  // tile k sits at atlas cell (k % columns, k / columns)
 

@@ -85,8 +85,6 @@ class Context {
   // The geometryShader feature is enabled (where the device has it): fragment shaders may read
   // gl_PrimitiveID (the tile renderer's triangle ids).
   bool has_geometry_shader() const { return geometry_shader_; }
-  // shaderFloat64 is enabled (where the device has it): the compute rasterizer needs it.
-  bool has_float64() const { return float64_; }
   // The chosen device is a CPU implementation (lavapipe, SwiftShader): VK_PHYSICAL_DEVICE_TYPE_CPU.
   bool is_cpu_device() const { return chosen_.type == "Cpu"; }
 
@@ -110,7 +108,6 @@ class Context {
   std::unique_ptr<vk::raii::CommandPool> pool_;
   bool validation_ = false;
   bool geometry_shader_ = false;
-  bool float64_ = false;
   bool debug_utils_ = false;
 };
 

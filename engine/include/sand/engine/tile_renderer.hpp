@@ -12,7 +12,6 @@
 #include <cstdint>
 #include <memory>
 #include <span>
-#include <string>
 #include <vector>
 
 #include <glm/glm.hpp>
@@ -28,16 +27,6 @@ namespace sand {
 
 enum class Confinement { clip_distances, scissor };
 
-// Who rasterizes. graphics: the instanced draw into the atlas (render_depth.vert, then a compute
-// pass linearizes the depth). compute: shaders/raster_tiles.comp, one workgroup per tile into a
-// shared-memory z-buffer, no render pass: on lavapipe the graphics front end (vertex shading,
-// setup, binning) runs on one thread once per instance, while compute workgroups use every core.
-// Same semantics (cpu_raster.hpp); the compute back end snaps corners to 1/256 of a sample (the
-// graphics pipeline does the same on lavapipe); it takes tiles up to 128 and meshes of up to 1365
-// triangles (one 64 KiB uniform buffer binding per mesh).
-enum class RasterBackend { graphics, compute };
-const char* to_string(RasterBackend b);
-
 struct TileRendererOptions {
   uint32_t tile_size = 64;            // T: samples per tile side
   uint32_t max_tiles = 1024;          // capacity of the atlas (hypotheses per render call)
@@ -48,10 +37,8 @@ struct TileRendererOptions {
   bool cull_closed_meshes = false;    // cull back faces of the meshes that are closed (is_closed):
                                       // the same depth with about half the triangles set up
   bool primitive_ids = false;         // also render each sample's triangle id (1 + index in its mesh,
-                                      // 0 = empty): graphics into an R32_UINT atlas beside the depth
-                                      // (id_atlas(); needs the geometryShader feature for gl_PrimitiveID),
-                                      // compute into tile_id_buffer()
-  RasterBackend raster = RasterBackend::graphics;
+                                      // 0 = empty) into an R32_UINT atlas beside the depth (id_atlas());
+                                      // needs the device's geometryShader feature (gl_PrimitiveID)
 };
 
 struct Hypothesis {
@@ -70,9 +57,7 @@ class TileRenderer {
  public:
   // Uploads `meshes` (positions and indices; throws sand::Error for a mesh without triangles)
   // and allocates the atlas for `options.max_tiles` tiles (throws sand::Error if the device or
-  // max_framebuffer_dim cannot hold that many). The compute back end has no atlas (depth_atlas()
-  // and id_atlas() are then placeholders of one tile in shader-read layout, for descriptor sets
-  // that name them); it throws sand::Error where compute_unsupported() gives a reason.
+  // max_framebuffer_dim cannot hold that many).
   TileRenderer(const Context& ctx, std::span<const Mesh> meshes, const TileRendererOptions& options);
   ~TileRenderer();
   TileRenderer(const TileRenderer&) = delete;
@@ -97,17 +82,6 @@ class TileRenderer {
   const Buffer& instance_buffer() const;
   vk::Extent2D atlas_extent() const;
 
-  // The compute back end's equivalent of record_depth_pass: one workgroup per instance of each
-  // range, writing tile InstanceData::tile.y (one column of tiles: grid_columns() is 1) of
-  // tile_buffer() (linear depth) and, with `ids`, of tile_id_buffer(); an instance with tile.w = 1
-  // is skipped. Binds its own pipeline and descriptor set. The caller orders its instance writes
-  // before (compute -> compute barrier) and its reads after.
-  void record_compute_pass(const vk::raii::CommandBuffer& cb, std::span<const DrawRange> draws, bool ids) const;
-  RasterBackend raster() const { return options_.raster; }
-  // Why the compute back end cannot run tiles of T over meshes of up to `triangles` triangles on
-  // this device (empty: it can).
-  static std::string compute_unsupported(const Context& ctx, uint32_t T, size_t triangles);
-
   // Tiles of the last render(): count * T * T floats, tile k = hypothesis k, row-major inside.
   std::span<const float> tiles() const;
   std::span<const float> tile(uint32_t k) const;
@@ -125,12 +99,6 @@ class TileRenderer {
   const Image& depth_atlas() const;
   const Image& id_atlas() const;  // R32_UINT, shader-read layout after a pass; needs primitive_ids
   const Buffer& tile_buffer() const;
-  // max_tiles * T * T uint32 (needs primitive_ids): the compute back end writes each tile's
-  // triangle ids here; with the graphics back end it is the caller's (the filter's scoring pass
-  // copies the id atlas into it).
-  const Buffer& tile_id_buffer() const;
-  // Triangle ids of tile k of the last render() (compute back end with primitive_ids only).
-  std::span<const uint32_t> tile_ids(uint32_t k) const;
 
   // Largest tile count an atlas of tile size T can hold on this device (or within `max_dim`).
   static uint32_t capacity(const Context& ctx, uint32_t T, uint32_t max_dim = 0);
