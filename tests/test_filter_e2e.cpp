@@ -2,16 +2,13 @@
 // noise and a background plane), a box around it; the filter must recover the pose.
 #include <doctest/doctest.h>
 
-#include <algorithm>
 #include <cmath>
-#include <functional>
 #include <random>
 
 #include <glm/gtc/quaternion.hpp>
 
 #include "sand/engine/error.hpp"
 #include "sand/filter.hpp"
-#include "sand/filter_reference.hpp"
 #include "sand/results.hpp"
 #include "test_support.hpp"
 
@@ -226,70 +223,4 @@ TEST_CASE("filter: proposal candidates sit at the box's depth quantiles, rotatio
   const std::vector<gpu::Particle> one = proposal_candidates({&depth, K}, q, cube, 0, 7, rotations, p);
   REQUIRE(one.size() == 5);
   for (const gpu::Particle& c : one) CHECK(centre_z(c) == doctest::Approx(1.0f + offset).epsilon(1e-5));
-}
-
-TEST_CASE("filter: the first proposals are scored with the proposal LOD, the generations with the filter's") {
-  // 512 proposals on the driller, scored with a 24-triangle LOD: the 8 the filter starts from must
-  // be the 8 best by the CPU reference's weight on that LOD (within what the two rasterizers'
-  // silhouette samples move a weight), although the filter's own LOD ranks them otherwise.
-  const DrillerScene d;
-  const auto& [K, driller, T] = d;
-  const Synthetic s = synthesize(driller, T, K, 13);
-  FilterParams p;  // the paper's weight: depth only
-  p.particles = 8;
-  p.proposals = 512;
-  p.proposal_boxes = 1;
-  p.proposal_depths = 1;
-  p.proposal_lod_triangles = 24;
-  p.max_iterations = 1;  // propose, score the start generation once, stop
-  ParticleFilter pf(test::gpu(), std::span<const Mesh>(&driller, 1), p);
-  REQUIRE(pf.lod(1).triangle_count() <= 24);
-  REQUIRE(pf.lod(0).triangle_count() > 500);
-  const std::vector<ObjectQuery> q{{8, 0, {s.box}}};
-  const Observation obs{&s.depth, K};
-  const auto est = pf.estimate(obs, q);
-  REQUIRE(est.size() == 1);
-  CHECK(pf.objects()[0].range.w == 0);  // the object's mesh is the model again after the proposals
-
-  const std::vector<gpu::Particle> cand = proposal_candidates(obs, q[0], pf.lod(0), 0, 0, so3_grid(512), p);
-  REQUIRE(cand.size() == 512);
-  const std::vector<Mesh> lods{pf.lod(0), pf.lod(1)};
-  const auto weights_with = [&](uint32_t mesh) {
-    std::vector<gpu::ObjectData> objects = pf.objects();
-    objects[0].range.z = 1;
-    objects[0].range.w = mesh;
-    const reference::FilterFrame f{obs, p, pf.boxes(), objects, lods, pf.atlas_columns()};
-    const auto wins = reference::windows(f, cand);
-    const auto sc = reference::scores(f, cand, wins, reference::render_tiles(f, cand, wins));
-    std::vector<double> w;
-    for (const auto& t : sc) w.push_back(t.weight.x);
-    return w;
-  };
-  const std::vector<double> coarse = weights_with(1), fine = weights_with(0);
-  const auto eighth_best = [](std::vector<double> w) {
-    std::sort(w.begin(), w.end(), std::greater<>());
-    return w[7];
-  };
-  const double coarse8 = eighth_best(coarse), fine8 = eighth_best(fine);
-  const double tol = 0.02;  // a few silhouette samples of the two rasterizers (tests/test_filter_gpu.cpp)
-  size_t fine_only = 0;  // among the fine LOD's best 8, candidates the coarse ranking leaves out
-  for (size_t i = 0; i < cand.size(); ++i) fine_only += fine[i] >= fine8 && coarse[i] < coarse8 - 2 * tol;
-  MESSAGE("8th best weight: ", coarse8, " (proposal LOD), ", fine8, " (filter's LOD); ", fine_only,
-          " of the filter LOD's best 8 are clearly outside the proposal LOD's best 8");
-  REQUIRE(fine_only > 0);  // otherwise this test could not tell which LOD scored the proposals
-
-  const std::vector<gpu::Particle> start = pf.particles();
-  double best_fine = -1;
-  for (const gpu::Particle& g : start) {
-    const auto same = [&](const gpu::Particle& c) { return c.rotation == g.rotation && c.translation == g.translation; };
-    const auto it = std::find_if(cand.begin(), cand.end(), same);
-    REQUIRE(it != cand.end());
-    const size_t i = static_cast<size_t>(it - cand.begin());
-    CAPTURE(i);
-    CHECK(coarse[i] >= coarse8 - tol);
-    best_fine = std::max(best_fine, fine[i]);
-  }
-  // The start generation itself was scored with the filter's LOD.
-  CHECK(std::abs(est[0].best_weight - best_fine) <= tol);
-  CHECK(test::gpu().validation_errors() == 0);
 }

@@ -54,7 +54,6 @@ void visit_filter(P& p, F&& f) {
   f("proposals", p.proposals);
   f("proposal_boxes", p.proposal_boxes);
   f("proposal_depths", p.proposal_depths);
-  f("proposal_lod_triangles", p.proposal_lod_triangles);
   f("stall_iterations", p.stall_iterations);
   f("stall_tolerance", p.stall_tolerance);
   f("give_up_iterations", p.give_up_iterations);

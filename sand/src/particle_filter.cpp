@@ -36,7 +36,6 @@ struct ParticleFilter::Impl {
   FilterParams params;
   std::vector<Mesh> lods;
   std::vector<std::vector<glm::vec4>> albedo;  // per LOD: per-triangle albedo (triangle_albedo)
-  uint32_t proposal_offset = 0;  // lods[proposal_offset + i]: model i's proposal LOD (0: none, the filter's)
   std::unique_ptr<TileRenderer> renderer;
   uint32_t capacity = 0;  // particles the buffers hold
 
@@ -301,13 +300,6 @@ ParticleFilter::ParticleFilter(const Context& ctx, std::span<const Mesh> meshes,
     m.lods.push_back(simplify_mesh(mesh, LodOptions{params.lod_triangles}));
     m.albedo.push_back(triangle_albedo(mesh, m.lods.back()));
   }
-  if (params.proposals > 0 && params.proposal_lod_triangles > 0 && params.proposal_lod_triangles != params.lod_triangles) {
-    m.proposal_offset = static_cast<uint32_t>(meshes.size());
-    for (const Mesh& mesh : meshes) {
-      m.lods.push_back(simplify_mesh(mesh, LodOptions{params.proposal_lod_triangles}));
-      m.albedo.push_back(triangle_albedo(mesh, m.lods.back()));
-    }
-  }
   m.create_pipelines();
 }
 
@@ -326,9 +318,7 @@ void ParticleFilter::load(const Observation& obs, std::span<const ObjectQuery> o
     if (!std::isfinite(d) || d < 0) d = 0;
   const Observation cleaned{&clean, obs.K};
   m.observed = clean;
-  // The models (not their proposal LODs) are what a query may name.
-  const size_t models = m.proposal_offset ? m.proposal_offset : m.lods.size();
-  InitialState init = initialize_particles(cleaned, objects, std::span<const Mesh>(m.lods).first(models), m.params);
+  InitialState init = initialize_particles(cleaned, objects, m.lods, m.params);
   m.K = obs.K;
   m.boxes = std::move(init.boxes);
   m.objects = std::move(init.objects);
@@ -508,16 +498,12 @@ void ParticleFilter::propose(const Observation& obs, std::span<const ObjectQuery
     for (uint32_t o = 0; o < n_obj; ++o) a[o] = m.objects[o].range.z;
     return a;
   }();
-  // The first proposals are rendered with the proposal LOD (ObjectData.range.w names the mesh
-  // that make_instances, the draws and the albedo lookup use), restored below.
-  const bool lean = !from_pool && m.proposal_offset > 0;
   for (size_t batch = 0; batch * N < most; ++batch) {
     std::vector<gpu::Particle> slots = start;
     for (uint32_t o = 0; o < n_obj; ++o) {
       const size_t lo = batch * N;
       const bool any = was_active[o] && lo < cand[o].size();
       m.objects[o].range.z = any ? 1u : 0u;
-      if (lean) m.objects[o].range.w = queries[o].mesh + m.proposal_offset;
       if (!any) continue;
       for (uint32_t i = 0; i < N; ++i) {
         const size_t c = std::min(lo + i, cand[o].size() - 1);  // a short last batch repeats its last candidate
@@ -540,7 +526,6 @@ void ParticleFilter::propose(const Observation& obs, std::span<const ObjectQuery
   // candidates than particles, from all of them repeated in order of weight.
   for (uint32_t o = 0; o < n_obj; ++o) {
     m.objects[o].range.z = was_active[o];
-    m.objects[o].range.w = queries[o].mesh;
     if (scored[o].empty()) continue;
     std::stable_sort(scored[o].begin(), scored[o].end(), [](const auto& a, const auto& b) { return a.first > b.first; });
     // The pool a later re-proposal (explaining away) re-scores: the best eighth, at least N.

@@ -104,10 +104,6 @@ struct FilterParams {
   uint32_t proposals = 0;
   uint32_t proposal_boxes = 8;
   uint32_t proposal_depths = 1;
-  // Triangle budget of the LOD the first proposals are scored with (0: lod_triangles, the
-  // filter's own). A leaner LOD renders faster; the filter's generations, and the re-proposals
-  // after a claim (which compare refined poses with proposals), always use the filter's LOD.
-  size_t proposal_lod_triangles = 0;
   // Stopping: an object whose best weight has not risen by more than stall_tolerance over the
   // last stall_iterations iterations is done (0 = never: the paper's fixed iteration count); one
   // whose best weight is still under give_up_fraction x presence_threshold after give_up_iterations
@@ -241,8 +237,6 @@ class ParticleFilter {
   const std::vector<gpu::ObjectData>& objects() const;
   const StageTimings& last_timings() const;
   const FilterParams& params() const;
-  // lod(i) and albedo(i) for model i < n; with a separate proposal LOD (proposal_lod_triangles),
-  // lod(n + i) is model i's proposal LOD.
   const Mesh& lod(uint32_t mesh) const;
   uint32_t atlas_columns() const;  // tile k sits at atlas cell (k % columns, k / columns)
 
