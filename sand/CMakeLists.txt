@@ -2,6 +2,7 @@ add_library(sand_core STATIC
   src/bop.cpp
   src/filter_init.cpp
   src/particle_filter.cpp
+  src/filter_search.cpp
   src/boxes.cpp
   src/results.cpp
   src/estimate_config.cpp

@@ -28,6 +28,7 @@ TEST_CASE("config: presets are the sand defaults, the paper's method, and the pa
   CHECK(p.filter.particles == 625);
   CHECK(p.filter.max_iterations == 200);
   CHECK(p.filter.proposals == 0);
+  CHECK(p.filter.modes == 1);
   CHECK(p.filter.presence_threshold == sand::FilterParams{}.presence_threshold);
   const EstimateConfig pd = sand::preset_config(sand::WeightKind::paper, sand::SearchKind::paper, true);
   CHECK(pd.filter.gamma == sand::k_graded_gamma);
@@ -99,6 +100,10 @@ TEST_CASE("config: validate names the field and the value") {
   CHECK(msg([](EstimateConfig& c) { c.filter.noise.decay = 1.5; }).find("filter.decay") == 0);
   CHECK(msg([](EstimateConfig& c) { c.filter.init_depth_quantile_min = 0.6; }).find("filter.init_depth_quantile") == 0);
   CHECK(msg([](EstimateConfig& c) { c.filter.sharpness = 0; }).find("filter.sharpness must be 1-16") == 0);
+  CHECK(msg([](EstimateConfig& c) { c.filter.modes = 0; }).find("filter.modes must be 1 to filter.particles") == 0);
+  CHECK(msg([](EstimateConfig& c) { c.filter.modes = c.filter.particles + 1; }).find("filter.modes must be 1 to") == 0);
+  CHECK(msg([](EstimateConfig& c) { c.filter.modes = 2; c.filter.proposals = 0; }).find("filter.modes above 1 needs filter.proposals") == 0);
+  CHECK(msg([](EstimateConfig& c) { c.filter.mode_separation_deg = 200; }).find("filter.mode_separation_deg") == 0);
   CHECK(msg([](EstimateConfig& c) { c.detector.min_peak = 2; }).find("detector.min_peak") == 0);
   CHECK(msg([](EstimateConfig& c) { c.box_noise.jitter = -0.1; }).find("box_noise.jitter") == 0);
 }

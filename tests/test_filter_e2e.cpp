@@ -2,6 +2,7 @@
 // noise and a background plane), a box around it; the filter must recover the pose.
 #include <doctest/doctest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <random>
 
@@ -9,6 +10,7 @@
 
 #include "sand/engine/error.hpp"
 #include "sand/filter.hpp"
+#include "sand/filter_reference.hpp"
 #include "sand/results.hpp"
 #include "test_support.hpp"
 
@@ -223,4 +225,119 @@ TEST_CASE("filter: proposal candidates sit at the box's depth quantiles, rotatio
   const std::vector<gpu::Particle> one = proposal_candidates({&depth, K}, q, cube, 0, 7, rotations, p);
   REQUIRE(one.size() == 5);
   for (const gpu::Particle& c : one) CHECK(centre_z(c) == doctest::Approx(1.0f + offset).epsilon(1e-5));
+}
+
+namespace {
+// A rotation of `deg` degrees about the axis (as x, y, z, w).
+glm::vec4 turn(float deg, glm::vec3 axis) {
+  const glm::quat q = glm::angleAxis(glm::radians(deg), glm::normalize(axis));
+  return glm::vec4(q.x, q.y, q.z, q.w);
+}
+}  // namespace
+
+TEST_CASE("filter: split_modes seeds modes apart in rotation by weight, members join the nearest seed") {
+  // Candidates in order of weight (the order given): turns about z of 0, 10, 180, 5, 170, 90 and
+  // 185 degrees. With 30 degrees of separation the seeds are 0 (best), 180 (the first 30 degrees
+  // from it) and 90; 10 and 5 join 0, 170 and 185 join 180.
+  const float deg[] = {0, 10, 180, 5, 170, 90, 185};
+  std::vector<gpu::Particle> c;
+  for (const float d : deg) c.push_back(gpu::Particle{turn(d, {0, 0, 1}), glm::vec4(0), glm::uvec4(0)});
+  const std::vector<uint32_t> order{0, 1, 2, 3, 4, 5, 6};
+  const double sep = 30.0 * M_PI / 180.0;
+  using V = std::vector<uint32_t>;
+  CHECK(rotation_angle(c[2].rotation, c[6].rotation) == doctest::Approx(5.0 * M_PI / 180.0).epsilon(1e-4));  // 180 vs 185
+  CHECK(rotation_angle(c[0].rotation, turn(-90, {0, 0, 1})) == doctest::Approx(M_PI / 2).epsilon(1e-5));
+  const auto three = split_modes(c, order, 3, 3, sep);
+  REQUIRE(three.size() == 3);
+  CHECK(three[0] == V{0, 1, 3});
+  CHECK(three[1] == V{2, 4, 6});
+  CHECK(three[2] == V{5});
+  // Two modes: the 90-degree candidate is no seed and joins the nearer one (0, the earlier on a tie).
+  const auto two = split_modes(c, order, 2, 4, sep);
+  CHECK(two[0] == V{0, 1, 3, 5});
+  CHECK(two[1] == V{2, 4, 6});
+  // Full modes take no more members: 2 per mode.
+  const auto small = split_modes(c, order, 2, 2, sep);
+  CHECK(small[0] == V{0, 1});
+  CHECK(small[1] == V{2, 4});
+  // One mode: the best per_mode, whatever their rotations; more modes than seeds: the rest empty.
+  CHECK(split_modes(c, order, 1, 4, sep)[0] == V{0, 1, 2, 3});
+  const auto wide = split_modes(c, std::vector<uint32_t>{1, 0, 3}, 2, 3, sep);
+  CHECK(wide[0] == V{1, 0, 3});
+  CHECK(wide[1].empty());
+}
+
+TEST_CASE("filter: with two modes the proposals start one population at the best candidate, one at the best 30 degrees away") {
+  // 512 proposals on the driller, 8 particles in two modes of 4. By the CPU reference's weight of
+  // every candidate: mode 0 holds the best candidate, and mode 1 the best of those at least the
+  // separation from mode 0's first particle (within what the two rasterizers' silhouette samples
+  // move a weight). The modes' particles carry their own slot and box.
+  const DrillerScene d;
+  const auto& [K, driller, T] = d;
+  const Synthetic s = synthesize(driller, T, K, 13);
+  FilterParams p;  // the paper's weight: depth only
+  p.particles = 8;
+  p.modes = 2;
+  p.proposals = 512;
+  p.proposal_boxes = 1;
+  p.proposal_depths = 1;
+  p.max_iterations = 1;  // propose, score the start generation once, stop
+  ParticleFilter pf(test::gpu(), std::span<const Mesh>(&driller, 1), p);
+  const std::vector<ObjectQuery> q{{8, 0, {s.box}}};
+  const Observation obs{&s.depth, K};
+  const auto est = pf.estimate(obs, q);
+  REQUIRE(est.size() == 1);
+  REQUIRE(pf.objects().size() == 2);
+  REQUIRE(pf.boxes().size() == 2);
+  CHECK(pf.params().particles == 8);  // per query again after the run
+
+  const std::vector<gpu::Particle> cand = proposal_candidates(obs, q[0], pf.lod(0), 0, 0, so3_grid(512), p);
+  REQUIRE(cand.size() == 512);
+  std::vector<gpu::ObjectData> objects = pf.objects();
+  for (auto& o : objects) o.range.z = 1;
+  const std::vector<Mesh> lods{pf.lod(0)};
+  const reference::FilterFrame f{obs, p, pf.boxes(), objects, lods, pf.atlas_columns()};
+  const auto wins = reference::windows(f, cand);
+  const auto sc = reference::scores(f, cand, wins, reference::render_tiles(f, cand, wins));
+  std::vector<double> w;
+  for (const auto& t : sc) w.push_back(t.weight.x);
+
+  const std::vector<gpu::Particle> start = pf.particles();
+  REQUIRE(start.size() == 8);
+  const auto index_of = [&](const gpu::Particle& g) {
+    const auto it = std::find_if(cand.begin(), cand.end(),
+                                 [&](const gpu::Particle& c) { return c.rotation == g.rotation && c.translation == g.translation; });
+    REQUIRE(it != cand.end());
+    return static_cast<size_t>(it - cand.begin());
+  };
+  std::vector<size_t> mode[2];
+  for (uint32_t i = 0; i < 8; ++i) {
+    CAPTURE(i);
+    const uint32_t slot = i / 4;
+    CHECK(start[i].meta.y == slot);
+    CHECK(start[i].meta.x == slot);  // each slot has its own copy of the query's one box
+    mode[slot].push_back(index_of(start[i]));
+  }
+  for (const size_t a : mode[0]) CHECK(std::find(mode[1].begin(), mode[1].end(), a) == mode[1].end());
+  const double sep = p.mode_separation_deg * M_PI / 180.0;
+  const glm::vec4 lead = cand[mode[0][0]].rotation;
+  double best = -1, best_far = -1, mode0 = -1, mode1 = -1, apart = 0;
+  for (size_t c = 0; c < cand.size(); ++c) {
+    best = std::max(best, w[c]);
+    if (rotation_angle(cand[c].rotation, lead) >= sep) best_far = std::max(best_far, w[c]);
+  }
+  for (const size_t c : mode[0]) mode0 = std::max(mode0, w[c]);
+  for (const size_t c : mode[1]) {
+    mode1 = std::max(mode1, w[c]);
+    apart = std::max(apart, rotation_angle(cand[c].rotation, lead));
+  }
+  MESSAGE("best candidate ", best, ", mode 0 ", mode0, "; best 30 degrees from mode 0's lead ", best_far, ", mode 1 ", mode1);
+  const double tol = 0.02;  // a few silhouette samples of the two rasterizers (tests/test_filter_gpu.cpp)
+  CHECK(w[mode[0][0]] >= best - tol);
+  CHECK(mode1 >= best_far - tol);
+  CHECK(apart >= sep);  // mode 1's seed is among its particles
+  CHECK(best_far < best);  // otherwise mode 1 would not be told from mode 0 here
+  // The estimate is the better mode's: its weight is the best of the scored start generation.
+  CHECK(std::abs(est[0].best_weight - std::max(mode0, mode1)) <= tol);
+  CHECK(test::gpu().validation_errors() == 0);
 }

@@ -43,8 +43,6 @@ Scene load_scene(const FilterBenchArgs& a) {
   return s;
 }
 
-const char* weight_name(WeightKind w) { return w == WeightKind::sand ? "sand" : "paper"; }
-
 struct Row {
   uint32_t objects = 0, T = 0;
   WeightKind weight = WeightKind::paper;
@@ -107,7 +105,7 @@ void print_row(const Row& r, uint32_t particles) {
   const StageTimings& g = r.gpu;
   const double hyps = static_cast<double>(r.objects) * particles;
   std::printf("%6s %7u %4u | %8.2f %8.2f %8.2f %8.2f %8.2f | %8.2f %10.0f |",
-              weight_name(r.weight), r.objects, r.T, g.resample_ms, g.instances_ms,
+              to_string(r.weight), r.objects, r.T, g.resample_ms, g.instances_ms,
               g.render_ms, g.score_ms, g.reduce_ms, g.wall_ms, 1000.0 * hyps / g.wall_ms);
   if (r.cpu_ms > 0)
     std::printf(" %9.1f %10.0f %7.2f\n", r.cpu_ms, 1000.0 * hyps / r.cpu_ms, r.cpu_ms / g.wall_ms);
@@ -141,7 +139,7 @@ double paper_config(const Context& ctx, const Scene& s, const FilterBenchArgs& a
 nlohmann::json row_json(const Row& r, uint32_t particles) {
   const double hyps = static_cast<double>(r.objects) * particles;
   const auto opt = [](bool has, double v) { return has ? nlohmann::json(v) : nlohmann::json(nullptr); };
-  return {{"weight", weight_name(r.weight)},
+  return {{"weight", to_string(r.weight)},
           {"objects", r.objects},
           {"tile_size", r.T},
           {"iteration_ms", r.gpu.wall_ms},
@@ -164,7 +162,7 @@ void write_bench_json(const Context& ctx, const FilterBenchArgs& a, const std::v
                    {"particles", a.params.particles},
                    {"lod_triangles", a.params.lod_triangles},
                    {"default_tile_size", a.params.tile_size},
-                   {"default_weight", weight_name(a.params.weight)},
+                   {"default_weight", to_string(a.params.weight)},
                    {"timed_iterations", a.iterations},
                    {"cpu_iterations", a.cpu_iterations},
                    // Lavapipe runs a command buffer's dispatches on worker threads while its queue

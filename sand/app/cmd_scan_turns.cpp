@@ -67,7 +67,7 @@ void run_scan(const ScanArgs& a) {
   std::printf("object %d, frame %d: the ground-truth pose turned about the model axis (%.3f %.3f %.3f) through "
               "(%.1f %.1f %.1f) mm; weight %s\n",
               a.object, a.frame, axis.axis.x, axis.axis.y, axis.axis.z, 1e3 * axis.point.x, 1e3 * axis.point.y,
-              1e3 * axis.point.z, a.params.weight == WeightKind::sand ? "sand" : "paper");
+              1e3 * axis.point.z, to_string(a.params.weight));
   std::printf("%8s %8s %8s %10s %6s %6s %6s %6s %6s %6s\n", "turn deg", "W", "W-W(0)", "ADD mm", "ADD-S", "n_in",
               "n_occ", "n_viol", "n_col", "agree");
   double w0 = 0;

@@ -59,9 +59,13 @@ void visit_filter(P& p, F&& f) {
   f("give_up_iterations", p.give_up_iterations);
   f("give_up_fraction", p.give_up_fraction);
   f("explain_away", p.explain_away);
+  f("modes", p.modes);
+  f("mode_separation_deg", p.mode_separation_deg);
+  f("mode_margin", p.mode_margin);
+  f("mode_prune_iterations", p.mode_prune_iterations);
 }
 
-json to_json_value(WeightKind w) { return w == WeightKind::sand ? "sand" : "paper"; }
+json to_json_value(WeightKind w) { return to_string(w); }
 template <class T>
 json to_json_value(const T& v) {
   return v;
@@ -212,6 +216,10 @@ void validate(const EstimateConfig& c) {
   need(p.proposals == 0 || p.proposal_boxes >= 1, "filter.proposal_boxes must be at least 1 when filter.proposals > 0");
   need(p.proposals == 0 || p.proposal_depths >= 1, "filter.proposal_depths must be at least 1 when filter.proposals > 0");
   need(p.stall_tolerance >= 0, "filter.stall_tolerance must be >= 0" + got(p.stall_tolerance));
+  need(p.modes >= 1 && p.modes <= p.particles, "filter.modes must be 1 to filter.particles" + got(p.modes));
+  need(p.modes == 1 || p.proposals > 0, "filter.modes above 1 needs filter.proposals > 0 (modes start from the proposals)");
+  need(p.mode_separation_deg >= 0 && p.mode_separation_deg <= 180, "filter.mode_separation_deg must be 0-180 degrees" + got(p.mode_separation_deg));
+  need(p.mode_margin >= 0, "filter.mode_margin must be >= 0" + got(p.mode_margin));
   need(p.give_up_fraction >= 0, "filter.give_up_fraction must be >= 0" + got(p.give_up_fraction));
   need(c.detector.min_peak >= 0 && c.detector.min_peak <= 1, "detector.min_peak must be in [0, 1]" + got(c.detector.min_peak));
   need(c.detector.min_box > 0, "detector.min_box must be > 0 pixels" + got(c.detector.min_box));

@@ -155,6 +155,8 @@ InitialState initialize_particles(const Observation& obs, std::span<const Object
   return s;
 }
 
+const char* to_string(WeightKind w) { return w == WeightKind::sand ? "sand" : "paper"; }
+
 void set_search(FilterParams& p, SearchKind kind) {
   const bool sand = kind == SearchKind::sand;
   const FilterParams paper;

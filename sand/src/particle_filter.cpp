@@ -1,14 +1,12 @@
 // The GPU particle filter: buffers, the shared descriptor set, the four compute pipelines, the
 // per-iteration command buffer, and the host loop (convergence, estimate, presence).
-#include "sand/filter.hpp"
+#include "filter_impl.hpp"
 
 #include <algorithm>
 #include <chrono>
 #include <cmath>
 
 #include "sand/engine/error.hpp"
-#include "sand/engine/gpu_resources.hpp"
-#include "sand/engine/tile_renderer.hpp"
 
 namespace sand {
 
@@ -30,49 +28,6 @@ vk::DescriptorType binding_type(uint32_t b) {
                                                      : vk::DescriptorType::eStorageBuffer;
 }
 }  // namespace
-
-struct ParticleFilter::Impl {
-  const Context* ctx = nullptr;
-  FilterParams params;
-  std::vector<Mesh> lods;
-  std::vector<std::vector<glm::vec4>> albedo;  // per LOD: per-triangle albedo (triangle_albedo)
-  std::unique_ptr<TileRenderer> renderer;
-  uint32_t capacity = 0;  // particles the buffers hold
-
-  // Frame state.
-  Intrinsics K;
-  std::vector<gpu::BoxData> boxes;
-  std::vector<gpu::ObjectData> objects;
-  std::vector<std::string> absent_reason;
-  uint32_t total = 0;
-  uint32_t current = 0;  // which particle buffer holds the current generation
-  Buffer particles[2], box_buf, object_buf, windows, scores, reductions, cumsum, depth, ancestors;
-  Buffer tile_ids, colour, albedo_buf, mesh_buf, claim_buf;
-  std::vector<uint32_t> claims;  // per pixel: 0 or 1 + the object whose estimate explains it
-  std::vector<std::vector<gpu::Particle>> proposal_pool;  // per object: the best proposals, for re-proposals
-  DepthImage observed;           // the cleaned observed depth of the loaded frame
-  bool has_colour = false;  // the current frame's colour is compared
-  Buffer dummy;  // bound where a buffer is not allocated yet
-
-  vk::raii::Sampler sampler{nullptr};
-  vk::raii::DescriptorSetLayout set_layout{nullptr};
-  vk::raii::PipelineLayout layout{nullptr};
-  vk::raii::Pipeline make_instances{nullptr}, score_tiles{nullptr}, reduce_weights{nullptr}, resample_perturb{nullptr};
-  vk::raii::DescriptorPool pool{nullptr};
-  vk::raii::DescriptorSet sets[2]{vk::raii::DescriptorSet{nullptr}, vk::raii::DescriptorSet{nullptr}};
-  vk::raii::CommandBuffer cb{nullptr};
-  Timestamps stamps;
-  StageTimings timings;
-
-  void create_pipelines();
-  void allocate(uint32_t particles, uint32_t box_count, uint32_t object_count);
-  void write_sets();
-  gpu::FilterPush push(uint32_t iteration) const;
-  void record_and_run(bool resample, uint32_t iteration, bool score);
-  void set_noise(uint32_t iteration);
-  // The colour is compared (and the triangle ids rendered) only for the sand weight on a frame with colour.
-  bool colour_pass() const { return has_colour && params.weight == WeightKind::sand; }
-};
 
 void ParticleFilter::Impl::create_pipelines() {
   const auto& dev = ctx->device();
@@ -264,6 +219,9 @@ void ParticleFilter::Impl::record_and_run(bool resample, uint32_t iteration, boo
 ParticleFilter::ParticleFilter(const Context& ctx, std::span<const Mesh> meshes, const FilterParams& params)
     : impl_(std::make_unique<Impl>()) {
   if (params.particles == 0) throw Error("the filter needs at least one particle per object (FilterParams::particles)");
+  if (params.modes == 0 || params.modes > params.particles)
+    throw Error("the modes must number 1 to the particle count (FilterParams::modes)");
+  if (params.modes > 1 && params.proposals == 0) throw Error("modes start from the proposals: set FilterParams::proposals");
   if (params.tile_size == 0 || params.tile_size > 1024) throw Error("tile size must be between 1 and 1024");
   if (!(params.epsilon > 0)) throw Error("epsilon must be positive (metres)");
   if (params.sharpness < 1 || params.sharpness > 16) throw Error("sharpness must be an integer from 1 to 16");
@@ -436,200 +394,9 @@ const FilterParams& ParticleFilter::params() const { return impl_->params; }
 const Mesh& ParticleFilter::lod(uint32_t mesh) const { return impl_->lods.at(mesh); }
 uint32_t ParticleFilter::atlas_columns() const { return impl_->renderer ? impl_->renderer->grid_columns() : 0; }
 
-namespace {
-// The refined box: the projected footprint of the estimate (pixels whose centre it covers).
-Box footprint_box(const Mesh& mesh, const glm::mat4& T, const Intrinsics& K, const RasterOptions& opt, double c) {
-  const DepthImage img = cpu_render_image(mesh, T, K, opt);
-  int x0 = img.width, y0 = img.height, x1 = -1, y1 = -1;
-  for (int y = 0; y < img.height; ++y)
-    for (int x = 0; x < img.width; ++x)
-      if (img.at(x, y) > 0) { x0 = std::min(x0, x); y0 = std::min(y0, y); x1 = std::max(x1, x); y1 = std::max(y1, y); }
-  if (x1 < 0) return Box{0, 0, 0, 0, c};
-  return Box{static_cast<double>(x0), static_cast<double>(y0), static_cast<double>(x1 + 1), static_cast<double>(y1 + 1), c};
-}
-}  // namespace
-
-std::vector<uint32_t> top_boxes(std::span<const Box> boxes, uint32_t k) {
-  std::vector<uint32_t> idx(boxes.size());
-  for (uint32_t j = 0; j < idx.size(); ++j) idx[j] = j;
-  if (k == 0 || k >= idx.size()) return idx;
-  std::stable_sort(idx.begin(), idx.end(), [&](uint32_t a, uint32_t b) { return boxes[a].c > boxes[b].c; });
-  idx.resize(k);
-  std::sort(idx.begin(), idx.end());  // list order kept
-  return idx;
-}
-
 glm::vec4 sand_push(const FilterParams& p) {
   return glm::vec4(static_cast<float>(p.violation_weight), static_cast<float>(p.occlusion_weight),
                    static_cast<float>(p.colour_weight), static_cast<float>(std::cos(p.colour_angle_deg * M_PI / 180.0)));
-}
-
-void ParticleFilter::propose(const Observation& obs, std::span<const ObjectQuery> queries, std::span<const uint32_t> first_box,
-                             bool from_pool) {
-  Impl& m = *impl_;
-  if (m.proposal_pool.size() != queries.size()) m.proposal_pool.assign(queries.size(), {});
-  const uint32_t n_obj = static_cast<uint32_t>(queries.size());
-  const uint32_t N = m.params.particles;
-  std::vector<std::vector<gpu::Particle>> cand(n_obj);
-  const std::vector<gpu::Particle> current = from_pool ? particles() : std::vector<gpu::Particle>{};
-  size_t most = 0;
-  for (uint32_t o = 0; o < n_obj; ++o) {
-    if (!m.objects[o].range.z) continue;
-    if (from_pool && !m.proposal_pool[o].empty()) {
-      // The pool and the object's current generation, re-scored together: a refined pose that
-      // the claims leave intact keeps its place.
-      cand[o] = m.proposal_pool[o];
-      for (uint32_t i = 0; i < N; ++i) cand[o].push_back(current[m.objects[o].range.x + i]);
-      most = std::max(most, cand[o].size());
-      continue;
-    }
-    const uint32_t boxes = std::min<uint32_t>(m.params.proposal_boxes ? m.params.proposal_boxes : UINT32_MAX,
-                                              static_cast<uint32_t>(queries[o].boxes.size()));
-    const uint32_t places = std::max<uint32_t>(boxes, 1) * std::max<uint32_t>(m.params.proposal_depths, 1);
-    const std::vector<glm::vec4> grid = so3_grid(std::max<uint32_t>(1, m.params.proposals / places));
-    cand[o] = proposal_candidates(obs, queries[o], m.lods[queries[o].mesh], o, first_box[o], grid, m.params);
-    most = std::max(most, cand[o].size());
-  }
-  if (most == 0) return;
-  std::vector<gpu::Particle> start = from_pool ? current : particles();  // one read of the generation
-  std::vector<std::vector<std::pair<float, uint32_t>>> scored(n_obj);  // (weight, candidate) per object
-  const std::vector<uint32_t> was_active = [&] {
-    std::vector<uint32_t> a(n_obj);
-    for (uint32_t o = 0; o < n_obj; ++o) a[o] = m.objects[o].range.z;
-    return a;
-  }();
-  for (size_t batch = 0; batch * N < most; ++batch) {
-    std::vector<gpu::Particle> slots = start;
-    for (uint32_t o = 0; o < n_obj; ++o) {
-      const size_t lo = batch * N;
-      const bool any = was_active[o] && lo < cand[o].size();
-      m.objects[o].range.z = any ? 1u : 0u;
-      if (!any) continue;
-      for (uint32_t i = 0; i < N; ++i) {
-        const size_t c = std::min(lo + i, cand[o].size() - 1);  // a short last batch repeats its last candidate
-        gpu::Particle p = cand[o][c];
-        p.meta.z = m.objects[o].range.x + i;
-        slots[m.objects[o].range.x + i] = p;
-      }
-    }
-    m.object_buf.write(m.objects.data(), m.objects.size() * sizeof(gpu::ObjectData));
-    set_particles(slots);
-    score();
-    const auto* sc = static_cast<const gpu::TileScore*>(m.scores.mapped());
-    for (uint32_t o = 0; o < n_obj; ++o) {
-      if (!m.objects[o].range.z) continue;
-      for (uint32_t i = 0; i < N && batch * N + i < cand[o].size(); ++i)
-        scored[o].emplace_back(sc[m.objects[o].range.x + i].weight.x, static_cast<uint32_t>(batch * N + i));
-    }
-  }
-  // Each object starts from its best N candidates (ties: the earlier candidate), or, with fewer
-  // candidates than particles, from all of them repeated in order of weight.
-  for (uint32_t o = 0; o < n_obj; ++o) {
-    m.objects[o].range.z = was_active[o];
-    if (scored[o].empty()) continue;
-    std::stable_sort(scored[o].begin(), scored[o].end(), [](const auto& a, const auto& b) { return a.first > b.first; });
-    // The pool a later re-proposal (explaining away) re-scores: the best eighth, at least N.
-    if (!from_pool) {
-      const size_t keep = std::min(scored[o].size(), std::max<size_t>(N, cand[o].size() / 8));
-      m.proposal_pool[o].clear();
-      for (size_t i = 0; i < keep; ++i) m.proposal_pool[o].push_back(cand[o][scored[o][i].second]);
-    }
-    for (uint32_t i = 0; i < N; ++i) {
-      gpu::Particle p = cand[o][scored[o][i % scored[o].size()].second];
-      p.meta.z = m.objects[o].range.x + i;
-      start[m.objects[o].range.x + i] = p;
-    }
-  }
-  m.object_buf.write(m.objects.data(), m.objects.size() * sizeof(gpu::ObjectData));
-  set_particles(start);
-}
-
-std::vector<ObjectEstimate> ParticleFilter::estimate(const Observation& obs, std::span<const ObjectQuery> queries,
-                                                     const ProgressFn& progress) {
-  Impl& m = *impl_;
-  load(obs, queries);
-  const uint32_t n_obj = static_cast<uint32_t>(queries.size());
-  std::vector<ObjectEstimate> out(n_obj);
-  std::vector<double> best(n_obj, -1.0);
-  std::vector<uint32_t> first_box(n_obj, 0);  // boxes are flattened object by object
-  for (uint32_t b = static_cast<uint32_t>(m.boxes.size()); b-- > 0;) first_box[static_cast<uint32_t>(m.boxes[b].info.y)] = b;
-  for (uint32_t o = 0; o < n_obj; ++o) {
-    out[o].obj_id = queries[o].obj_id;
-    if (!m.objects[o].range.z) out[o].reason = m.absent_reason[o];
-  }
-  if (m.params.proposals > 0) propose(obs, queries, first_box);
-  std::vector<double> best_at_stall(n_obj, -1.0);  // best weight when the stall window began
-  bool restart_from_proposals = false;             // the generation is a fresh proposal: score it, do not resample
-  std::vector<uint32_t> stall_start(n_obj, 0);
-  std::vector<uint32_t> started(n_obj, 0);  // iteration of the object's (re)start
-  for (uint32_t k = 0; k < m.params.max_iterations; ++k) {
-    // Generation k is generation k-1 resampled with the noise of iteration k-1, then scored.
-    if (k == 0 || restart_from_proposals) score(); else step(k - 1);
-    restart_from_proposals = false;
-    bool claimed = false;
-    const auto* red = static_cast<const gpu::ObjectReduction*>(m.reductions.mapped());
-    const auto* parts = static_cast<const gpu::Particle*>(m.particles[m.current].mapped());
-    uint32_t active = 0;
-    double best_mean = 0;
-    for (uint32_t o = 0; o < n_obj; ++o) {
-      if (!m.objects[o].range.z) continue;
-      ObjectEstimate& e = out[o];
-      e.iterations = k + 1;
-      e.mean_weight = red[o].stats.z;
-      if (red[o].stats.y > best[o]) {  // best particle seen so far, any generation
-        best[o] = red[o].stats.y;
-        e.T_cam_obj = particle_pose(parts[red[o].best.x]);
-        e.box_index = parts[red[o].best.x].meta.x - first_box[o];
-      }
-      best_mean = std::max(best_mean, e.mean_weight);
-      // The stall window restarts whenever the best weight rises by more than the tolerance.
-      if (best[o] > best_at_stall[o] + m.params.stall_tolerance) {
-        best_at_stall[o] = best[o];
-        stall_start[o] = k;
-      }
-      const bool stalled = m.params.stall_iterations > 0 && k - stall_start[o] >= m.params.stall_iterations;
-      // Counted from the object's (re)start: a claim restarts the others' search (explaining away).
-      const bool hopeless = m.params.give_up_iterations > 0 && k + 1 >= started[o] + m.params.give_up_iterations &&
-                            best[o] < m.params.give_up_fraction * m.params.presence_threshold;
-      if (k + 1 >= m.params.min_iterations && (e.mean_weight > m.params.tau || stalled || hopeless)) {
-        e.converged = !hopeless;
-        m.objects[o].range.z = 0;  // frozen: no more render time
-        if (m.params.explain_away && best[o] >= m.params.presence_threshold && claim(o, e.T_cam_obj) > 0) claimed = true;
-      } else {
-        ++active;
-      }
-    }
-    if (claimed && active > 0) {
-      // What the others saw of the claimed pixels is explained: their search starts again on the rest.
-      for (uint32_t o = 0; o < n_obj; ++o)
-        if (m.objects[o].range.z) {
-          best[o] = -1.0;
-          best_at_stall[o] = -1.0;
-          stall_start[o] = k + 1;
-          started[o] = k + 1;
-        }
-      if (m.params.proposals > 0) {
-        m.object_buf.write(m.objects.data(), m.objects.size() * sizeof(gpu::ObjectData));
-        propose(obs, queries, first_box, true);
-        restart_from_proposals = true;
-      }
-    }
-    m.object_buf.write(m.objects.data(), m.objects.size() * sizeof(gpu::ObjectData));
-    if (progress) progress(Progress{k + 1, m.params.max_iterations, active, best_mean});
-    if (active == 0) break;
-  }
-  const RasterOptions ro{m.params.z_near, m.params.z_far};
-  for (uint32_t o = 0; o < n_obj; ++o) {
-    ObjectEstimate& e = out[o];
-    if (best[o] < 0) continue;  // never ran: reason already set
-    e.best_weight = best[o];
-    e.present = best[o] >= m.params.presence_threshold;
-    if (!e.present) e.reason = "best weight " + std::to_string(best[o]) + " is under the presence threshold " +
-                               std::to_string(m.params.presence_threshold);
-    e.refined_box = footprint_box(m.lods[queries[o].mesh], e.T_cam_obj, m.K, ro, best[o]);
-    if (e.box_index < queries[o].boxes.size()) e.box = queries[o].boxes[e.box_index];
-  }
-  return out;
 }
 
 }  // namespace sand

@@ -46,6 +46,7 @@ struct NoiseSchedule {
 // weight (SPEC 3b: occlusion, free-space violations and colour as well; gpu::sand_weight in
 // filter_interface.h has its formula).
 enum class WeightKind { paper, sand };
+const char* to_string(WeightKind w);  // "paper" or "sand", as --weight and the JSON files spell it
 
 struct FilterParams {
   uint32_t particles = 625;         // per object (paper: 625)
@@ -117,6 +118,18 @@ struct FilterParams {
   // then count those pixels as occluded, not as inliers, and restart from their best proposals re-scored (their
   // best so far may have used them).
   bool explain_away = false;
+  // Modes: a query's particles run as `modes` populations of particles / modes each (rounded
+  // down). The proposals' seeds are picked greedily by weight, each at least mode_separation_deg
+  // of rotation from the seeds before it; every candidate joins its nearest seed, and each
+  // population starts from its seed's best members. Each population stops on its own (stall,
+  // give-up); one whose best weight is more than mode_margin under its query's best after
+  // mode_prune_iterations is stopped. The query's estimate is its best population's, and it
+  // claims pixels (explain_away) when all its populations have stopped. 1 = one population
+  // (with proposals > 0 the best `particles` candidates, whatever their rotations).
+  uint32_t modes = 1;
+  double mode_separation_deg = 30.0;
+  double mode_margin = 0.1;
+  uint32_t mode_prune_iterations = 10;
 };
 
 // The two searches. The paper's (FilterParams{}): 625 particles from uniformly random
@@ -243,9 +256,11 @@ class ParticleFilter {
   struct Impl;
 
  private:
-  // The proposal search (FilterParams::proposals) on the loaded frame: replaces each active
-  // object's current generation by its best candidates. from_pool: re-scores only the best
-  // eighth of the object's first proposals (after a claim changed what the frame shows).
+  // The proposal search (FilterParams::proposals) on the loaded frame, whose objects are the
+  // queries' slots (FilterParams::modes per query): replaces the generation of each query with an
+  // active slot by its best candidates, split into modes (split_modes). from_pool: re-scores only
+  // the best eighth of the query's first proposals and its current generations (after a claim
+  // changed what the frame shows).
   void propose(const Observation& obs, std::span<const ObjectQuery> queries, std::span<const uint32_t> first_box,
                bool from_pool = false);
   std::unique_ptr<Impl> impl_;
@@ -280,6 +295,17 @@ std::vector<glm::vec4> so3_grid(uint32_t n);
 std::vector<gpu::Particle> proposal_candidates(const Observation& obs, const ObjectQuery& q, const Mesh& lod, uint32_t object,
                                                uint32_t first_box, std::span<const glm::vec4> rotations,
                                                const FilterParams& params);
+
+// The modes of one query's scored candidates (FilterParams::modes): `order` lists candidates best
+// first. Seeds are taken greedily in that order, each at least separation_rad of rotation from
+// every seed before it, at most `modes`; then each candidate in order joins its nearest seed (by
+// rotation; ties: the earlier seed) until every seed has per_mode members. Returns the members
+// (candidate indices, best first) per mode; a mode without a seed is empty. With one mode: the
+// first per_mode of `order`.
+std::vector<std::vector<uint32_t>> split_modes(std::span<const gpu::Particle> candidates, std::span<const uint32_t> order,
+                                               uint32_t modes, uint32_t per_mode, double separation_rad);
+// The angle (radians, 0..pi) of the rotation between two unit quaternions; q and -q are the same.
+double rotation_angle(const glm::vec4& a, const glm::vec4& b);
 
 // Pose conversions used by both sides.
 glm::mat4 particle_pose(const gpu::Particle& p);
