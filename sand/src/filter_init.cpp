@@ -172,6 +172,17 @@ void set_search(FilterParams& p, SearchKind kind) {
   p.give_up_iterations = sand ? 30 : 0;
   p.give_up_fraction = 0.7;
   p.explain_away = sand;
+  // Two populations of 128 from seeds 30 degrees apart: a half turn of an elongated object (the
+  // hole puncher, the banana end for end) explains the depth about as well as the truth, and one
+  // population commits to whichever proposal scored first (docs/benchmarks.md).
+  p.modes = sand ? 2 : 1;
+  p.mode_separation_deg = 30.0;
+  p.mode_margin = 0.1;
+  p.mode_prune_iterations = 10;
+  // The first perturbation at the proposals' grid spacing (about 12 degrees for 2048 rotations
+  // per place): each population refines its seed instead of jumping off it.
+  p.noise.sigma_r0_deg = sand ? 8.0 : paper.noise.sigma_r0_deg;
+  p.noise.sigma_t0 = sand ? 0.01 : paper.noise.sigma_t0;
   // Tempering keeps the modes of a uniformly random population alive; proposals start at the modes.
   p.sharpness_ramp = sand ? 0 : paper.sharpness_ramp;
   // The sand search stops by stalling; the mean weight's tau would stop a concentrated population

@@ -135,9 +135,12 @@ struct FilterParams {
 // The two searches. The paper's (FilterParams{}): 625 particles from uniformly random
 // rotations, tempering over 40 iterations, stopping only at tau or the iteration limit. Ours
 // (SPEC 3b): 256 particles started from the best of 4096 proposals over the 8 most confident
-// boxes at two depths each (the 0.25 and 0.5 quantiles of the box's depth), no tempering, an object stops after 20 iterations without its best weight rising by
-// 0.01 (tau 3 is out of reach), is given up after 30 under 0.7 x the presence threshold, and
-// explains away what it found (FilterParams::explain_away). set_search sets exactly these fields.
+// boxes at two depths each (the 0.25 and 0.5 quantiles of the box's depth), in modes
+// (FilterParams::modes: populations from seeds apart in rotation) with a first perturbation of
+// 8 degrees and 1 cm, no tempering; a mode stops after 20 iterations without its best weight
+// rising by 0.01 (tau 3 is out of reach) and is given up after 30 under 0.7 x the presence
+// threshold; an object explains away what it found (FilterParams::explain_away). set_search sets
+// exactly these fields (the values and their measurements: filter_init.cpp, docs/benchmarks.md).
 enum class SearchKind { paper, sand };
 void set_search(FilterParams& params, SearchKind kind);
 
