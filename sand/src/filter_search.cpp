@@ -5,7 +5,6 @@
 #include <limits>
 
 #include "filter_impl.hpp"
-#include "sand/engine/error.hpp"
 
 namespace sand {
 
@@ -275,8 +274,7 @@ std::vector<ObjectEstimate> ParticleFilter::estimate(const Observation& obs, std
         }
       }
       if (P.proposals > 0) {
-        m.object_buf.write(m.objects.data(), m.objects.size() * sizeof(gpu::ObjectData));
-        propose(obs, queries, first_box, true);
+        propose(obs, queries, first_box, true);  // writes the objects' buffer before it scores
         restart_from_proposals = true;
       }
     }
