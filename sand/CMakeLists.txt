@@ -6,6 +6,9 @@ add_library(sand_core STATIC
   src/boxes.cpp
   src/results.cpp
   src/estimate_config.cpp
+  src/estimator.cpp
+  src/model_library.cpp
+  src/frame_files.cpp
   src/eval.cpp
   src/eval_boxes.cpp
   src/observed_colour.cpp
@@ -24,6 +27,13 @@ target_link_libraries(sand_core
   PUBLIC sand::engine opencv_core opencv_imgcodecs opencv_imgproc
   PRIVATE nlohmann_json::nlohmann_json sand::warnings)
 
+# Both stages: stage 1 (sand::detector) in front of stage 2 (sand::core's Estimator).
+add_library(sand_pipeline STATIC src/pipeline.cpp)
+add_library(sand::pipeline ALIAS sand_pipeline)
+target_include_directories(sand_pipeline PUBLIC include)
+target_link_libraries(sand_pipeline PUBLIC sand::core sand::detector PRIVATE sand::warnings)
+target_compile_definitions(sand_pipeline PRIVATE SAND_ASSETS_DIR="${PROJECT_SOURCE_DIR}/assets")
+
 add_executable(sand
   app/main.cpp
   app/cmd_info.cpp
@@ -31,6 +41,7 @@ add_executable(sand
   app/cmd_bench.cpp
   app/bench_filter.cpp
   app/cmd_estimate.cpp
+  app/estimate_report.cpp
   app/cmd_scan_turns.cpp
   app/overlay.cpp
   app/cmd_make_train_data.cpp
@@ -38,6 +49,6 @@ add_executable(sand
   app/cmd_make_scenes.cpp
   app/cmd_eval.cpp
   app/eval_plot.cpp)
-target_link_libraries(sand PRIVATE sand::core sand::engine sand::detector CLI11::CLI11 nlohmann_json::nlohmann_json sand::warnings)
+target_link_libraries(sand PRIVATE sand::pipeline sand::core sand::engine sand::detector CLI11::CLI11 nlohmann_json::nlohmann_json sand::warnings)
 # The bundled real data the defaults of `sand bench` and the demo point at.
 target_compile_definitions(sand PRIVATE SAND_ASSETS_DIR="${PROJECT_SOURCE_DIR}/assets")

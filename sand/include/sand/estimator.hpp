@@ -1,0 +1,81 @@
+#pragma once
+// Stage 2 as one call: `Estimator::estimate(frame, boxes, models)` runs the particle filter on
+// every looked-for object of one RGB-D frame at once and returns each object's pose, weights and
+// presence, with ADD / ADD-S when the frame has ground truth. sand estimate and the Python module
+// call it; sand/pipeline.hpp adds stage 1 in front.
+//
+//   sand::ModelLibrary models(sand::BopDataset("assets/ycbv-real"));
+//   sand::Estimator est(sand::preset_config(WeightKind::sand, SearchKind::sand, false));
+//   sand::FrameEstimate r = est.estimate(frame, boxes, models);
+//
+// What a call does, in order: the configuration's box noise (box_noise, seeded by filter.seed)
+// on the given boxes; boxes clipped to the image; an object whose boxes all lie outside the
+// image, or that has none, is absent with that reason without running; the filter (the meshes
+// from `models`, kept there for later frames) on the others; evaluation against frame.gt.
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "sand/boxes.hpp"
+#include "sand/estimate_config.hpp"
+#include "sand/filter.hpp"
+#include "sand/model_library.hpp"
+#include "sand/results.hpp"
+
+namespace sand {
+
+struct EstimateOptions {
+  std::vector<int> objects;  // the ids to look for, in this order; empty: every id of the boxes, ascending
+  ProgressFn progress;       // called once per filter iteration
+  bool score_gt = false;     // also score the ground-truth poses (FrameEstimate::gt_scores)
+};
+
+// The weight of the ground-truth pose beside the estimate's, by the same GPU pass: W(gt) >
+// W(est) means the search missed the true pose; W(gt) <= W(est) for every box means the weight
+// itself prefers the estimate. The estimate is scored with the box its particle carries; the
+// ground truth with that box (w_gt) and with each of the object's first `boxes` boxes (the best:
+// w_gt_best, at box index best_box of confidence best_c).
+struct GtScore {
+  int obj_id = 0;
+  bool scored = false;  // false: no ground truth for the object, or it did not run
+  double w_est = 0, w_gt = 0, w_gt_best = 0, best_c = 0;
+  uint32_t best_box = 0, boxes = 0;
+  uint32_t est_counts[4] = {}, gt_counts[4] = {};  // N_b, N_r, N_in_box, N_in (SPEC 3)
+};
+
+struct FrameEstimate {
+  // Every looked-for object in order, present or not; ADD (ADD-S for symmetric models) in
+  // error_m against the nearest ground-truth instance when frame.gt has one. time_s = stage2_s.
+  FrameResult result;
+  size_t queries = 0;                 // objects the filter ran on
+  double setup_s = 0, stage2_s = 0;   // seconds: the filter's set-up (LOD, pipelines); its run
+  std::string device;                 // the Vulkan device's name
+  std::map<int, Box> input_box;       // per object that ran: its most confident (clipped) box
+  std::vector<GtScore> gt_scores;     // per object that ran, with EstimateOptions::score_gt
+};
+
+class Estimator {
+ public:
+  // Throws sand::Error naming the field (validate()) for a configuration it cannot run, and for
+  // a device that cannot be opened.
+  explicit Estimator(EstimateConfig config, const ContextOptions& device = {});
+  ~Estimator();
+  Estimator(const Estimator&) = delete;
+  Estimator& operator=(const Estimator&) = delete;
+
+  const EstimateConfig& config() const { return config_; }
+  const Context& context() const { return *ctx_; }
+
+  // Boxes per object id in pixels (Box::c a confidence, need not sum to 1). Throws sand::Error
+  // for an object without a model in `models`, a depth image of another size than frame.K, or
+  // a Vulkan validation error (with validation on).
+  FrameEstimate estimate(const Frame& frame, const BoxMap& boxes, ModelLibrary& models,
+                         const EstimateOptions& options = {});
+
+ private:
+  EstimateConfig config_;
+  std::unique_ptr<Context> ctx_;
+};
+
+}  // namespace sand

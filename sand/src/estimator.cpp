@@ -1,0 +1,163 @@
+#include "sand/estimator.hpp"
+
+#include <algorithm>
+#include <chrono>
+#include <optional>
+
+#include "sand/engine/error.hpp"
+#include "sand/observed_colour.hpp"
+
+namespace sand {
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double seconds_since(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
+
+ObjectEstimate absent(int obj_id, std::string reason) {
+  ObjectEstimate e;
+  e.obj_id = obj_id;
+  e.reason = std::move(reason);
+  return e;
+}
+
+// The looked-for objects, each either a query (with its mesh) or absent already.
+struct Plan {
+  std::vector<int> ids;
+  std::vector<ObjectQuery> queries;
+  std::vector<Mesh> meshes;               // per query
+  std::map<int, ObjectEstimate> skipped;  // absent before the filter, with the reason
+  std::map<int, size_t> query_of;
+};
+
+Plan make_plan(const Frame& frame, const BoxMap& boxes, ModelLibrary& models, const std::vector<int>& objects) {
+  Plan p;
+  p.ids = objects;
+  if (p.ids.empty())
+    for (const auto& [id, list] : boxes) p.ids.push_back(id);
+  for (int id : p.ids) {
+    if (!models.has(id)) throw Error("object " + std::to_string(id) + " has no model in " + models.folder().string());
+    const auto it = boxes.find(id);
+    const std::vector<Box> clipped =
+        clip_boxes(it == boxes.end() ? std::vector<Box>{} : it->second, frame.K.width, frame.K.height);
+    if (clipped.empty()) {
+      const bool had = it != boxes.end() && !it->second.empty();
+      p.skipped[id] = absent(id, had ? "every box lies outside the image" : "no box for this object");
+      continue;
+    }
+    p.query_of[id] = p.queries.size();
+    p.queries.push_back(ObjectQuery{id, static_cast<uint32_t>(p.meshes.size()), clipped});
+    p.meshes.push_back(models.mesh(id));
+  }
+  return p;
+}
+
+// The estimate and the ground-truth pose (with every box of the object, as many as there are
+// particle slots) scored in one pass of the filter that made the estimates.
+std::vector<GtScore> score_gt(ParticleFilter& filter, const Observation& obs, const Frame& frame, const Plan& p,
+                              const std::vector<ObjectEstimate>& est) {
+  filter.load(obs, p.queries);
+  std::vector<gpu::Particle> parts = filter.particles();
+  const auto& objects = filter.objects();
+  std::vector<uint32_t> first_box(p.queries.size(), 0);
+  for (size_t o = 1; o < p.queries.size(); ++o)
+    first_box[o] = first_box[o - 1] + static_cast<uint32_t>(p.queries[o - 1].boxes.size());
+  std::vector<GtScore> rows(p.queries.size());
+  for (size_t o = 0; o < p.queries.size(); ++o) {
+    rows[o].obj_id = p.queries[o].obj_id;
+    int gt_of = -1;
+    for (size_t g = 0; g < frame.gt.size(); ++g)
+      if (frame.gt[g].obj_id == p.queries[o].obj_id) gt_of = static_cast<int>(g);
+    if (gt_of < 0 || objects[o].range.y < 3 || est[o].iterations == 0) continue;
+    const uint32_t first = objects[o].range.x, count = objects[o].range.y;
+    const uint32_t own = first_box[o] + est[o].box_index, ob = static_cast<uint32_t>(o);
+    const glm::mat4& gt = frame.gt[static_cast<size_t>(gt_of)].T_cam_obj;
+    parts[first] = make_particle(est[o].T_cam_obj, own, ob);
+    parts[first + 1] = make_particle(gt, own, ob);
+    rows[o].boxes = std::min<uint32_t>(count - 2, static_cast<uint32_t>(p.queries[o].boxes.size()));
+    rows[o].scored = true;
+    for (uint32_t j = 0; j < rows[o].boxes; ++j) parts[first + 2 + j] = make_particle(gt, first_box[o] + j, ob);
+  }
+  filter.set_particles(parts);
+  filter.score();
+  const std::vector<gpu::TileScore> sc = filter.scores();
+  for (size_t o = 0; o < p.queries.size(); ++o) {
+    GtScore& r = rows[o];
+    if (!r.scored) continue;
+    const uint32_t first = objects[o].range.x;
+    uint32_t best = 0;
+    for (uint32_t j = 1; j < r.boxes; ++j)
+      if (sc[first + 2 + j].weight.x > sc[first + 2 + best].weight.x) best = j;
+    const gpu::TileScore& e = sc[first];
+    const gpu::TileScore& g = sc[first + 2 + best];
+    r.w_est = e.weight.x;
+    r.w_gt = sc[first + 1].weight.x;
+    r.w_gt_best = g.weight.x;
+    r.best_box = best;
+    r.best_c = p.queries[o].boxes[best].c;
+    const uint32_t ec[4] = {e.n_b, e.n_r, e.n_in_box, e.n_in}, gc[4] = {g.n_b, g.n_r, g.n_in_box, g.n_in};
+    std::copy(ec, ec + 4, r.est_counts);
+    std::copy(gc, gc + 4, r.gt_counts);
+  }
+  return rows;
+}
+
+// ADD (ADD-S for symmetric objects) against the nearest ground-truth instance of the object.
+void evaluate(ObjectResult& r, const Frame& frame, ModelLibrary& models) {
+  if (frame.gt.empty() || r.estimate.iterations == 0) return;
+  const ModelInfo* info = models.info(r.estimate.obj_id);
+  score_against_gt(r, frame.gt, info && info->symmetric,
+                   [&]() -> const std::vector<glm::vec3>& { return models.eval_points(r.estimate.obj_id); });
+}
+
+}  // namespace
+
+Estimator::Estimator(EstimateConfig config, const ContextOptions& device) : config_(std::move(config)) {
+  validate(config_);
+  ctx_ = std::make_unique<Context>(device);
+}
+
+Estimator::~Estimator() = default;
+
+FrameEstimate Estimator::estimate(const Frame& frame, const BoxMap& boxes, ModelLibrary& models,
+                                  const EstimateOptions& options) {
+  const BoxMap noisy = perturb_boxes(boxes, config_.box_noise, frame.K.width, frame.K.height);
+  const Plan plan = make_plan(frame, noisy, models, options.objects);
+  FrameEstimate out;
+  out.result.scene_id = frame.scene;
+  out.result.im_id = frame.im_id;
+  out.queries = plan.queries.size();
+  std::vector<ObjectEstimate> est;
+  if (!plan.queries.empty()) {
+    out.device = ctx_->chosen().name;
+    auto t0 = Clock::now();
+    ParticleFilter filter(*ctx_, plan.meshes, config_.filter);
+    out.setup_s = seconds_since(t0);
+    const std::vector<glm::vec4> colour = config_.filter.weight == WeightKind::sand
+                                              ? observed_colour(frame.rgb, frame.depth)
+                                              : std::vector<glm::vec4>{};
+    const Observation obs{&frame.depth, frame.K, &colour};
+    t0 = Clock::now();
+    est = filter.estimate(obs, plan.queries, options.progress);
+    out.stage2_s = seconds_since(t0);
+    if (options.score_gt) out.gt_scores = score_gt(filter, obs, frame, plan, est);
+    if (ctx_->validation_enabled() && ctx_->validation_errors() > 0)
+      throw Error(std::to_string(ctx_->validation_errors()) + " Vulkan validation error(s)");
+    for (const ObjectQuery& q : plan.queries)
+      out.input_box[q.obj_id] =
+          *std::max_element(q.boxes.begin(), q.boxes.end(), [](const Box& x, const Box& y) { return x.c < y.c; });
+  }
+  out.result.time_s = out.stage2_s;
+  for (int id : plan.ids) {
+    ObjectResult r;
+    const auto q = plan.query_of.find(id);
+    r.estimate = q != plan.query_of.end() ? est.at(q->second) : plan.skipped.at(id);
+    r.name = models.name(id);
+    evaluate(r, frame, models);
+    out.result.objects.push_back(r);
+  }
+  return out;
+}
+
+}  // namespace sand
