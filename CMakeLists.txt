@@ -12,6 +12,9 @@ endif()
 
 option(SAND_BUILD_TESTS "Build the test suite" ON)
 option(SAND_WERROR "Treat compiler warnings as errors" ON)
+option(SAND_BUILD_PYTHON "Build the Python module (pybind11) into build/python" ON)
+# The libraries are static and also linked into the Python module, a shared object.
+set(CMAKE_POSITION_INDEPENDENT_CODE ON)
 
 find_package(Vulkan REQUIRED)
 find_package(glm REQUIRED)
@@ -35,6 +38,9 @@ add_subdirectory(shaders)
 add_subdirectory(engine)
 add_subdirectory(sand)
 add_subdirectory(detector)
+if(SAND_BUILD_PYTHON)
+  add_subdirectory(python)
+endif()
 
 if(SAND_BUILD_TESTS)
   enable_testing()

@@ -42,3 +42,13 @@ set(SAND_TEST_ENV
 doctest_discover_tests(sand_tests
   WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}
   PROPERTIES ENVIRONMENT "${SAND_TEST_ENV}" TIMEOUT 600)
+
+# The Python module (python/): pytest against the command line, on lavapipe with validation on.
+if(SAND_BUILD_PYTHON)
+  add_test(NAME "python: the module's configuration, frames, estimates and evaluation equal the command line's"
+    COMMAND ${SAND_PYTHON_EXECUTABLE} -m pytest -q -p no:cacheprovider ${PROJECT_SOURCE_DIR}/tests/python
+    WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+  set_tests_properties("python: the module's configuration, frames, estimates and evaluation equal the command line's"
+    PROPERTIES TIMEOUT 600 ENVIRONMENT
+    "${SAND_TEST_ENV};PYTHONPATH=${CMAKE_BINARY_DIR}/python;SAND_BINARY=$<TARGET_FILE:sand>;PYTHONDONTWRITEBYTECODE=1")
+endif()

@@ -7,7 +7,8 @@ packages=(
   libvulkan-dev mesa-vulkan-drivers vulkan-validationlayers vulkan-tools glslang-tools
   libglm-dev libtinygltf-dev libopencv-dev libeigen3-dev doctest-dev libmeshoptimizer-dev
   libcli11-dev nlohmann-json3-dev
-  python3 python3-numpy python3-scipy python3-torch python3-torchvision
+  python3 python3-dev python3-numpy python3-scipy python3-torch python3-torchvision
+  pybind11-dev python3-pytest
 )
 missing=()
 for p in "${packages[@]}"; do
