@@ -239,10 +239,10 @@ PYBIND11_MODULE(sand, m) {
       py::arg("dataset"), py::arg("scene") = 0, py::arg("im_id") = 1, "A frame of a BOP dataset folder, with its ground truth");
   m.def(
       "load_frame_files",
-      [](const fs::path& depth, const fs::path& camera, const fs::path& rgb) {
-        return sand::load_frame_files(depth, camera, rgb);
+      [](const fs::path& depth, const fs::path& camera, const std::string& rgb) {
+        return sand::load_frame_files(depth, camera, fs::path(rgb));
       },
-      py::arg("depth"), py::arg("camera"), py::arg("rgb") = fs::path(),
+      py::arg("depth"), py::arg("camera"), py::arg("rgb") = "",
       "A frame from files: depth (16-bit PNG in depth_scale mm, or 32-bit float metres), camera JSON "
       "{cam_K, depth_scale, width, height}, colour image (optional)");
   m.def(
@@ -358,10 +358,10 @@ PYBIND11_MODULE(sand, m) {
 
 
   py::class_<sand::detector::Detector>(m, "Detector", "Stage 1: the fully convolutional network over an image pyramid")
-      .def(py::init([](const fs::path& model) {
-             return std::make_unique<sand::detector::Detector>(model.empty() ? sand::default_detector_model() : model);
+      .def(py::init([](const std::string& model) {
+             return std::make_unique<sand::detector::Detector>(model.empty() ? sand::default_detector_model() : fs::path(model));
            }),
-           py::arg("model") = fs::path(), "NAME.onnx with NAME.json beside it (default: the shipped model)")
+           py::arg("model") = "", "NAME.onnx with NAME.json beside it (default: the shipped model)")
       .def_property_readonly("classes",
                              [](const sand::detector::Detector& d) {
                                std::vector<int> ids;
@@ -392,15 +392,15 @@ PYBIND11_MODULE(sand, m) {
           "classes whose best confidence is under it");
 
   py::class_<sand::Pipeline>(m, "Pipeline", "Both stages: the detector's boxes, then the Estimator on them")
-      .def(py::init([](py::object config, const fs::path& detector, const std::string& device, bool validation) {
+      .def(py::init([](py::object config, const std::string& detector, const std::string& device, bool validation) {
              sand::EstimateConfig c = config.is_none() ? make_config("sand", "sand", true, py::none())
                                       : py::isinstance<sand::EstimateConfig>(config)
                                           ? py::cast<sand::EstimateConfig>(config)
                                           : make_config("sand", "sand", true, config);
-             return std::make_unique<sand::Pipeline>(c, detector.empty() ? sand::default_detector_model() : detector,
+             return std::make_unique<sand::Pipeline>(c, detector.empty() ? sand::default_detector_model() : fs::path(detector),
                                                      device_options(device, validation));
            }),
-           py::arg("config") = py::none(), py::arg("detector") = fs::path(), py::arg("device") = "",
+           py::arg("config") = py::none(), py::arg("detector") = "", py::arg("device") = "",
            py::arg("validation") = false,
            "config as for Estimator (default: the sand preset for detector boxes); detector: NAME.onnx with NAME.json "
            "beside it (default: the shipped model)")

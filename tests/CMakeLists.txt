@@ -15,6 +15,7 @@ add_executable(sand_tests
   test_detector.cpp
   test_estimate.cpp
   test_estimate_config.cpp
+  test_estimator.cpp
   test_eval.cpp
   test_filter_reference.cpp
   test_sand_weight.cpp
@@ -26,7 +27,7 @@ add_executable(sand_tests
   test_rendered_symmetry.cpp
   ${PROJECT_SOURCE_DIR}/sand/app/eval_plot.cpp)
 target_link_libraries(sand_tests PRIVATE
-  sand::core sand::engine sand::detector doctest::doctest nlohmann_json::nlohmann_json sand::warnings)
+  sand::pipeline sand::core sand::engine sand::detector doctest::doctest nlohmann_json::nlohmann_json sand::warnings)
 target_include_directories(sand_tests PRIVATE ${PROJECT_SOURCE_DIR}/sand/app)
 target_compile_definitions(sand_tests PRIVATE
   SAND_ASSETS_DIR="${PROJECT_SOURCE_DIR}/assets"

@@ -191,7 +191,7 @@ class SceneSource {
   SceneSource(const fs::path& root) : ds_(root) {
     for (int scene : ds_.scenes()) {
       const auto info = ds_.scene_gt_info(scene);
-      if (!info) throw Error((ds_.scene_dir(scene) / "scene_gt_info.json").string() + ": missing (needed for --scenes crops)");
+      if (!info) throw Error((ds_.scene_dir(scene) / "scene_gt_info.json").string() + ": missing (needed for the scene crops, TrainDataOptions::scenes)");
       const auto gt = ds_.scene_gt(scene);
       for (const auto& [im, list] : gt) {
         frames_.push_back({scene, im});
@@ -492,13 +492,13 @@ std::vector<TrainObject> find_train_objects(const std::vector<fs::path>& folders
 
 void make_train_data(const TrainDataOptions& o, const fs::path& out,
                      const std::function<void(const TrainDataProgress&)>& progress) {
-  if (o.objects.empty()) throw Error("make-train-data: no objects");
+  if (o.objects.empty()) throw Error("training data: no objects");
   if (o.per_class < 0 || o.background < 0 || o.per_class + o.background == 0)
-    throw Error("make-train-data: --per-class and --background must be >= 0 and not both 0");
-  if (o.size < 32 || o.size > 1024) throw Error("make-train-data: --size must be in [32, 1024]");
+    throw Error("training data: per_class and background must be >= 0 and not both 0");
+  if (o.size < 32 || o.size > 1024) throw Error("training data: size must be in [32, 1024], got " + std::to_string(o.size));
   if (!(o.fill_min > 0 && o.fill_min <= o.fill_max && o.fill_max <= 1.0))
-    throw Error("make-train-data: need 0 < fill_min <= fill_max <= 1");
-  if (o.clutter_max < 0) throw Error("make-train-data: --clutter must be >= 0");
+    throw Error("training data: need 0 < fill_min <= fill_max <= 1");
+  if (o.clutter_max < 0) throw Error("training data: clutter_max must be >= 0");
   if (fs::exists(out / "dataset.json")) throw Error(out.string() + ": already holds a dataset.json; give a new folder");
   std::error_code ec;
   fs::create_directories(out / "images", ec);
@@ -511,7 +511,7 @@ void make_train_data(const TrainDataOptions& o, const fs::path& out,
   }
   Generator gen(o, std::move(models));
   if (!o.scenes.empty()) {
-    if (!(o.scene_fraction >= 0 && o.scene_fraction <= 1)) throw Error("make-train-data: --scene-fraction must be in [0, 1]");
+    if (!(o.scene_fraction >= 0 && o.scene_fraction <= 1)) throw Error("training data: scene_fraction must be in [0, 1]");
     gen.scenes = std::make_unique<SceneSource>(o.scenes);
   }
   const int K = static_cast<int>(o.objects.size());

@@ -195,12 +195,12 @@ Context::Context(const ContextOptions& options) : options_(options), counters_(s
     char* end = nullptr;
     const long n = std::strtol(req.c_str(), &end, 10);
     if (req.empty() || *end != '\0' || n < 0)
-      throw Error("--device must be auto, cpu, gpu or a device index, got '" + req + "'");
+      throw Error("device must be auto, cpu, gpu or a device index, got '" + req + "'");
     if (static_cast<size_t>(n) >= reports.size())
-      throw Error("--device " + req + ": there are only " + std::to_string(reports.size()) +
+      throw Error("device " + req + ": there are only " + std::to_string(reports.size()) +
                   " Vulkan device(s) (see `sand info`)");
     if (!reports[static_cast<size_t>(n)].suitable)
-      throw Error("--device " + req + " (" + reports[static_cast<size_t>(n)].name +
+      throw Error("device " + req + " (" + reports[static_cast<size_t>(n)].name +
                   ") cannot run sand: " + reports[static_cast<size_t>(n)].reason);
     pick = static_cast<uint32_t>(n);
   }

@@ -213,7 +213,6 @@ void register_estimate(CLI::App& app) {
     if (given("--seed")) a->cfg.filter.seed = flags->seed;
     if (given("--min-peak")) a->cfg.detector.min_peak = flags->min_peak;
     if (given("--top-k")) a->cfg.detector.top_k = flags->top_k;
-    a->cfg.box_noise.seed = a->cfg.filter.seed;
     validate(a->cfg);
     if (flags->print_config) {
       std::fputs(config_json(a->cfg).c_str(), stdout);

@@ -122,7 +122,9 @@ Estimator::~Estimator() = default;
 
 FrameEstimate Estimator::estimate(const Frame& frame, const BoxMap& boxes, ModelLibrary& models,
                                   const EstimateOptions& options) {
-  const BoxMap noisy = perturb_boxes(boxes, config_.box_noise, frame.K.width, frame.K.height);
+  BoxNoise noise = config_.box_noise;
+  noise.seed = config_.filter.seed;
+  const BoxMap noisy = perturb_boxes(boxes, noise, frame.K.width, frame.K.height);
   const Plan plan = make_plan(frame, noisy, models, options.objects);
   FrameEstimate out;
   out.result.scene_id = frame.scene;

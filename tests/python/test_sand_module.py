@@ -72,7 +72,7 @@ def test_frame_from_numpy_equals_the_dataset_frame_and_bad_arrays_raise():
         sand.Frame(f.depth, [0.0, 500.0, 320.0, 240.0])
     with pytest.raises(sand.Error, match="colour image"):
         sand.Frame(f.depth, f.K, f.rgb[:100])
-    with pytest.raises(sand.Error, match="no such"):
+    with pytest.raises(sand.Error, match="none.json: cannot open file"):
         sand.load_frame_files("/nonexistent/depth.png", os.path.join(YCBV, "none.json"))
 
 

@@ -1,0 +1,201 @@
+// The library's entry points in process: sand::ModelLibrary, the frame readers
+// (sand/frame_files.hpp), sand::Estimator (stage 2) and sand::Pipeline (both stages). What the
+// command line adds to them (flags, tables, files) is tested through `sand estimate`.
+#include <doctest/doctest.h>
+
+#include <cmath>
+#include <filesystem>
+
+#include <opencv2/imgcodecs.hpp>
+
+#include "sand/bop.hpp"
+#include "sand/boxes.hpp"
+#include "sand/engine/error.hpp"
+#include "sand/estimator.hpp"
+#include "sand/frame_files.hpp"
+#include "sand/observed_colour.hpp"
+#include "sand/pipeline.hpp"
+#include "test_support.hpp"
+
+namespace fs = std::filesystem;
+using sand::test::error_of;
+using sand::test::write_file;
+using sand::test::ycbv;
+
+namespace {
+
+// A configuration small enough for a test: few particles, proposals and iterations.
+sand::EstimateConfig small_config(bool detector_boxes = false) {
+  sand::EstimateConfig c = sand::preset_config(sand::WeightKind::sand, sand::SearchKind::sand, detector_boxes);
+  c.filter.particles = 32;
+  c.filter.proposals = 256;
+  c.filter.max_iterations = 6;
+  return c;
+}
+
+sand::ContextOptions validated() {
+  sand::ContextOptions o;
+  o.device = sand::resolve_device_request("");
+  o.validation = true;
+  return o;
+}
+
+fs::path frame_dir() { return fs::path(ycbv()) / "test/000000"; }
+
+}  // namespace
+
+TEST_CASE("models: a folder's ids are its obj_XXXXXX files, a dataset's its models_info; meshes load once") {
+  const fs::path dir = sand::test::temp_dir("modellib");
+  fs::copy_file(fs::path(ycbv()) / "models/obj_000021.glb", dir / "obj_000021.glb");
+  fs::copy_file(fs::path(ycbv()) / "models/obj_000008.glb", dir / "obj_000077.glb");
+  write_file(dir / "obj_12.glb", "not a model id");
+  sand::ModelLibrary folder(dir);
+  CHECK(folder.ids() == std::set<int>{21, 77});
+  CHECK(folder.info(21) == nullptr);  // no models_info.json
+  CHECK(folder.name(21).empty());
+  const sand::Mesh& m = folder.mesh(21);
+  CHECK(&folder.mesh(21) == &m);
+  CHECK_FALSE(m.positions.empty());
+  CHECK(error_of([&] { (void)folder.path(5); }).find("no model obj_000005") != std::string::npos);
+  CHECK(error_of([&] { sand::ModelLibrary bad(dir / "none"); }).find("not a folder") != std::string::npos);
+
+  const sand::BopDataset ds(ycbv());
+  sand::ModelLibrary lib(ds);
+  CHECK(lib.ids().size() == ds.models().size());
+  REQUIRE(lib.info(14) != nullptr);
+  CHECK(lib.name(14) == "025_mug");
+  CHECK(lib.folder() == ds.root() / "models");
+  // ADD's points: models_eval/ where the dataset has it.
+  const auto eval = ds.model_eval_path(14);
+  REQUIRE(eval);
+  CHECK(lib.eval_points(14).size() == sand::load_model_points(*eval).size());
+}
+
+TEST_CASE("frame files: explicit files give the dataset's frame; bad cameras and arrays are clear errors") {
+  const fs::path dir = sand::test::temp_dir("framefiles");
+  const fs::path cam = dir / "camera.json";
+  write_file(cam, R"({"cam_K": [1066.778, 0.0, 312.9869, 0.0, 1067.487, 241.3109, 0.0, 0.0, 1.0], "depth_scale": 0.1})");
+  const sand::Frame f = sand::load_frame_files(frame_dir() / "depth/000001.png", cam, frame_dir() / "rgb/000001.png");
+  const sand::Frame g = sand::BopDataset(ycbv()).load_frame(0, 1);
+  CHECK(f.K.width == 640);  // from the colour image: the camera file has no size
+  CHECK(f.depth.depth == g.depth.depth);
+  CHECK(cv::norm(f.rgb, g.rgb, cv::NORM_INF) == 0);
+  // Without a colour image the size must be in the file.
+  CHECK(error_of([&] { (void)sand::load_frame_files(frame_dir() / "depth/000001.png", cam); }).find("no \"width\"") !=
+        std::string::npos);
+  write_file(dir / "bad.json", R"({"cam_K": [0, 0, 312, 0, 1067, 241, 0, 0, 1], "width": 640, "height": 480})");
+  CHECK(error_of([&] { (void)sand::load_frame_files(frame_dir() / "depth/000001.png", dir / "bad.json"); })
+            .find("with fx, fy > 0") != std::string::npos);
+  write_file(dir / "scale.json", R"({"cam_K": [1066, 0, 312, 0, 1067, 241, 0, 0, 1], "width": 640, "height": 480, "depth_scale": -1})");
+  CHECK(error_of([&] { (void)sand::load_frame_files(frame_dir() / "depth/000001.png", dir / "scale.json"); })
+            .find("\"depth_scale\" must be > 0") != std::string::npos);
+  // An 8-bit image is not depth.
+  CHECK(error_of([&] { (void)sand::read_depth_file(frame_dir() / "rgb/000001.png", 1.0); }).find("16-bit PNG") !=
+        std::string::npos);
+
+  // From memory: the same checks as the files.
+  sand::DepthImage d = g.depth;
+  CHECK(sand::make_frame(d, g.K, g.rgb).depth.depth == g.depth.depth);
+  d.depth[100 * 640 + 200] = std::nanf("");
+  CHECK(error_of([&] { (void)sand::make_frame(d, g.K); }).find("depth at pixel (200, 100)") != std::string::npos);
+  d.depth[100 * 640 + 200] = INFINITY;
+  CHECK(error_of([&] { (void)sand::make_frame(d, g.K); }).find("depth at pixel (200, 100)") != std::string::npos);
+  sand::Intrinsics small = g.K;
+  small.width = 320;
+  CHECK(error_of([&] { (void)sand::make_frame(g.depth, small); }).find("depth is 640x480, the camera is 320x") !=
+        std::string::npos);
+  sand::Intrinsics nofx = g.K;
+  nofx.cam.fx = 0;
+  CHECK(error_of([&] { (void)sand::make_frame(g.depth, nofx); }).find("fx and fy must be > 0") != std::string::npos);
+  CHECK(error_of([&] { (void)sand::make_frame(g.depth, g.K, cv::Mat(480, 640, CV_8UC1)); }).find("3 channels") !=
+        std::string::npos);
+}
+
+TEST_CASE("estimator: the filter's estimates in the order asked, absent objects with the reason, ADD against ground truth") {
+  const sand::BopDataset ds(ycbv());
+  const sand::Frame frame = ds.load_frame(0, 1);
+  sand::ModelLibrary models(ds);
+  const sand::BoxMap gt = sand::gt_boxes(frame, sand::read_gt_info_boxes(ds.scene_dir(0) / "scene_gt_info.json", 1));
+  REQUIRE(gt.count(21));
+  const sand::EstimateConfig cfg = small_config();
+  sand::Estimator est(cfg, validated());
+
+  sand::BoxMap boxes;
+  boxes[21] = gt.at(21);
+  boxes[8] = {{700, 10, 800, 80, 0.9}};  // outside the 640 x 480 image
+  sand::EstimateOptions opt;
+  opt.objects = {21, 8, 14};  // 14: no box at all
+  const sand::FrameEstimate e = est.estimate(frame, boxes, models, opt);
+  REQUIRE(e.result.objects.size() == 3);
+  CHECK(e.result.objects[0].estimate.obj_id == 21);
+  CHECK(e.result.objects[1].estimate.reason == "every box lies outside the image");
+  CHECK(e.result.objects[2].estimate.reason == "no box for this object");
+  CHECK(e.result.objects[1].estimate.iterations == 0);
+  CHECK(e.queries == 1);
+  CHECK(e.result.objects[0].name == "061_foam_brick");
+  CHECK(e.input_box.count(21) == 1);
+  CHECK(e.input_box.count(8) == 0);
+  // Evaluated against the frame's ground truth with the dataset's models_eval points.
+  REQUIRE(e.result.objects[0].error_m);
+  CHECK(e.result.objects[0].metric == "ADD-S");  // the foam brick is symmetric in models_info
+  CHECK(std::isfinite(*e.result.objects[0].error_m));
+
+  // The Estimator adds nothing to the filter: the same poses as ParticleFilter::estimate on the
+  // same query, colour and seed.
+  sand::ParticleFilter filter(sand::test::gpu(), std::vector<sand::Mesh>{models.mesh(21)}, cfg.filter);
+  const std::vector<glm::vec4> colour = sand::observed_colour(frame.rgb, frame.depth);
+  const sand::Observation obs{&frame.depth, frame.K, &colour};
+  const std::vector<sand::ObjectQuery> q{{21, 0, sand::clip_boxes(gt.at(21), 640, 480)}};
+  const std::vector<sand::ObjectEstimate> direct = filter.estimate(obs, q);
+  REQUIRE(direct.size() == 1);
+  CHECK(direct[0].T_cam_obj == e.result.objects[0].estimate.T_cam_obj);
+  CHECK(direct[0].best_weight == e.result.objects[0].estimate.best_weight);
+  CHECK(direct[0].iterations == e.result.objects[0].estimate.iterations);
+
+  // Without objects: every id of the boxes, ascending; nothing to look for is an empty result.
+  const sand::FrameEstimate all = est.estimate(frame, {{8, {{700, 10, 800, 80, 0.9}}}}, models);
+  REQUIRE(all.result.objects.size() == 1);
+  CHECK(all.queries == 0);
+  CHECK(all.device.empty());
+  CHECK(est.estimate(frame, {}, models).result.objects.empty());
+  CHECK(error_of([&] { (void)est.estimate(frame, {{99, {{10, 10, 50, 50, 1.0}}}}, models); })
+            .find("object 99 has no model in " + (ds.root() / "models").string()) != std::string::npos);
+  CHECK(est.context().validation_errors() == 0);
+}
+
+TEST_CASE("estimator: a configuration it cannot run is refused by field name, before the device opens") {
+  sand::EstimateConfig c = small_config();
+  c.filter.particles = 0;
+  CHECK(error_of([&] { sand::Estimator e(c); }) == "filter.particles must be at least 1, got 0");
+  c = small_config();
+  c.filter.proposals = 0;  // modes 2 needs proposals
+  CHECK(error_of([&] { sand::Estimator e(c); }).find("filter.modes") != std::string::npos);
+}
+
+TEST_CASE("pipeline: stage 1 picks the classes with models, or exactly the objects asked for") {
+  const sand::BopDataset ds(ycbv());
+  const sand::Frame frame = ds.load_frame(0, 1);
+  sand::ModelLibrary models(ds);
+  sand::Pipeline p(small_config(true), sand::default_detector_model(), validated());
+  const sand::Stage1 asked = p.detect(frame, models, {21, 8});
+  CHECK(asked.classes == std::vector<int>{21, 8});
+  CHECK(asked.boxes.size() == 2);
+  CHECK_FALSE(asked.thresholded);
+  CHECK(asked.boxes.at(21).size() == small_config(true).detector.top_k);
+  sand::EstimateConfig strict = small_config(true);
+  strict.detector.min_peak = 1.0;  // above every softmax output here
+  sand::Pipeline q(strict, sand::default_detector_model(), validated());
+  const sand::Stage1 none = q.detect(frame, models);
+  CHECK(none.thresholded);
+  CHECK(none.boxes.empty());
+  CHECK(q.estimate(frame, models).result.objects.empty());
+  CHECK(error_of([&] { (void)p.detect(frame, models, {77}); }).find("object 77 has no model") != std::string::npos);
+  sand::Frame grey = frame;
+  grey.rgb = cv::Mat();
+  CHECK(error_of([&] { (void)p.detect(grey, models); }).find("colour image") != std::string::npos);
+  // Both stages: the time counts stage 1 too.
+  const sand::FrameEstimate e = p.estimate(frame, models, {{21}, {}, false});
+  REQUIRE(e.result.objects.size() == 1);
+  CHECK(e.result.time_s > e.stage2_s);
+  CHECK(p.estimator().context().validation_errors() == 0);
+}
