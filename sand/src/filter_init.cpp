@@ -186,7 +186,7 @@ void set_search(FilterParams& p, SearchKind kind) {
   // Tempering keeps the modes of a uniformly random population alive; proposals start at the modes.
   p.sharpness_ramp = sand ? 0 : paper.sharpness_ramp;
   // The sand search stops by stalling; the mean weight's tau would stop a concentrated population
-  // before it has refined (3 is about the sand weight's maximum with gamma 0.1).
+  // before it has refined (the sand weight's maximum is alpha + beta + colour_weight + gamma = 3.1).
   p.tau = sand ? 3.0 : paper.tau;
 }
 

@@ -14,12 +14,12 @@
 #include <vector>
 
 #include "sand/bop.hpp"
+#include "sand/box.hpp"
 #include "sand/filter.hpp"
 
 namespace sand {
 
 // Boxes per object id (the dataset's obj_id), best first where an order is known.
-using BoxMap = std::map<int, std::vector<Box>>;
 
 // Per ground-truth entry of frame `im_id`, its bbox_visib from scene_gt_info.json; nullopt where
 // the object is not visible (w or h <= 0, BOP writes [-1, -1, -1, -1]). Returns nullopt when the

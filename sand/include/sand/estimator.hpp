@@ -46,7 +46,8 @@ struct GtScore {
 
 struct FrameEstimate {
   // Every looked-for object in order, present or not; ADD (ADD-S for symmetric models) in
-  // error_m against the nearest ground-truth instance when frame.gt has one. time_s = stage2_s.
+  // error_m against the nearest ground-truth instance when frame.gt has one. time_s = stage2_s
+  // (the filter's run, without its set-up; Pipeline adds stage 1).
   FrameResult result;
   size_t queries = 0;                 // objects the filter ran on
   double setup_s = 0, stage2_s = 0;   // seconds: the filter's set-up (LOD, pipelines); its run

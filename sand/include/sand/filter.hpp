@@ -15,6 +15,7 @@
 
 #include <glm/glm.hpp>
 
+#include "sand/box.hpp"
 #include "sand/engine/camera.hpp"
 #include "sand/engine/context.hpp"
 #include "sand/engine/cpu_raster.hpp"
@@ -23,13 +24,6 @@
 #include <filter_interface.h>
 
 namespace sand {
-
-// A detection box from stage 1 (or ground truth): image coordinates, pixel (i, j) inside when
-// xmin <= i < xmax and ymin <= j < ymax; c = confidence in [0, 1].
-struct Box {
-  double xmin = 0, ymin = 0, xmax = 0, ymax = 0;
-  double c = 1.0;
-};
 
 // Annealed perturbation: sigma(k) = max(sigma_min, sigma_0 * decay^k) at iteration k.
 struct NoiseSchedule {
@@ -53,7 +47,8 @@ struct FilterParams {
   WeightKind weight = WeightKind::paper;
   // The sand weight's coefficients (WeightKind::sand; see gpu::sand_weight):
   //   visible = n_in + violation_weight n_viol + occlusion_weight (n_occ + unseen samples)
-  //   W = alpha n_in_box / n_b + beta n_in / visible + colour_weight colour / visible + gamma c
+  //   W = alpha n_in_box / max(n_b, n_in + n_viol) + beta n_in / visible
+  //       + colour_weight colour / visible + gamma c   (at most alpha + beta + colour_weight + gamma)
   double violation_weight = 2.0;    // lambda: a free-space violation counts against as much as 2 inliers for
   double occlusion_weight = 0.25;   // rho: a sample not seen (occluded, no depth, off the image) counts a quarter
   double colour_weight = 1.0;       // kappa: inliers whose colour agrees (uncompared ones count half)
@@ -69,7 +64,7 @@ struct FilterParams {
   double gamma = 0.1;
   double epsilon = 0.01;            // metres: inlier distance (sensor resolution)
   // Resampling draws children in proportion to W^sharpness. 1 is the paper's rule read
-  // literally; with W in [0, alpha + beta + gamma] its selection pressure is too weak for 625
+  // literally; with W in [0, alpha + beta + gamma] (the paper's weight) its selection pressure is too weak for 625
   // particles to concentrate in 200 iterations (docs/benchmarks.md). Integer, 1..16, so the GPU
   // and the CPU reference agree bit for bit.
   uint32_t sharpness = 8;
@@ -174,10 +169,10 @@ struct ObjectQuery {
 
 struct ObjectEstimate {
   int obj_id = 0;
-  glm::mat4 T_cam_obj{1.0f};  // the maximum-weight particle of the last scored generation
+  glm::mat4 T_cam_obj{1.0f};  // the best-weight particle of any generation since the object's last (re)start
   double best_weight = 0, mean_weight = 0;
   uint32_t iterations = 0;    // iterations run (scored generations)
-  bool converged = false;     // mean weight passed tau before the iteration limit
+  bool converged = false;     // stopped before the iteration limit: mean weight above tau, or best weight stalled (not given up)
   bool present = false;       // best weight >= presence_threshold
   std::string reason;         // why absent (or why it could not run), empty otherwise
   Box refined_box;            // projected footprint of the estimate (c = best weight)

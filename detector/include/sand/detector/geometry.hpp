@@ -17,7 +17,7 @@
 #include <array>
 #include <vector>
 
-#include "sand/filter.hpp"
+#include "sand/box.hpp"
 
 namespace sand::detector {
 
