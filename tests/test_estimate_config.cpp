@@ -2,6 +2,7 @@
 // the key, validation that names the field, and `sand estimate --config / --print-config`.
 #include <doctest/doctest.h>
 
+#include <cmath>
 #include <filesystem>
 #include <functional>
 #include <string>
@@ -106,6 +107,9 @@ TEST_CASE("config: validate names the field and the value") {
   CHECK(msg([](EstimateConfig& c) { c.filter.modes = c.filter.particles + 1; }).find("filter.modes must be 1 to") == 0);
   CHECK(msg([](EstimateConfig& c) { c.filter.modes = 2; c.filter.proposals = 0; }).find("filter.modes above 1 needs filter.proposals") == 0);
   CHECK(msg([](EstimateConfig& c) { c.filter.mode_separation_deg = 200; }).find("filter.mode_separation_deg") == 0);
+  CHECK(msg([](EstimateConfig& c) { c.filter.violation_weight = -1; }) == "filter.violation_weight must be finite and >= 0, got -1");
+  CHECK(msg([](EstimateConfig& c) { c.filter.alpha = INFINITY; }).find("filter.alpha must be finite") == 0);
+  CHECK(msg([](EstimateConfig& c) { c.filter.colour_angle_deg = 90; }).find("filter.colour_angle_deg must be between 0 and 90") == 0);
   CHECK(msg([](EstimateConfig& c) { c.detector.min_peak = 2; }).find("detector.min_peak") == 0);
   CHECK(msg([](EstimateConfig& c) { c.box_noise.jitter = -0.1; }).find("box_noise.jitter") == 0);
 }

@@ -5,6 +5,7 @@
 #include <limits>
 #include <set>
 #include <type_traits>
+#include <utility>
 
 #include <nlohmann/json.hpp>
 
@@ -221,6 +222,13 @@ void validate(const EstimateConfig& c) {
   need(p.mode_separation_deg >= 0 && p.mode_separation_deg <= 180, "filter.mode_separation_deg must be 0-180 degrees" + got(p.mode_separation_deg));
   need(p.mode_margin >= 0, "filter.mode_margin must be >= 0" + got(p.mode_margin));
   need(p.give_up_fraction >= 0, "filter.give_up_fraction must be >= 0" + got(p.give_up_fraction));
+  // The weight's coefficients (the filter checks them again when it is built, naming no field).
+  for (const auto& [name, v] : {std::pair<const char*, double>{"alpha", p.alpha}, {"beta", p.beta}, {"gamma", p.gamma},
+                                {"violation_weight", p.violation_weight}, {"occlusion_weight", p.occlusion_weight},
+                                {"colour_weight", p.colour_weight}})
+    need(v >= 0 && std::isfinite(v), std::string("filter.") + name + " must be finite and >= 0" + got(v));
+  need(p.colour_angle_deg > 0 && p.colour_angle_deg < 90,
+       "filter.colour_angle_deg must be between 0 and 90 degrees" + got(p.colour_angle_deg));
   need(c.detector.min_peak >= 0 && c.detector.min_peak <= 1, "detector.min_peak must be in [0, 1]" + got(c.detector.min_peak));
   need(c.detector.min_box > 0, "detector.min_box must be > 0 pixels" + got(c.detector.min_box));
   need(c.box_noise.jitter >= 0, "box_noise.jitter must be >= 0" + got(c.box_noise.jitter));
