@@ -84,6 +84,12 @@ py::dict boxes_to_python(const sand::BoxMap& boxes) {
   return d;
 }
 
+// A path argument: str, pathlib.Path (os.PathLike) or None; None and "" give an empty path.
+fs::path path_arg(const py::object& o) {
+  if (o.is_none()) return {};
+  return fs::path(py::cast<std::string>(py::module_::import("os").attr("fspath")(o)));
+}
+
 sand::ContextOptions device_options(const std::string& device, bool validation) {
   sand::ContextOptions o;
   o.device = sand::resolve_device_request(device);
@@ -239,10 +245,10 @@ PYBIND11_MODULE(sand, m) {
       py::arg("dataset"), py::arg("scene") = 0, py::arg("im_id") = 1, "A frame of a BOP dataset folder, with its ground truth");
   m.def(
       "load_frame_files",
-      [](const fs::path& depth, const fs::path& camera, const std::string& rgb) {
-        return sand::load_frame_files(depth, camera, fs::path(rgb));
+      [](const fs::path& depth, const fs::path& camera, const py::object& rgb) {
+        return sand::load_frame_files(depth, camera, path_arg(rgb));
       },
-      py::arg("depth"), py::arg("camera"), py::arg("rgb") = "",
+      py::arg("depth"), py::arg("camera"), py::arg("rgb") = py::none(),
       "A frame from files: depth (16-bit PNG in depth_scale mm, or 32-bit float metres), camera JSON "
       "{cam_K, depth_scale, width, height}, colour image (optional)");
   m.def(
@@ -358,10 +364,11 @@ PYBIND11_MODULE(sand, m) {
 
 
   py::class_<sand::detector::Detector>(m, "Detector", "Stage 1: the fully convolutional network over an image pyramid")
-      .def(py::init([](const std::string& model) {
-             return std::make_unique<sand::detector::Detector>(model.empty() ? sand::default_detector_model() : fs::path(model));
+      .def(py::init([](const py::object& model) {
+             const fs::path file = path_arg(model);
+             return std::make_unique<sand::detector::Detector>(file.empty() ? sand::default_detector_model() : file);
            }),
-           py::arg("model") = "", "NAME.onnx with NAME.json beside it (default: the shipped model)")
+           py::arg("model") = py::none(), "NAME.onnx with NAME.json beside it (default: the shipped model)")
       .def_property_readonly("classes",
                              [](const sand::detector::Detector& d) {
                                std::vector<int> ids;
@@ -392,15 +399,15 @@ PYBIND11_MODULE(sand, m) {
           "classes whose best confidence is under it");
 
   py::class_<sand::Pipeline>(m, "Pipeline", "Both stages: the detector's boxes, then the Estimator on them")
-      .def(py::init([](py::object config, const std::string& detector, const std::string& device, bool validation) {
+      .def(py::init([](py::object config, const py::object& detector, const std::string& device, bool validation) {
              sand::EstimateConfig c = config.is_none() ? make_config("sand", "sand", true, py::none())
                                       : py::isinstance<sand::EstimateConfig>(config)
                                           ? py::cast<sand::EstimateConfig>(config)
                                           : make_config("sand", "sand", true, config);
-             return std::make_unique<sand::Pipeline>(c, detector.empty() ? sand::default_detector_model() : fs::path(detector),
+             return std::make_unique<sand::Pipeline>(c, path_arg(detector).empty() ? sand::default_detector_model() : path_arg(detector),
                                                      device_options(device, validation));
            }),
-           py::arg("config") = py::none(), py::arg("detector") = "", py::arg("device") = "",
+           py::arg("config") = py::none(), py::arg("detector") = py::none(), py::arg("device") = "",
            py::arg("validation") = false,
            "config as for Estimator (default: the sand preset for detector boxes); detector: NAME.onnx with NAME.json "
            "beside it (default: the shipped model)")

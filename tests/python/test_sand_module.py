@@ -4,6 +4,7 @@ same estimates (byte for byte but for the times) and the same evaluation. Run by
 and Pipeline here has the Vulkan validation layer on, so a validation error raises."""
 import json
 import os
+import pathlib
 import subprocess
 
 import numpy as np
@@ -74,6 +75,8 @@ def test_frame_from_numpy_equals_the_dataset_frame_and_bad_arrays_raise():
         sand.Frame(f.depth, f.K, f.rgb[:100])
     with pytest.raises(sand.Error, match="none.json: cannot open file"):
         sand.load_frame_files("/nonexistent/depth.png", os.path.join(YCBV, "none.json"))
+    with pytest.raises(sand.Error, match="missing.png: cannot decode image"):
+        sand.load_frame_files("/nonexistent/depth.png", os.path.join(YCBV, "none.json"), pathlib.Path("missing.png"))
 
 
 def test_estimator_equals_sand_estimate_on_a_real_frame(tmp_path):
@@ -115,7 +118,8 @@ def test_pipeline_equals_sand_estimate_with_detector_boxes_and_evaluate_equals_s
     d = p.detect(frame, models, objects=[8, 21])
     assert sorted(d["boxes"]) == [8, 21] and d["boxes"][8].shape[1] == 5
     # Stage 1 alone, as sand detect runs it.
-    det = sand.Detector()
+    det = sand.Detector(pathlib.Path(ROOT) / "assets" / "detector" / "sand_fcn.onnx")
+    assert det.classes == sand.Detector().classes
     assert 21 in det.classes
     boxes = det.detect(frame, obj_ids=[21], top_k=5)
     assert boxes[21].shape == (5, 5) and np.all(np.diff(boxes[21][:, 4]) <= 0)
