@@ -253,12 +253,10 @@ PYBIND11_MODULE(sand, m) {
       "{cam_K, depth_scale, width, height}, colour image (optional)");
   m.def(
       "gt_boxes",
-      [](const fs::path& dataset, int scene, int im_id) {
-        const sand::BopDataset ds(dataset);
-        const sand::Frame f = ds.load_frame(scene, im_id);
-        return boxes_to_python(sand::gt_boxes(f, sand::read_gt_info_boxes(ds.scene_dir(scene) / "scene_gt_info.json", im_id)));
+      [](const fs::path& dataset, const sand::Frame& frame) {
+        return boxes_to_python(sand::gt_boxes(sand::BopDataset(dataset), frame));
       },
-      py::arg("dataset"), py::arg("scene") = 0, py::arg("im_id") = 1,
+      py::arg("dataset"), py::arg("frame"),
       "The ground-truth boxes of a frame (bbox_visib, or from mask_visib): {obj_id: N x 5 array}");
   m.def("read_boxes", [](const fs::path& file) { return boxes_to_python(sand::read_boxes_json(file)); }, py::arg("file"),
         "A boxes JSON {\"<obj_id>\": [{xmin, ymin, xmax, ymax, c}]} (sand detect writes one) as {obj_id: N x 5 array}");

@@ -115,7 +115,7 @@ TEST_CASE("estimator: the filter's estimates in the order asked, absent objects 
   const sand::BopDataset ds(ycbv());
   const sand::Frame frame = ds.load_frame(0, 1);
   sand::ModelLibrary models(ds);
-  const sand::BoxMap gt = sand::gt_boxes(frame, sand::read_gt_info_boxes(ds.scene_dir(0) / "scene_gt_info.json", 1));
+  const sand::BoxMap gt = sand::gt_boxes(ds, frame);
   REQUIRE(gt.count(21));
   const sand::EstimateConfig cfg = small_config();
   sand::Estimator est(cfg, validated());

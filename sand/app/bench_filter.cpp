@@ -34,7 +34,7 @@ struct Scene {
 Scene load_scene(const FilterBenchArgs& a) {
   const BopDataset ds(a.dataset);
   Scene s{ds.load_frame(a.scene, a.frame), {}, {}};
-  const BoxMap boxes = gt_boxes(s.frame, read_gt_info_boxes(ds.scene_dir(a.scene) / "scene_gt_info.json", a.frame));
+  const BoxMap boxes = gt_boxes(ds, s.frame);
   for (const auto& [obj_id, list] : boxes) {
     s.queries.push_back({obj_id, static_cast<uint32_t>(s.meshes.size()), list});
     s.meshes.push_back(load_mesh(ds.model_path(obj_id)));

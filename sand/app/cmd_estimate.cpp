@@ -112,7 +112,7 @@ FrameResult estimate_frame(Session& s, int scene, int im, const std::string& ove
     stage1_s = st.seconds;
   } else if (a.boxes == "gt") {
     if (!s.dataset) throw Error("--boxes gt needs --dataset (ground truth); give a boxes JSON file instead");
-    boxes = gt_boxes(frame, read_gt_info_boxes(s.dataset->scene_dir(scene) / "scene_gt_info.json", im));
+    boxes = gt_boxes(*s.dataset, frame);
   } else {
     boxes = read_boxes_json(a.boxes, s.models->ids());
   }

@@ -37,7 +37,7 @@ void run_scan(const ScanArgs& a) {
     if (frame.gt[i].obj_id == a.object) gi = i;
   if (gi == frame.gt.size())
     throw Error("object " + std::to_string(a.object) + " has no ground truth in frame " + std::to_string(a.frame));
-  const BoxMap boxes = gt_boxes(frame, read_gt_info_boxes(ds.scene_dir(a.scene) / "scene_gt_info.json", frame.im_id));
+  const BoxMap boxes = gt_boxes(ds, frame);
   const auto it = boxes.find(a.object);
   if (it == boxes.end() || it->second.empty()) throw Error("object " + std::to_string(a.object) + " has no ground-truth box");
   const Mesh mesh = load_mesh(ds.model_path(a.object));

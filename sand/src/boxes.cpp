@@ -156,6 +156,10 @@ BoxMap gt_boxes(const Frame& frame, const std::optional<std::vector<std::optiona
   return out;
 }
 
+BoxMap gt_boxes(const BopDataset& dataset, const Frame& frame) {
+  return gt_boxes(frame, read_gt_info_boxes(dataset.scene_dir(frame.scene) / "scene_gt_info.json", frame.im_id));
+}
+
 BoxMap perturb_boxes(const BoxMap& boxes, const BoxNoise& noise, int width, int height) {
   if (!(noise.jitter >= 0)) throw Error("box jitter must be >= 0, got " + std::to_string(noise.jitter));
   if (noise.distractors < 0) throw Error("distractor count must be >= 0, got " + std::to_string(noise.distractors));

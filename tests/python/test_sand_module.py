@@ -88,7 +88,7 @@ def test_estimator_equals_sand_estimate_on_a_real_frame(tmp_path):
     models = sand.ModelLibrary.from_dataset(YCBV)
     frame = sand.load_frame(YCBV, 0, 2)
     seen = []
-    r = est.estimate(frame, sand.gt_boxes(YCBV, 0, 2), models, progress=lambda *p: seen.append(p))
+    r = est.estimate(frame, sand.gt_boxes(YCBV, frame), models, progress=lambda *p: seen.append(p))
     assert without_times(r.to_json(est.config)) == without_times((tmp_path / "cli.json").read_text())
     strip_time = lambda csv: [line.rsplit(",", 1)[0] for line in csv.splitlines()]
     assert strip_time(r.to_csv()) == strip_time((tmp_path / "cli.csv").read_text())

@@ -12,7 +12,7 @@ struct Box {
   double c = 1.0;
 };
 
-// Boxes per BOP object id.
+// Boxes per object id (the dataset's obj_id), best first where an order is known.
 using BoxMap = std::map<int, std::vector<Box>>;
 
 }  // namespace sand

@@ -19,8 +19,6 @@
 
 namespace sand {
 
-// Boxes per object id (the dataset's obj_id), best first where an order is known.
-
 // Per ground-truth entry of frame `im_id`, its bbox_visib from scene_gt_info.json; nullopt where
 // the object is not visible (w or h <= 0, BOP writes [-1, -1, -1, -1]). Returns nullopt when the
 // file does not exist (the caller falls back to the masks); throws if it exists but is malformed
@@ -32,6 +30,8 @@ std::optional<std::vector<std::optional<Box>>> read_gt_info_boxes(
 // the bounding rectangle of mask_visib[i]; entries with neither (or an empty mask) get no box.
 // Several instances of one object give that object several boxes.
 BoxMap gt_boxes(const Frame& frame, const std::optional<std::vector<std::optional<Box>>>& gt_info);
+// The same for a frame of `dataset` (frame.scene, frame.im_id), with its scene_gt_info.json.
+BoxMap gt_boxes(const BopDataset& dataset, const Frame& frame);
 
 // An imperfect detector made from good boxes. Deterministic from `seed` (portable: mt19937_64
 // with our own uniform and Gaussian draws), and per object independent of the other objects.

@@ -64,8 +64,8 @@ struct FilterParams {
   double gamma = 0.1;
   double epsilon = 0.01;            // metres: inlier distance (sensor resolution)
   // Resampling draws children in proportion to W^sharpness. 1 is the paper's rule read
-  // literally; with W in [0, alpha + beta + gamma] (the paper's weight) its selection pressure is too weak for 625
-  // particles to concentrate in 200 iterations (docs/benchmarks.md). Integer, 1..16, so the GPU
+  // literally; with the paper's W in [0, alpha + beta + gamma] its selection pressure is too weak
+  // for 625 particles to concentrate in 200 iterations (docs/benchmarks.md). Integer, 1..16, so the GPU
   // and the CPU reference agree bit for bit.
   uint32_t sharpness = 8;
   // Tempering: the sharpness used for the generation scored in a submission of iteration k is
