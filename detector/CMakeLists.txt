@@ -7,5 +7,5 @@ add_library(sand_detector STATIC
 add_library(sand::detector ALIAS sand_detector)
 target_include_directories(sand_detector PUBLIC include)
 target_link_libraries(sand_detector
-  PUBLIC sand::core sand::engine opencv_core opencv_imgproc opencv_dnn
-  PRIVATE opencv_imgcodecs nlohmann_json::nlohmann_json sand::warnings)
+  PUBLIC sand::core opencv_core opencv_imgproc opencv_dnn
+  PRIVATE sand::io opencv_imgcodecs nlohmann_json::nlohmann_json sand::warnings)

@@ -10,16 +10,16 @@
 
 #include <opencv2/imgproc.hpp>
 
-#include "sand/bop.hpp"
-#include "sand/boxes.hpp"
 #include "sand/engine/context.hpp"
 #include "sand/engine/error.hpp"
 #include "sand/estimate_config.hpp"
 #include "sand/estimator.hpp"
-#include "sand/eval.hpp"
-#include "sand/frame_files.hpp"
+#include "sand/eval/eval.hpp"
+#include "sand/io/bop.hpp"
+#include "sand/io/boxes.hpp"
+#include "sand/io/frame_files.hpp"
+#include "sand/io/results.hpp"
 #include "sand/pipeline.hpp"
-#include "sand/results.hpp"
 
 namespace py = pybind11;
 namespace fs = std::filesystem;
@@ -322,7 +322,7 @@ PYBIND11_MODULE(sand, m) {
           [](const sand::FrameEstimate& e, py::object config) {
             if (config.is_none()) return sand::results_json(std::span(&e.result, 1));
             const sand::EstimateConfig& c = py::cast<const sand::EstimateConfig&>(config);
-            return sand::results_json(std::span(&e.result, 1), &c.filter);
+            return sand::results_json(std::span(&e.result, 1), sand::filter_json(c.filter));
           },
           py::arg("config") = py::none(), "The JSON sand estimate --out-json writes for this frame")
       .def("to_csv", [](const sand::FrameEstimate& e) { return sand::bop_csv(std::span(&e.result, 1)); },

@@ -1,37 +1,70 @@
-add_library(sand_core STATIC
-  src/bop.cpp
-  src/filter_init.cpp
-  src/particle_filter.cpp
-  src/filter_search.cpp
-  src/boxes.cpp
-  src/results.cpp
-  src/estimate_config.cpp
-  src/estimator.cpp
-  src/model_library.cpp
-  src/frame_files.cpp
-  src/eval.cpp
-  src/eval_boxes.cpp
-  src/observed_colour.cpp
-  src/pose_scan.cpp
-  src/near_symmetry.cpp
-  src/filter_reference.cpp
+# The library, one target per folder; each depends only on those above it:
+#   sand::engine (engine/: device, meshes, cameras, errors)
+#   sand::core      include/sand/core/      Box, Frame, ObjectEstimate, JSON files (headers only)
+#   sand::io        include/sand/io/        BOP datasets, box lists, results files, camera files, models
+#   sand::symmetry  include/sand/symmetry/  a mesh's near-symmetries
+#   sand::stage2    include/sand/stage2/    the particle filter, its CPU reference, observed colour
+#   sand::eval      include/sand/eval/      ADD / ADD-S, BOP-style evaluation, box recall
+#   sand::synth     include/sand/synth/     the synthetic scene generator
+#   sand::detector  (detector/: stage 1; uses core, and io to read training scenes)
+#   sand::estimator include/sand/estimator.hpp, estimate_config.hpp: stage 2 as one call
+#   sand::pipeline  include/sand/pipeline.hpp: stage 1 in front of the estimator
+add_library(sand_core INTERFACE)
+add_library(sand::core ALIAS sand_core)
+target_include_directories(sand_core INTERFACE include)
+target_link_libraries(sand_core INTERFACE sand::engine opencv_core nlohmann_json::nlohmann_json)
+
+add_library(sand_io STATIC
+  src/io/bop.cpp
+  src/io/boxes.cpp
+  src/io/results.cpp
+  src/io/frame_files.cpp
+  src/io/model_library.cpp
+  src/io/model_points.cpp)
+add_library(sand::io ALIAS sand_io)
+target_link_libraries(sand_io PUBLIC sand::core PRIVATE opencv_imgcodecs opencv_imgproc sand::warnings)
+
+add_library(sand_symmetry STATIC src/symmetry/near_symmetry.cpp)
+add_library(sand::symmetry ALIAS sand_symmetry)
+target_link_libraries(sand_symmetry PUBLIC sand::core PRIVATE sand::warnings)
+
+add_library(sand_stage2 STATIC
+  src/stage2/filter_init.cpp
+  src/stage2/particle_filter.cpp
+  src/stage2/filter_search.cpp
+  src/stage2/filter_reference.cpp
+  src/stage2/observed_colour.cpp
+  src/stage2/pose_scan.cpp)
+add_library(sand::stage2 ALIAS sand_stage2)
+target_link_libraries(sand_stage2 PUBLIC sand::core PRIVATE opencv_imgproc sand::warnings)
+
+add_library(sand_eval STATIC
+  src/eval/eval.cpp
+  src/eval/eval_boxes.cpp
+  src/eval/pose_error.cpp)
+add_library(sand::eval ALIAS sand_eval)
+target_link_libraries(sand_eval PUBLIC sand::io PRIVATE sand::warnings)
+
+add_library(sand_synth STATIC
   src/synth/object_set.cpp
   src/synth/rendered_symmetry.cpp
   src/synth/placement.cpp
   src/synth/sensor_model.cpp
   src/synth/tabletop.cpp
   src/synth/scene_writer.cpp)
-add_library(sand::core ALIAS sand_core)
-target_include_directories(sand_core PUBLIC include)
-target_link_libraries(sand_core
-  PUBLIC sand::engine opencv_core opencv_imgcodecs opencv_imgproc
-  PRIVATE nlohmann_json::nlohmann_json sand::warnings)
+add_library(sand::synth ALIAS sand_synth)
+target_link_libraries(sand_synth PUBLIC sand::io sand::symmetry PRIVATE opencv_imgcodecs opencv_imgproc sand::warnings)
 
-# Both stages: stage 1 (sand::detector) in front of stage 2 (sand::core's Estimator).
+add_library(sand_estimator STATIC
+  src/estimate_config.cpp
+  src/estimator.cpp)
+add_library(sand::estimator ALIAS sand_estimator)
+target_link_libraries(sand_estimator PUBLIC sand::stage2 sand::io PRIVATE sand::eval sand::warnings)
+
+# Both stages: stage 1 (sand::detector) in front of stage 2 (sand::estimator).
 add_library(sand_pipeline STATIC src/pipeline.cpp)
 add_library(sand::pipeline ALIAS sand_pipeline)
-target_include_directories(sand_pipeline PUBLIC include)
-target_link_libraries(sand_pipeline PUBLIC sand::core sand::detector PRIVATE sand::warnings)
+target_link_libraries(sand_pipeline PUBLIC sand::estimator sand::detector PRIVATE sand::warnings)
 target_compile_definitions(sand_pipeline PRIVATE SAND_ASSETS_DIR="${PROJECT_SOURCE_DIR}/assets")
 
 add_executable(sand
@@ -49,6 +82,6 @@ add_executable(sand
   app/cmd_make_scenes.cpp
   app/cmd_eval.cpp
   app/eval_plot.cpp)
-target_link_libraries(sand PRIVATE sand::pipeline sand::core sand::engine sand::detector CLI11::CLI11 nlohmann_json::nlohmann_json sand::warnings)
+target_link_libraries(sand PRIVATE sand::pipeline sand::eval sand::synth CLI11::CLI11 nlohmann_json::nlohmann_json sand::warnings)
 # The bundled real data the defaults of `sand bench` and the demo point at.
 target_compile_definitions(sand PRIVATE SAND_ASSETS_DIR="${PROJECT_SOURCE_DIR}/assets")

@@ -27,7 +27,7 @@ add_executable(sand_tests
   test_rendered_symmetry.cpp
   ${PROJECT_SOURCE_DIR}/sand/app/eval_plot.cpp)
 target_link_libraries(sand_tests PRIVATE
-  sand::pipeline sand::core sand::engine sand::detector doctest::doctest nlohmann_json::nlohmann_json sand::warnings)
+  sand::pipeline sand::eval sand::synth doctest::doctest nlohmann_json::nlohmann_json sand::warnings)
 target_include_directories(sand_tests PRIVATE ${PROJECT_SOURCE_DIR}/sand/app)
 target_compile_definitions(sand_tests PRIVATE
   SAND_ASSETS_DIR="${PROJECT_SOURCE_DIR}/assets"

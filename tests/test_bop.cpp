@@ -12,9 +12,9 @@
 #include <opencv2/imgproc.hpp>
 #include <string>
 
-#include "sand/bop.hpp"
 #include "sand/engine/error.hpp"
 #include "sand/engine/mesh.hpp"
+#include "sand/io/bop.hpp"
 #include "test_support.hpp"
 
 using namespace sand;

@@ -6,7 +6,7 @@
 #include <fstream>
 #include <regex>
 
-#include "sand/json_file.hpp"
+#include "sand/core/json_file.hpp"
 #include "test_support.hpp"
 
 namespace fs = std::filesystem;

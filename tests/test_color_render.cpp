@@ -11,10 +11,10 @@
 #include <glm/gtc/quaternion.hpp>
 #include <opencv2/imgcodecs.hpp>
 
-#include "sand/bop.hpp"
 #include "sand/engine/color_renderer.hpp"
 #include "sand/engine/cpu_raster.hpp"
 #include "sand/engine/error.hpp"
+#include "sand/io/bop.hpp"
 #include "test_support.hpp"
 
 using namespace sand;

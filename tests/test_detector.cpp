@@ -17,12 +17,12 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
-#include "sand/bop.hpp"
-#include "sand/boxes.hpp"
 #include "sand/detector/detector.hpp"
 #include "sand/detector/train_data.hpp"
-#include "sand/eval.hpp"
 #include "sand/engine/error.hpp"
+#include "sand/eval/eval.hpp"
+#include "sand/io/bop.hpp"
+#include "sand/io/boxes.hpp"
 #include "test_support.hpp"
 
 namespace fs = std::filesystem;

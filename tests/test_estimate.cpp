@@ -15,12 +15,15 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
-#include "sand/bop.hpp"
-#include "sand/boxes.hpp"
+#include "sand/core/json_file.hpp"
 #include "sand/engine/error.hpp"
-#include "sand/filter.hpp"
-#include "sand/json_file.hpp"
-#include "sand/results.hpp"
+#include "sand/estimate_config.hpp"
+#include "sand/eval/pose_error.hpp"
+#include "sand/io/bop.hpp"
+#include "sand/io/boxes.hpp"
+#include "sand/io/model_points.hpp"
+#include "sand/io/results.hpp"
+#include "sand/stage2/filter.hpp"
 #include "test_support.hpp"
 
 namespace fs = std::filesystem;
@@ -233,7 +236,7 @@ TEST_CASE("results: JSON round trip") {
   sand::FilterParams params;
   params.sharpness_ramp = 17;  // every parameter the run used is recorded (the tempering ones were missing)
   params.sharpness_start = 2;
-  sand::write_results_json(file, std::span(&f, 1), &params);
+  sand::write_results_json(file, std::span(&f, 1), sand::filter_json(params));
   CHECK(read_file(file).find("\"t_mm\"") != std::string::npos);
   const nlohmann::json pj = sand::read_json_file(file)["params"];
   CHECK(pj["sharpness_ramp"] == 17);

@@ -1,5 +1,5 @@
 // The library's entry points in process: sand::ModelLibrary, the frame readers
-// (sand/frame_files.hpp), sand::Estimator (stage 2) and sand::Pipeline (both stages). What the
+// (sand/io/frame_files.hpp), sand::Estimator (stage 2) and sand::Pipeline (both stages). What the
 // command line adds to them (flags, tables, files) is tested through `sand estimate`.
 #include <doctest/doctest.h>
 
@@ -8,13 +8,14 @@
 
 #include <opencv2/imgcodecs.hpp>
 
-#include "sand/bop.hpp"
-#include "sand/boxes.hpp"
 #include "sand/engine/error.hpp"
 #include "sand/estimator.hpp"
-#include "sand/frame_files.hpp"
-#include "sand/observed_colour.hpp"
+#include "sand/io/bop.hpp"
+#include "sand/io/boxes.hpp"
+#include "sand/io/frame_files.hpp"
+#include "sand/io/model_points.hpp"
 #include "sand/pipeline.hpp"
+#include "sand/stage2/observed_colour.hpp"
 #include "test_support.hpp"
 
 namespace fs = std::filesystem;
@@ -161,6 +162,57 @@ TEST_CASE("estimator: the filter's estimates in the order asked, absent objects 
   CHECK(error_of([&] { (void)est.estimate(frame, {{99, {{10, 10, 50, 50, 1.0}}}}, models); })
             .find("object 99 has no model in " + (ds.root() / "models").string()) != std::string::npos);
   CHECK(est.context().validation_errors() == 0);
+}
+
+TEST_CASE("estimator: the per-run model cache changes nothing; a filter from FilterModels is the filter from meshes") {
+  const sand::BopDataset ds(ycbv());
+  sand::ModelLibrary models(ds);
+  const sand::EstimateConfig cfg = small_config();
+  const sand::Frame f1 = ds.load_frame(0, 1), f2 = ds.load_frame(0, 2);
+  const sand::BoxMap b1 = sand::gt_boxes(ds, f1), b2 = sand::gt_boxes(ds, f2);
+  sand::EstimateOptions opt;
+  opt.objects = {21, 14};
+  REQUIRE(b1.count(21));
+  REQUIRE(b2.count(21));
+
+  // An estimator that saw frame 1 (and cached the models' LODs there) gives on frame 2 what a new
+  // estimator gives on frame 2 alone.
+  sand::Estimator warm(cfg, validated());
+  (void)warm.estimate(f1, b1, models, opt);
+  const sand::FrameEstimate again = warm.estimate(f2, b2, models, opt);
+  sand::Estimator cold(cfg, validated());
+  const sand::FrameEstimate fresh = cold.estimate(f2, b2, models, opt);
+  REQUIRE(again.result.objects.size() == fresh.result.objects.size());
+  for (size_t i = 0; i < fresh.result.objects.size(); ++i) {
+    const sand::ObjectEstimate &a = again.result.objects[i].estimate, &b = fresh.result.objects[i].estimate;
+    CHECK(a.obj_id == b.obj_id);
+    CHECK(a.T_cam_obj == b.T_cam_obj);
+    CHECK(a.best_weight == b.best_weight);
+    CHECK(a.iterations == b.iterations);
+    CHECK(sand::pose_json(a) == sand::pose_json(b));
+  }
+
+  // make_filter_model is what the filter makes of a mesh: the same LOD and albedo.
+  const sand::Mesh& mesh = models.mesh(14);
+  const sand::FilterModel m = sand::make_filter_model(mesh, cfg.filter.lod_triangles);
+  sand::ParticleFilter from_mesh(sand::test::gpu(), std::vector<sand::Mesh>{mesh}, cfg.filter);
+  sand::ParticleFilter from_model(sand::test::gpu(), std::vector<sand::FilterModel>{m}, cfg.filter);
+  CHECK(from_mesh.lod(0).positions == m.lod.positions);
+  CHECK(from_mesh.lod(0).indices == m.lod.indices);
+  CHECK(from_mesh.albedo(0) == m.albedo);
+  CHECK(from_model.lod(0).positions == m.lod.positions);
+  CHECK(from_model.albedo(0) == m.albedo);
+  CHECK(m.lod.triangle_count() <= cfg.filter.lod_triangles);
+
+  sand::Mesh empty;
+  empty.name = "nothing";
+  CHECK(error_of([&] { (void)sand::make_filter_model(empty, 1000); }) == "model 'nothing' has no triangles");
+  sand::FilterModel bad = m;
+  bad.albedo.pop_back();
+  CHECK(error_of([&] { sand::ParticleFilter f(sand::test::gpu(), std::vector<sand::FilterModel>{bad}, cfg.filter); })
+            .find("albedo entries for") != std::string::npos);
+  CHECK(warm.context().validation_errors() == 0);
+  CHECK(cold.context().validation_errors() == 0);
 }
 
 TEST_CASE("estimator: a configuration it cannot run is refused by field name, before the device opens") {

@@ -14,12 +14,14 @@
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 
-#include "sand/bop.hpp"
+#include "sand/core/json_file.hpp"
 #include "sand/engine/error.hpp"
-#include "sand/eval.hpp"
-#include "sand/eval_boxes.hpp"
-#include "sand/json_file.hpp"
-#include "sand/results.hpp"
+#include "sand/eval/eval.hpp"
+#include "sand/eval/eval_boxes.hpp"
+#include "sand/eval/pose_error.hpp"
+#include "sand/io/bop.hpp"
+#include "sand/io/model_points.hpp"
+#include "sand/io/results.hpp"
 #include "eval_plot.hpp"
 #include "test_support.hpp"
 

@@ -9,9 +9,10 @@
 #include <glm/gtc/quaternion.hpp>
 
 #include "sand/engine/error.hpp"
-#include "sand/filter.hpp"
-#include "sand/filter_reference.hpp"
-#include "sand/results.hpp"
+#include "sand/eval/pose_error.hpp"
+#include "sand/io/results.hpp"
+#include "sand/stage2/filter.hpp"
+#include "sand/stage2/filter_reference.hpp"
 #include "test_support.hpp"
 
 using namespace sand;

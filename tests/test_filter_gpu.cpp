@@ -1,4 +1,4 @@
-// The GPU particle filter (sand/filter.hpp) against its CPU reference (sand/filter_reference.hpp)
+// The GPU particle filter (sand/stage2/filter.hpp) against its CPU reference (sand/stage2/filter_reference.hpp)
 // on the real YCB-Video frame, stage by stage: windows, tile counts and weights (on the GPU's own
 // tiles, and the GPU's tiles against CPU-rendered ones), per-object reductions, and resampled
 // ancestors and children. Tolerances:
@@ -21,10 +21,10 @@
 
 #include <glm/gtc/matrix_transform.hpp>
 
-#include "sand/bop.hpp"
-#include "sand/filter.hpp"
-#include "sand/filter_reference.hpp"
-#include "sand/observed_colour.hpp"
+#include "sand/io/bop.hpp"
+#include "sand/stage2/filter.hpp"
+#include "sand/stage2/filter_reference.hpp"
+#include "sand/stage2/observed_colour.hpp"
 #include "test_support.hpp"
 
 using namespace sand;
@@ -123,7 +123,11 @@ struct Harness {
 void check_scored(const Harness& h, uint32_t iteration = 0) {
   const auto f = h.frame();
   const auto ps = h.filter->particles();
-  const auto wins = h.filter->windows();
+  // A frozen object's windows are never written (make_instances skips it): its buffer entries
+  // hold whatever the memory held, so the references get empty windows for it instead.
+  auto wins = h.filter->windows();
+  for (uint32_t k = 0; k < ps.size(); ++k)
+    if (!h.active(ps[k])) wins[k] = glm::vec4(0.0f);
   const auto scores = h.filter->scores();
   const auto red = h.filter->reductions();
   const auto ref_wins = reference::windows(f, ps);

@@ -1,4 +1,4 @@
-// The CPU reference of one filter iteration (sand/filter_reference.hpp) on its own, no GPU:
+// The CPU reference of one filter iteration (sand/stage2/filter_reference.hpp) on its own, no GPU:
 // Philox against Random123's known answers, systematic resampling (unbiased by a chi-square test
 // over many iterations, floor/ceil counts per iteration, edge cases), the perturbation noise's
 // moments, the counting rules on edge cases, and the tiled weight against the full-resolution
@@ -14,9 +14,9 @@
 #include <glm/gtc/quaternion.hpp>
 #include <philox.h>
 
-#include "sand/bop.hpp"
 #include "sand/engine/footprint.hpp"
-#include "sand/filter_reference.hpp"
+#include "sand/io/bop.hpp"
+#include "sand/stage2/filter_reference.hpp"
 #include "test_support.hpp"
 
 using namespace sand;

@@ -1,4 +1,4 @@
-// Near-symmetries of a model (sand/near_symmetry.hpp) on meshes whose symmetries are known.
+// Near-symmetries of a model (sand/symmetry/near_symmetry.hpp) on meshes whose symmetries are known.
 #include <doctest/doctest.h>
 
 #include <algorithm>
@@ -8,7 +8,7 @@
 #include <glm/gtc/matrix_transform.hpp>
 
 #include "sand/engine/error.hpp"
-#include "sand/near_symmetry.hpp"
+#include "sand/symmetry/near_symmetry.hpp"
 #include "test_support.hpp"
 
 using namespace sand;

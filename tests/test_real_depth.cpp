@@ -6,9 +6,9 @@
 #include <algorithm>
 #include <cmath>
 
-#include "sand/bop.hpp"
 #include "sand/engine/footprint.hpp"
 #include "sand/engine/tile_renderer.hpp"
+#include "sand/io/bop.hpp"
 #include "test_support.hpp"
 
 using namespace sand;

@@ -14,9 +14,9 @@
 #include <glm/gtc/matrix_transform.hpp>
 #include <nlohmann/json.hpp>
 
-#include "sand/bop.hpp"
-#include "sand/json_file.hpp"
-#include "sand/results.hpp"
+#include "sand/core/json_file.hpp"
+#include "sand/io/bop.hpp"
+#include "sand/io/results.hpp"
 #include "sand/synth/object_set.hpp"
 #include "test_support.hpp"
 

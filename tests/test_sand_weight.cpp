@@ -1,4 +1,4 @@
-// The sand weight (SPEC 3b, sand/filter_reference.hpp) on cases whose counts are known without
+// The sand weight (SPEC 3b, sand/stage2/filter_reference.hpp) on cases whose counts are known without
 // the code under test: a wall observed at 1 m, a red box model posed on it, in front of it (the
 // sensor saw through the box: free-space violations), behind it (occluded), and an untextured
 // or green box (colour). CPU reference only; tests/test_filter_gpu.cpp checks the GPU against it.
@@ -6,8 +6,8 @@
 
 #include <glm/gtc/matrix_transform.hpp>
 
-#include "sand/filter_reference.hpp"
-#include "sand/observed_colour.hpp"
+#include "sand/stage2/filter_reference.hpp"
+#include "sand/stage2/observed_colour.hpp"
 #include "test_support.hpp"
 
 using namespace sand;

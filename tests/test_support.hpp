@@ -7,8 +7,8 @@
 #include <opencv2/core.hpp>
 
 #include "sand/engine/context.hpp"
-#include "sand/filter.hpp"
-#include "sand/results.hpp"
+#include "sand/io/results.hpp"
+#include "sand/stage2/filter.hpp"
 
 namespace sand::test {
 

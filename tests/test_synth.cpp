@@ -12,9 +12,9 @@
 
 #include <opencv2/imgcodecs.hpp>
 
-#include "sand/bop.hpp"
 #include "sand/engine/cpu_raster.hpp"
 #include "sand/engine/error.hpp"
+#include "sand/io/bop.hpp"
 #include "sand/synth/placement.hpp"
 #include "sand/synth/scene_writer.hpp"
 #include "sand/synth/sensor_model.hpp"

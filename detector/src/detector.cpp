@@ -8,8 +8,8 @@
 
 #include <opencv2/imgproc.hpp>
 
+#include "sand/core/json_file.hpp"
 #include "sand/engine/error.hpp"
-#include "sand/json_file.hpp"
 
 namespace sand::detector {
 

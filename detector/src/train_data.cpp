@@ -16,10 +16,10 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
-#include "sand/bop.hpp"
 #include "sand/detector/geometry.hpp"
 #include "sand/engine/color_renderer.hpp"
 #include "sand/engine/error.hpp"
+#include "sand/io/bop.hpp"
 
 namespace sand::detector {
 

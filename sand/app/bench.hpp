@@ -4,7 +4,7 @@
 #include <vector>
 
 #include "common.hpp"
-#include "sand/filter.hpp"
+#include "sand/stage2/filter.hpp"
 
 namespace sand::app {
 

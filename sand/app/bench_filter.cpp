@@ -6,12 +6,12 @@
 #include <cstdio>
 
 #include "bench.hpp"
-#include "sand/bop.hpp"
-#include "sand/boxes.hpp"
+#include "sand/core/json_file.hpp"
 #include "sand/engine/error.hpp"
-#include "sand/filter_reference.hpp"
-#include "sand/json_file.hpp"
-#include "sand/observed_colour.hpp"
+#include "sand/io/bop.hpp"
+#include "sand/io/boxes.hpp"
+#include "sand/stage2/filter_reference.hpp"
+#include "sand/stage2/observed_colour.hpp"
 
 namespace sand::app {
 

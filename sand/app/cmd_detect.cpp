@@ -9,12 +9,12 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include "common.hpp"
-#include "sand/bop.hpp"
-#include "sand/boxes.hpp"
+#include "sand/core/json_file.hpp"
 #include "sand/detector/detector.hpp"
-#include "sand/eval_boxes.hpp"
-#include "sand/json_file.hpp"
 #include "sand/engine/error.hpp"
+#include "sand/eval/eval_boxes.hpp"
+#include "sand/io/bop.hpp"
+#include "sand/io/boxes.hpp"
 
 namespace sand::app {
 
@@ -113,7 +113,7 @@ void run_detect(const DetectArgs& a) {
 
 std::string opt_pct(const std::optional<double>& v) { return v ? cv::format("%.3f", *v) : std::string("n/a"); }
 
-// --eval: stage 1 alone over every frame of a BOP dataset (sand/eval_boxes.hpp), with the time
+// --eval: stage 1 alone over every frame of a BOP dataset (sand/eval/eval_boxes.hpp), with the time
 // per frame.
 void run_detect_eval(const DetectArgs& a) {
   if (a.dataset.empty()) throw Error("--eval needs --dataset (ground truth)");

@@ -11,13 +11,13 @@
 
 #include "common.hpp"
 #include "estimate_report.hpp"
-#include "sand/bop.hpp"
-#include "sand/boxes.hpp"
 #include "sand/engine/error.hpp"
 #include "sand/estimate_config.hpp"
-#include "sand/frame_files.hpp"
+#include "sand/io/bop.hpp"
+#include "sand/io/boxes.hpp"
+#include "sand/io/frame_files.hpp"
+#include "sand/io/results.hpp"
 #include "sand/pipeline.hpp"
-#include "sand/results.hpp"
 
 namespace sand::app {
 
@@ -157,7 +157,7 @@ void run_estimate(const EstimateArgs& a) {
     objects += frames.back().objects.size();
   }
   if (!a.out_csv.empty()) write_bop_csv(a.out_csv, frames);
-  if (!a.out_json.empty()) write_results_json(a.out_json, frames, &a.cfg.filter);
+  if (!a.out_json.empty()) write_results_json(a.out_json, frames, filter_json(a.cfg.filter));
   if (a.all_frames)
     std::printf("all frames: %zu frames, %zu objects, %s %.1f s in all, %.2f s per frame\n", frames.size(), objects,
                 a.boxes == "detector" ? "stages 1 + 2" : "stage 2", total_s, total_s / static_cast<double>(frames.size()));

@@ -1,7 +1,7 @@
 // `sand eval`: scores results files (BOP CSV, or sand's JSON) against a BOP dataset: ADD / ADD-S,
 // accuracy-threshold curves and their AUC, accuracy at 2 cm, recall at 0.1 d, presence precision
 // and recall, refined-box IoU; a table on stdout, JSON, CSV and a PNG plot of the curves. The
-// semantics are in sand/include/sand/eval.hpp.
+// semantics are in sand/include/sand/eval/eval.hpp.
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -13,9 +13,9 @@
 
 #include "common.hpp"
 #include "eval_plot.hpp"
-#include "sand/bop.hpp"
 #include "sand/engine/error.hpp"
-#include "sand/eval.hpp"
+#include "sand/eval/eval.hpp"
+#include "sand/io/bop.hpp"
 
 namespace sand::app {
 

@@ -10,11 +10,11 @@
 #include <opencv2/imgproc.hpp>
 
 #include "common.hpp"
-#include "sand/bop.hpp"
 #include "sand/engine/color_renderer.hpp"
 #include "sand/engine/error.hpp"
 #include "sand/engine/footprint.hpp"
 #include "sand/engine/tile_renderer.hpp"
+#include "sand/io/bop.hpp"
 
 namespace sand::app {
 

@@ -8,13 +8,15 @@
 #include <CLI/CLI.hpp>
 
 #include "common.hpp"
-#include "sand/bop.hpp"
-#include "sand/boxes.hpp"
 #include "sand/engine/error.hpp"
-#include "sand/near_symmetry.hpp"
-#include "sand/observed_colour.hpp"
-#include "sand/pose_scan.hpp"
-#include "sand/results.hpp"
+#include "sand/eval/pose_error.hpp"
+#include "sand/io/bop.hpp"
+#include "sand/io/boxes.hpp"
+#include "sand/io/model_points.hpp"
+#include "sand/io/results.hpp"
+#include "sand/stage2/observed_colour.hpp"
+#include "sand/stage2/pose_scan.hpp"
+#include "sand/symmetry/near_symmetry.hpp"
 
 namespace sand::app {
 

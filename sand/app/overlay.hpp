@@ -7,7 +7,7 @@
 
 #include "sand/engine/camera.hpp"
 #include "sand/engine/mesh.hpp"
-#include "sand/filter.hpp"
+#include "sand/stage2/filter.hpp"
 
 namespace sand::app {
 

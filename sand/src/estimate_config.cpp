@@ -9,9 +9,8 @@
 
 #include <nlohmann/json.hpp>
 
-#include "filter_params_json.hpp"
+#include "sand/core/json_file.hpp"
 #include "sand/engine/error.hpp"
-#include "sand/json_file.hpp"
 
 namespace sand {
 using nlohmann::json;
@@ -128,10 +127,6 @@ json object_of(Visit&& visit) {
   return out;
 }
 
-}  // namespace
-
-namespace detail {
-
 json filter_params_to_json(const FilterParams& p) {
   FilterParams copy = p;
   return object_of([&](auto&& f) { visit_filter(copy, f); });
@@ -141,7 +136,9 @@ void filter_params_from_json(const json& j, const std::string& where, FilterPara
   apply_object(j, where, [&](auto&& f) { visit_filter(p, f); });
 }
 
-}  // namespace detail
+}  // namespace
+
+std::string filter_json(const FilterParams& params) { return filter_params_to_json(params).dump(); }
 
 EstimateConfig preset_config(WeightKind weight, SearchKind search, bool detector_boxes) {
   EstimateConfig c;
@@ -159,7 +156,7 @@ EstimateConfig preset_config(WeightKind weight, SearchKind search, bool detector
 
 std::string config_json(const EstimateConfig& config) {
   EstimateConfig c = config;
-  json doc = {{"filter", detail::filter_params_to_json(c.filter)},
+  json doc = {{"filter", filter_params_to_json(c.filter)},
               {"detector", object_of([&](auto&& f) { visit_detector(c.detector, f); })},
               {"box_noise", object_of([&](auto&& f) { visit_noise(c.box_noise, f); })}};
   return doc.dump(2) + "\n";
@@ -169,7 +166,7 @@ namespace {
 void apply_doc(const json& doc, const std::string& where, EstimateConfig& config) {
   if (!doc.is_object()) throw Error(where + " must be a JSON object {\"filter\": {...}, \"detector\": {...}, \"box_noise\": {...}}");
   for (const auto& [key, value] : doc.items()) {
-    if (key == "filter") detail::filter_params_from_json(value, where + " filter", config.filter);
+    if (key == "filter") filter_params_from_json(value, where + " filter", config.filter);
     else if (key == "detector") apply_object(value, where + " detector", [&](auto&& f) { visit_detector(config.detector, f); });
     else if (key == "box_noise") apply_object(value, where + " box_noise", [&](auto&& f) { visit_noise(config.box_noise, f); });
     else throw Error(where + ": unknown key \"" + key + "\" (a configuration has \"filter\", \"detector\" and \"box_noise\")");

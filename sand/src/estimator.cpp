@@ -5,7 +5,8 @@
 #include <optional>
 
 #include "sand/engine/error.hpp"
-#include "sand/observed_colour.hpp"
+#include "sand/eval/pose_error.hpp"
+#include "sand/stage2/observed_colour.hpp"
 
 namespace sand {
 
@@ -26,7 +27,7 @@ ObjectEstimate absent(int obj_id, std::string reason) {
 struct Plan {
   std::vector<int> ids;
   std::vector<ObjectQuery> queries;
-  std::vector<Mesh> meshes;               // per query
+  std::vector<int> mesh_ids;               // per query: its object id
   std::map<int, ObjectEstimate> skipped;  // absent before the filter, with the reason
   std::map<int, size_t> query_of;
 };
@@ -47,8 +48,8 @@ Plan make_plan(const Frame& frame, const BoxMap& boxes, ModelLibrary& models, co
       continue;
     }
     p.query_of[id] = p.queries.size();
-    p.queries.push_back(ObjectQuery{id, static_cast<uint32_t>(p.meshes.size()), clipped});
-    p.meshes.push_back(models.mesh(id));
+    p.queries.push_back(ObjectQuery{id, static_cast<uint32_t>(p.mesh_ids.size()), clipped});
+    p.mesh_ids.push_back(id);
   }
   return p;
 }
@@ -134,7 +135,15 @@ FrameEstimate Estimator::estimate(const Frame& frame, const BoxMap& boxes, Model
   if (!plan.queries.empty()) {
     out.device = ctx_->chosen().name;
     auto t0 = Clock::now();
-    ParticleFilter filter(*ctx_, plan.meshes, config_.filter);
+    std::vector<FilterModel> filter_models;
+    for (int id : plan.mesh_ids) {
+      const auto key = std::make_pair(models.path(id), config_.filter.lod_triangles);
+      auto it = filter_models_.find(key);
+      if (it == filter_models_.end())
+        it = filter_models_.emplace(key, make_filter_model(models.mesh(id), config_.filter.lod_triangles)).first;
+      filter_models.push_back(it->second);
+    }
+    ParticleFilter filter(*ctx_, std::span<const FilterModel>(filter_models), config_.filter);
     out.setup_s = seconds_since(t0);
     const std::vector<glm::vec4> colour = config_.filter.weight == WeightKind::sand
                                               ? observed_colour(frame.rgb, frame.depth)

@@ -3,7 +3,7 @@
 // parameters, stage 1's options for detector boxes, and the noise made on given boxes.
 //
 // JSON (`sand estimate --config FILE`, `--print-config`):
-//   {"filter": {the keys of a results JSON's "params" block (sand/results.hpp), units in the
+//   {"filter": {the keys of a results JSON's "params" block (sand/io/results.hpp), units in the
 //               names: "epsilon_m", "sigma_r0_deg", ...},
 //    "detector": {"min_peak", "top_k", "min_box"},
 //    "box_noise": {"jitter", "distractors"}}
@@ -14,8 +14,8 @@
 #include <filesystem>
 #include <string>
 
-#include "sand/boxes.hpp"
-#include "sand/filter.hpp"
+#include "sand/io/boxes.hpp"
+#include "sand/stage2/filter.hpp"
 
 namespace sand {
 
@@ -37,6 +37,8 @@ struct EstimateConfig {
 // (graded confidences) gamma, tau and the presence threshold k_graded_*.
 EstimateConfig preset_config(WeightKind weight, SearchKind search, bool detector_boxes);
 
+// The "filter" block alone, as one line of JSON (what results JSON files carry as "params").
+std::string filter_json(const FilterParams& params);
 // Every key, pretty-printed (what --print-config prints and --config reads back exactly).
 std::string config_json(const EstimateConfig& config);
 // The keys `text` gives replace those fields of `config`; `where` names the source in errors.

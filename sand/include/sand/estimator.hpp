@@ -10,18 +10,23 @@
 //
 // What a call does, in order: the configuration's box noise (box_noise, seeded by filter.seed)
 // on the given boxes; boxes clipped to the image; an object whose boxes all lie outside the
-// image, or that has none, is absent with that reason without running; the filter (the meshes
-// from `models`, kept there for later frames) on the others; evaluation against frame.gt.
+// image, or that has none, is absent with that reason without running; the filter on the others;
+// evaluation against frame.gt. Per-model work is done once per run: `models` keeps each mesh
+// and its evaluation points, the Estimator each model's FilterModel (its LOD and albedo, by mesh
+// file and filter.lod_triangles), for the frames that follow.
 #include <cstdint>
+#include <filesystem>
+#include <map>
 #include <memory>
 #include <string>
+#include <utility>
 #include <vector>
 
-#include "sand/boxes.hpp"
 #include "sand/estimate_config.hpp"
-#include "sand/filter.hpp"
-#include "sand/model_library.hpp"
-#include "sand/results.hpp"
+#include "sand/io/boxes.hpp"
+#include "sand/io/model_library.hpp"
+#include "sand/io/results.hpp"
+#include "sand/stage2/filter.hpp"
 
 namespace sand {
 
@@ -50,7 +55,7 @@ struct FrameEstimate {
   // (the filter's run, without its set-up; Pipeline adds stage 1).
   FrameResult result;
   size_t queries = 0;                 // objects the filter ran on
-  double setup_s = 0, stage2_s = 0;   // seconds: the filter's set-up (LOD, pipelines); its run
+  double setup_s = 0, stage2_s = 0;   // seconds: the filter's set-up (LODs not cached yet, pipelines); its run
   std::string device;                 // the Vulkan device's name
   std::map<int, Box> input_box;       // per object that ran: its most confident (clipped) box
   std::vector<GtScore> gt_scores;     // per object that ran, with EstimateOptions::score_gt
@@ -77,6 +82,7 @@ class Estimator {
  private:
   EstimateConfig config_;
   std::unique_ptr<Context> ctx_;
+  std::map<std::pair<std::filesystem::path, size_t>, FilterModel> filter_models_;  // by mesh file, lod_triangles
 };
 
 }  // namespace sand

@@ -6,9 +6,9 @@
 #include <regex>
 #include <system_error>
 
-#include "sand/bop.hpp"
+#include "sand/core/json_file.hpp"
 #include "sand/engine/error.hpp"
-#include "sand/json_file.hpp"
+#include "sand/io/bop.hpp"
 
 namespace sand::synth {
 namespace fs = std::filesystem;

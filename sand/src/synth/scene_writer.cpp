@@ -12,8 +12,8 @@
 #include <opencv2/imgproc.hpp>
 
 #include "sand/engine/cpu_raster.hpp"
-#include "sand/bop.hpp"
 #include "sand/engine/error.hpp"
+#include "sand/io/bop.hpp"
 
 namespace sand::synth {
 namespace fs = std::filesystem;

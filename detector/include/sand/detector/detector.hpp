@@ -18,7 +18,7 @@
 #include <opencv2/core.hpp>
 #include <opencv2/dnn.hpp>
 
-#include "sand/box.hpp"
+#include "sand/core/box.hpp"
 #include "sand/detector/geometry.hpp"
 
 namespace sand::detector {

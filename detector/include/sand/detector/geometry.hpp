@@ -9,7 +9,7 @@
 // - Network cell (r, c) of a level (the image resized by sx = W'/W, sy = H'/H) sees the resized
 //   pixels [stride c, stride c + S) x [stride r, stride r + S): its WINDOW in image pixels is
 //   [stride c / sx, (stride c + S) / sx) x [stride r / sy, (stride r + S) / sy) (box convention of
-//   sand/filter.hpp: pixel i is inside when xmin <= i < xmax).
+//   sand/stage2/filter.hpp: pixel i is inside when xmin <= i < xmax).
 // - Its BOX: centred on the window, long side box_fill x window (box_fill = the mean training
 //   fill, (fill_min + fill_max) / 2), width / height = the aspect ratio of the ARGMAX bin of the
 //   aspect branch at that cell, clipped to the image. c = the class probability at that cell.
@@ -17,7 +17,7 @@
 #include <array>
 #include <vector>
 
-#include "sand/box.hpp"
+#include "sand/core/box.hpp"
 
 namespace sand::detector {
 

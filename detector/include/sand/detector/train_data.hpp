@@ -8,7 +8,7 @@
 //                      "per_class", "background", "images"}
 //   DIR/labels.csv    file,class,obj_id,aspect_bin,xmin,ymin,xmax,ymax,visib_fract,fill,source,scene
 //                     (class 0 = background, then obj_id = 0, aspect_bin = -1, box = -1; the box
-//                     is the main object's VISIBLE box in the box convention of filter.hpp,
+//                     is the main object's VISIBLE box in the box convention of sand/core/box.hpp,
 //                     pixel i inside when xmin <= i < xmax; fill = long side / S; source =
 //                     render or scene, see `scenes` below; scene = the scene id a scene crop
 //                     was cut from, -1 for a rendered one: train.py holds out whole scenes)

@@ -29,7 +29,7 @@
 // transforms S, translation in mm, such that the pose T * S looks like T (rendered_symmetries).
 // Entries that have symmetries and models whose colours vary keep the source's entry.
 //
-// rendered_symmetries: near_symmetries' candidates (sand/near_symmetry.hpp: motions that move the
+// rendered_symmetries: near_symmetries' candidates (sand/symmetry/near_symmetry.hpp: motions that move the
 // model's points over 2 cm on average and keep its surface within 0.75 mm of itself on average,
 // candidate_search), each refined by point-to-point ICP against the mesh's triangles (closest
 // points within 5 mm; the coarse search's axes and angles are on a 10-degree grid and its
@@ -62,7 +62,7 @@
 #include <nlohmann/json.hpp>
 
 #include "sand/engine/mesh.hpp"
-#include "sand/near_symmetry.hpp"
+#include "sand/symmetry/near_symmetry.hpp"
 
 namespace sand::synth {
 
