@@ -9,8 +9,7 @@ add_library(sand_engine STATIC
   src/context.cpp
   src/gpu_resources.cpp
   src/footprint.cpp
-  src/tile_renderer.cpp
-  src/compute_tile_renderer.cpp)
+  src/tile_renderer.cpp)
 add_library(sand::engine ALIAS sand_engine)
 target_include_directories(sand_engine PUBLIC include)
 target_compile_definitions(sand_engine PUBLIC GLM_FORCE_DEPTH_ZERO_TO_ONE)

@@ -4,7 +4,6 @@ sand_add_shaders(TARGET sand_shaders SOURCES
   render_color.frag
   render_ids.frag
   linearize_depth.comp
-  raster_tiles.comp
   make_instances.comp
   score_tiles.comp
   reduce_weights.comp

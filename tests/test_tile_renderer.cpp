@@ -3,12 +3,10 @@
 
 #include <algorithm>
 #include <cmath>
-#include <memory>
 #include <random>
 
 #include <glm/gtc/quaternion.hpp>
 
-#include "sand/engine/compute_tile_renderer.hpp"
 #include "sand/engine/cpu_raster.hpp"
 #include "sand/engine/error.hpp"
 #include "sand/engine/footprint.hpp"
@@ -110,49 +108,24 @@ TileDiff compare_tile(std::span<const float> gpu, std::span<const float> cpu, in
   return d;
 }
 
-// Renders `hyps` on the GPU (with the graphics back end, or the compute back end when `compute`)
-// and on the CPU and checks every tile.
+// Renders `hyps` on the GPU and on the CPU and checks every tile.
 void check_against_cpu(const std::vector<Hypothesis>& hyps, uint32_t T,
-                       Confinement confinement = Confinement::clip_distances, bool cull_closed = false,
-                       bool compute = false) {
+                       Confinement confinement = Confinement::clip_distances, bool cull_closed = false) {
   const auto& meshes = lod_meshes();
   TileRendererOptions opt;
   opt.tile_size = T;
   opt.max_tiles = static_cast<uint32_t>(std::max<size_t>(hyps.size(), 1));
   opt.confinement = confinement;
   opt.cull_closed_meshes = cull_closed;
-  opt.primitive_ids = compute;
-  std::unique_ptr<TileRenderer> graphics;
-  std::unique_ptr<ComputeTileRenderer> kernel;
-  if (compute) {
-    kernel = std::make_unique<ComputeTileRenderer>(test::gpu(), meshes, opt);
-    kernel->render(k_ycbv.cam, hyps);
-  } else {
-    graphics = std::make_unique<TileRenderer>(test::gpu(), meshes, opt);
-    graphics->render(k_ycbv.cam, hyps);
-  }
-  const auto tile_of = [&](uint32_t k) { return compute ? kernel->tile(k) : graphics->tile(k); };
-  REQUIRE((compute ? kernel->last_count() : graphics->last_count()) == hyps.size());
-  size_t id_checked = 0, id_same = 0;
+  TileRenderer renderer(test::gpu(), meshes, opt);
+  renderer.render(k_ycbv.cam, hyps);
+  REQUIRE(renderer.last_count() == hyps.size());
   TileDiff total;
   size_t cpu_covered = 0;
   for (uint32_t k = 0; k < hyps.size(); ++k) {
-    std::vector<uint32_t> cpu_ids;
     const auto cpu = cpu_render_tile(meshes[hyps[k].mesh], hyps[k].T_cam_obj, k_ycbv, hyps[k].window,
-                                     static_cast<int>(T), RasterOptions{opt.z_near, opt.z_far}, &cpu_ids);
-    const TileDiff d = compare_tile(tile_of(k), cpu, static_cast<int>(T));
-    if (compute) {
-      // Where both cover a sample with the same depth, the same triangle is in front (ties of
-      // exactly equal depth, on shared edges, may go either way).
-      const auto ids = kernel->tile_ids(k);
-      const auto tile = tile_of(k);
-      for (size_t i = 0; i < cpu.size(); ++i) {
-        if (cpu[i] == 0.0f || tile[i] == 0.0f || std::abs(cpu[i] - tile[i]) > 1e-4f) continue;
-        ++id_checked;
-        id_same += ids[i] == cpu_ids[i];
-      }
-      for (size_t i = 0; i < cpu.size(); ++i) CHECK((ids[i] == 0) == (tile[i] == 0.0f));
-    }
+                                     static_cast<int>(T), RasterOptions{opt.z_near, opt.z_far});
+    const TileDiff d = compare_tile(renderer.tile(k), cpu, static_cast<int>(T));
     cpu_covered += d.both + d.cpu_only;
     total.both += d.both;
     total.gpu_only += d.gpu_only;
@@ -173,7 +146,6 @@ void check_against_cpu(const std::vector<Hypothesis>& hyps, uint32_t T,
   const double covered = static_cast<double>(std::max<size_t>(cpu_covered, 100));
   CHECK(static_cast<double>(mismatch) <= 0.01 * covered);
   CHECK(static_cast<double>(total.depth_edge) <= 0.01 * covered);
-  if (compute) CHECK(static_cast<double>(id_same) >= 0.99 * static_cast<double>(id_checked));
   CHECK(test::gpu().validation_errors() == 0);
 }
 
@@ -236,58 +208,6 @@ TEST_CASE("tile renderer: GPU tiles equal the CPU reference") {
   SUBCASE("scissor confinement gives the same tiles") {
     check_against_cpu(random_hypotheses(30, 9), 64, Confinement::scissor);
   }
-}
-
-TEST_CASE("compute tile renderer: tiles and triangle ids equal the CPU reference") {
-  const auto compute = [](const std::vector<Hypothesis>& hyps, uint32_t T, bool cull = false) {
-    check_against_cpu(hyps, T, Confinement::clip_distances, cull, true);
-  };
-  SUBCASE("1 hypothesis") { compute(random_hypotheses(1, 1), 64); }
-  SUBCASE("37 hypotheses of 3 interleaved meshes, T=32") { compute(random_hypotheses(37, 2), 32); }
-  SUBCASE("300 hypotheses, T=64") { compute(random_hypotheses(300, 3), 64); }
-  SUBCASE("20 hypotheses, T=128") { compute(random_hypotheses(20, 4), 128); }
-  SUBCASE("a tile side that is not a multiple of 8, T=20") { compute(random_hypotheses(30, 14), 20); }
-  SUBCASE("partly outside the image") { compute(random_hypotheses(40, 5, 1.25), 64); }
-  SUBCASE("behind the camera and straddling the near plane") {
-    std::mt19937 rng(7);
-    std::vector<Hypothesis> hyps;
-    for (uint32_t i = 0; i < 10; ++i) {
-      const double z = i < 5 ? -0.5 : 0.02 + 0.02 * i;
-      hyps.push_back({i % 3, random_pose(rng, {0.01 * i, -0.01, z}), Window{120, 80, 400, 320}});
-    }
-    compute(hyps, 64);
-  }
-  SUBCASE("windows smaller than the object") {
-    std::mt19937 rng(8);
-    std::vector<Hypothesis> hyps;
-    for (uint32_t i = 0; i < 25; ++i) hyps.push_back({i % 3, pose_at(rng, 320, 240, 0.5), Window{300.0 + i, 220.0, 40, 40}});
-    compute(hyps, 32);
-  }
-  SUBCASE("culling the back faces of closed meshes gives the same tiles") { compute(random_hypotheses(60, 15), 64, true); }
-}
-
-TEST_CASE("compute tile renderer: bad input") {
-  TileRendererOptions opt;
-  opt.tile_size = 129;
-  CHECK_THROWS_WITH_AS(ComputeTileRenderer(test::gpu(), lod_meshes(), opt), doctest::Contains("between 1 and 128"), Error);
-  opt.tile_size = 32;
-  opt.max_tiles = 4;
-  CHECK_THROWS_WITH_AS(ComputeTileRenderer(test::gpu(), std::vector<Mesh>{}, opt), doctest::Contains("at least one mesh"), Error);
-  Mesh empty;
-  empty.name = "void";
-  CHECK_THROWS_WITH_AS(ComputeTileRenderer(test::gpu(), std::vector<Mesh>{empty}, opt), doctest::Contains("no triangles"), Error);
-  ComputeTileRenderer r(test::gpu(), lod_meshes(), opt);
-  CHECK_THROWS_WITH_AS(r.render(k_ycbv.cam, random_hypotheses(5, 1)), doctest::Contains("capacity"), Error);
-  std::vector<Hypothesis> bad = random_hypotheses(1, 1);
-  bad[0].mesh = 3;
-  CHECK_THROWS_WITH_AS(r.render(k_ycbv.cam, bad), doctest::Contains("names mesh 3"), Error);
-  bad[0].mesh = 0;
-  bad[0].window.w = 0;
-  CHECK_THROWS_WITH_AS(r.render(k_ycbv.cam, bad), doctest::Contains("empty window"), Error);
-  r.render(k_ycbv.cam, {});
-  CHECK(r.last_count() == 0);
-  CHECK_THROWS_AS((void)r.tile_ids(0), std::logic_error);
-  CHECK(test::gpu().validation_errors() == 0);
 }
 
 TEST_CASE("tile renderer: the maximum tile count the framebuffer allows") {
@@ -409,4 +329,3 @@ TEST_CASE("tile renderer: closedness decides culling per mesh") {
   }
   CHECK(test::gpu().validation_errors() == 0);
 }
-

@@ -1,5 +1,5 @@
-// `sand bench --render-only`: throughput of the tiled depth renderer on this device (the graphics
-// and the compute back end) against the CPU reference rasterizer doing the same work in the same run.
+// `sand bench --render-only`: throughput of the tiled depth renderer on this device against the
+// CPU reference rasterizer doing the same work in the same run.
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -9,7 +9,6 @@
 #include <glm/gtc/quaternion.hpp>
 
 #include "bench.hpp"
-#include "sand/engine/compute_tile_renderer.hpp"
 #include "sand/engine/cpu_raster.hpp"
 #include "sand/engine/error.hpp"
 #include "sand/engine/footprint.hpp"
@@ -60,39 +59,25 @@ struct Row {
   double gpu_render = 0, gpu_linearize = 0, gpu_wall = 0, cpu = 0;
 };
 
-// Times `passes` renders of `hyps` after one warm-up (pipeline caches, first touch of the memory).
-template <typename Renderer>
-void time_renders(Renderer& r, const std::vector<Hypothesis>& hyps, uint32_t passes, Row& row) {
-  r.render(k_camera.cam, hyps);
-  std::vector<double> render, lin, wall;
-  for (uint32_t p = 0; p < passes; ++p) {
-    r.render(k_camera.cam, hyps);
-    render.push_back(r.last_timings().render_ms);
-    lin.push_back(r.last_timings().linearize_ms);
-    wall.push_back(r.last_timings().wall_ms);
-  }
-  row.gpu_render = median(render);
-  row.gpu_linearize = median(lin);
-  row.gpu_wall = median(wall);
-}
-
 Row bench_one(const Context& ctx, const Mesh& mesh, const std::string& label, uint32_t T, Confinement conf,
-              bool cull, bool compute, const BenchArgs& a, bool with_cpu) {
+              bool cull, const BenchArgs& a, bool with_cpu) {
   const auto hyps = scattered(mesh, a.hypotheses, a.seed);
   TileRendererOptions opt;
   opt.tile_size = T;
   opt.max_tiles = a.hypotheses;
   opt.confinement = conf;
   opt.cull_closed_meshes = cull;
-  Row row{label, compute ? "compute" : conf == Confinement::clip_distances ? "clip" : "scissor", mesh.triangle_count(), T,
-          0, 0, 0, 0};
-  if (compute) {
-    ComputeTileRenderer r(ctx, std::span<const Mesh>(&mesh, 1), opt);
-    time_renders(r, hyps, a.passes, row);
-  } else {
-    TileRenderer r(ctx, std::span<const Mesh>(&mesh, 1), opt);
-    time_renders(r, hyps, a.passes, row);
+  TileRenderer r(ctx, std::span<const Mesh>(&mesh, 1), opt);
+  r.render(k_camera.cam, hyps);  // warm-up: pipeline caches, first-touch of the atlas
+  std::vector<double> render, lin, wall;
+  for (uint32_t p = 0; p < a.passes; ++p) {
+    r.render(k_camera.cam, hyps);
+    render.push_back(r.last_timings().render_ms);
+    lin.push_back(r.last_timings().linearize_ms);
+    wall.push_back(r.last_timings().wall_ms);
   }
+  Row row{label, conf == Confinement::clip_distances ? "clip" : "scissor", mesh.triangle_count(), T,
+          median(render), median(lin), median(wall), 0};
   if (with_cpu) {
     std::vector<double> cpu;
     std::vector<float> tile(static_cast<size_t>(T) * T);
@@ -117,23 +102,20 @@ void run_bench(const BenchArgs& a) {
   std::printf("sand bench --render-only: %u hypotheses of %s, %u timed passes (median), CPU reference %u passes\n",
               a.hypotheses, a.model.c_str(), a.passes, a.cpu_passes);
   std::printf("device: %s (%s)\n", ctx.chosen().name.c_str(), ctx.chosen().driver_info.c_str());
-  std::printf("%-5s %-12s %9s %5s | %10s %10s %10s %12s | %10s %12s | %7s\n", "mesh", "back end", "triangles", "T",
+  std::printf("%-5s %-12s %9s %5s | %10s %10s %10s %12s | %10s %12s | %7s\n", "mesh", "confine", "triangles", "T",
               "render ms", "linear ms", "wall ms", "hyp/s (wall)", "CPU ms", "CPU hyp/s", "CPU/GPU");
   struct Variant {
     Confinement confinement;
-    bool cull, compute;
+    bool cull;
   };
   for (const auto* m : {&lod, &full}) {
-    std::vector<Variant> variants{{Confinement::clip_distances, false, false}};
-    if (a.both_confinements) variants.push_back({Confinement::scissor, false, false});
-    if (is_closed(*m)) variants.push_back({Confinement::clip_distances, true, false});
-    variants.push_back({Confinement::clip_distances, false, true});
-    if (is_closed(*m)) variants.push_back({Confinement::clip_distances, true, true});
+    std::vector<Variant> variants{{Confinement::clip_distances, false}};
+    if (a.both_confinements) variants.push_back({Confinement::scissor, false});
+    if (is_closed(*m)) variants.push_back({Confinement::clip_distances, true});
     for (uint32_t T : a.tiles)
       for (const Variant& v : variants) {
-        if (v.compute && T > 128) continue;  // one invocation per tile row
-        const bool cpu = v.confinement == Confinement::clip_distances && !v.cull && !v.compute;  // the CPU does one
-        Row r = bench_one(ctx, *m, m == &lod ? "LOD" : "full", T, v.confinement, v.cull, v.compute, a, cpu);
+        const bool cpu = v.confinement == Confinement::clip_distances && !v.cull;  // the CPU does one of them
+        Row r = bench_one(ctx, *m, m == &lod ? "LOD" : "full", T, v.confinement, v.cull, a, cpu);
         if (v.cull) r.confinement += "+cull";
         const double hps = 1000.0 * a.hypotheses / r.gpu_wall;
         if (cpu)
@@ -149,8 +131,7 @@ void run_bench(const BenchArgs& a) {
   std::printf("render/linear ms: GPU timestamps; wall ms: record + submit + wait on the host; CPU: the scalar\n"
               "single-thread reference rasterizer (engine/src/cpu_raster.cpp) on the same tiles; CPU/GPU > 1 means\n"
               "the device is faster. +cull: back faces culled, done for meshes closed by index (is_closed), where\n"
-              "the depth is the same. compute: the compute back end (raster_tiles.comp, one workgroup per tile, no\n"
-              "linearize pass); clip and scissor: the graphics pipeline (the depth pass, then linearize_depth.comp).\n");
+              "the depth is the same.\n");
 }
 
 }  // namespace

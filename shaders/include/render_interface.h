@@ -18,18 +18,12 @@ using uint = uint32_t;
 #define SAND_BINDING_INSTANCES 0   // InstanceData[], read by render_depth.vert
 #define SAND_BINDING_DEPTH_IN 1    // D32 atlas, sampled by linearize_depth.comp
 #define SAND_BINDING_TILES_OUT 2   // float[], linear depth per tile, written by linearize_depth.comp
-                                   // (graphics back end) or raster_tiles.comp (compute back end)
-// The compute back end (raster_tiles.comp) also reads the meshes from storage buffers:
-#define SAND_BINDING_RASTER_VERTICES 3  // float[]: x, y, z per vertex (metres, model frame)
-#define SAND_BINDING_RASTER_INDICES 4   // uint[]: 3 per triangle, relative to the mesh's vertex offset
-#define SAND_BINDING_RASTER_MESHES 5    // uvec4[] per mesh: first index, index count, vertex offset, cull (1)
-#define SAND_BINDING_RASTER_IDS 6       // uint[]: triangle id per sample (1 + index in its mesh, 0 = empty)
 
 // One hypothesis as the vertex shader sees it.
 struct InstanceData {
   mat4 T_cam_obj;  // object -> camera (OpenCV camera: x right, y down, z forward), metres
   vec4 camera;     // fx, fy, cx, cy in the tile's pixel grid (crop intrinsics)
-  uvec4 tile;      // tile column, tile row (graphics back end); z: mesh index (compute back end); w unused
+  uvec4 tile;      // tile column, tile row, unused, unused
 };
 
 struct RenderPush {
