@@ -59,6 +59,13 @@ TEST_CASE("models: a folder's ids are its obj_XXXXXX files, a dataset's its mode
   CHECK_FALSE(m.positions.empty());
   CHECK(error_of([&] { (void)folder.path(5); }).find("no model obj_000005") != std::string::npos);
   CHECK(error_of([&] { sand::ModelLibrary bad(dir / "none"); }).find("not a folder") != std::string::npos);
+  // One rule for the file of an id, in a folder as in a dataset: .glb before .gltf before .ply.
+  write_file(dir / "obj_000021.ply", "ply");
+  CHECK(sand::find_model_file(dir, 21) == dir / "obj_000021.glb");
+  CHECK(folder.path(21) == dir / "obj_000021.glb");
+  fs::remove(dir / "obj_000021.glb");
+  CHECK(sand::find_model_file(dir, 21) == dir / "obj_000021.ply");
+  CHECK_FALSE(sand::find_model_file(dir, 5));
 
   const sand::BopDataset ds(ycbv());
   sand::ModelLibrary lib(ds);

@@ -255,12 +255,15 @@ const ModelInfo& BopDataset::model_info(int obj_id) const {
   return it->second;
 }
 
+std::optional<fs::path> find_model_file(const fs::path& folder, int obj_id) {
+  for (const char* ext : {".glb", ".gltf", ".ply"})
+    if (fs::path p = folder / ("obj_" + bop_id6(obj_id) + ext); fs::exists(p)) return p;
+  return std::nullopt;
+}
+
 fs::path BopDataset::model_path(int obj_id) const {
   const fs::path dir = root_ / "models";
-  for (const char* ext : {".glb", ".gltf", ".ply"}) {
-    fs::path p = dir / ("obj_" + bop_id6(obj_id) + ext);
-    if (fs::exists(p)) return p;
-  }
+  if (auto p = find_model_file(dir, obj_id)) return *p;
   throw Error(dir.string() + ": no model for object " + std::to_string(obj_id) + " (obj_" +
               bop_id6(obj_id) + ".glb, .gltf or .ply)");
 }

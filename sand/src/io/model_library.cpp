@@ -38,8 +38,7 @@ std::string ModelLibrary::name(int obj_id) const {
 
 fs::path ModelLibrary::path(int obj_id) const {
   if (dataset_) return dataset_->model_path(obj_id);
-  for (const char* ext : {".glb", ".gltf", ".ply"})
-    if (fs::path p = folder_ / ("obj_" + bop_id6(obj_id) + ext); fs::exists(p)) return p;
+  if (auto p = find_model_file(folder_, obj_id)) return *p;
   throw Error(folder_.string() + ": no model obj_" + bop_id6(obj_id) + ".{glb,gltf,ply}");
 }
 

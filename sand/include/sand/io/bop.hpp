@@ -37,6 +37,10 @@ struct GtInfo {
 // An id as BOP spells it in file and folder names: six digits, zero-padded (8 -> "000008").
 std::string bop_id6(int id);
 
+// The mesh file of obj_id in `folder`: obj_XXXXXX.glb, .gltf or .ply, the first that exists
+// (in that order); nullopt when there is none.
+std::optional<std::filesystem::path> find_model_file(const std::filesystem::path& folder, int obj_id);
+
 class BopDataset {
  public:
   // Opens `root` (must contain models/ with models_info.json). Throws sand::Error otherwise.
