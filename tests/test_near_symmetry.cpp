@@ -139,3 +139,27 @@ TEST_CASE("near symmetries: none for a shape that nothing maps onto itself, the 
   CHECK(rotation_angle_deg(glm::mat4(1.0f), glm::rotate(glm::mat4(1.0f), glm::radians(37.0f), glm::vec3(0.3f, -0.2f, 0.9f))) ==
         doctest::Approx(37.0).epsilon(1e-4));
 }
+
+TEST_CASE("surface samples: on the surface, area-weighted, the same for the same seed") {
+  // Two unit squares in z = 0 and z = 1, the second four times the area of the first.
+  Mesh m;
+  m.name = "two squares";
+  m.positions = {{0, 0, 0}, {1, 0, 0}, {1, 1, 0}, {0, 1, 0}, {0, 0, 1}, {2, 0, 1}, {2, 2, 1}, {0, 2, 1}};
+  m.indices = {0, 1, 2, 0, 2, 3, 4, 5, 6, 4, 6, 7};
+  const auto a = surface_samples(m, 4000, 7);
+  REQUIRE(a.size() == 4000);
+  size_t upper = 0;
+  for (const glm::dvec3& p : a) {
+    const bool top = std::abs(p.z - 1.0) < 1e-12;  // barycentric sums round in the last bits
+    CHECK((p.z == 0.0 || top));
+    const double side = top ? 2.0 : 1.0;
+    CHECK((p.x >= -1e-12 && p.x <= side + 1e-12 && p.y >= -1e-12 && p.y <= side + 1e-12));
+    upper += top;
+  }
+  CHECK(double(upper) / 4000.0 == doctest::Approx(0.8).epsilon(0.05));
+  CHECK(surface_samples(m, 4000, 7) == a);
+  CHECK(surface_samples(m, 4000, 8) != a);
+  Mesh flat = m;
+  for (auto& p : flat.positions) p = {0, 0, 0};
+  CHECK_THROWS_WITH_AS(surface_samples(flat, 10, 1), doctest::Contains("zero area"), Error);
+}

@@ -12,10 +12,7 @@
 
 namespace sand {
 
-namespace {
-
-// Area-weighted surface samples; a fixed 64-bit LCG so that the result is the same everywhere.
-std::vector<glm::vec3> surface_samples(const Mesh& mesh, unsigned n, uint64_t seed) {
+std::vector<glm::dvec3> surface_samples(const Mesh& mesh, unsigned n, uint64_t seed) {
   std::vector<double> cum(mesh.triangle_count());
   double area = 0;
   for (size_t t = 0; t < mesh.triangle_count(); ++t) {
@@ -24,21 +21,29 @@ std::vector<glm::vec3> surface_samples(const Mesh& mesh, unsigned n, uint64_t se
     area += 0.5 * glm::length(glm::cross(v1 - v0, v2 - v0));
     cum[t] = area;
   }
-  if (!(area > 0)) throw Error("near_symmetries: mesh " + mesh.name + " has zero area");
+  if (!(area > 0)) throw Error("surface samples: mesh " + mesh.name + " has zero area");
   uint64_t s = seed * 6364136223846793005ULL + 1442695040888963407ULL;
   auto uniform = [&s] {
     s = s * 6364136223846793005ULL + 1442695040888963407ULL;
     return double(s >> 11) * (1.0 / 9007199254740992.0);  // [0, 1)
   };
-  std::vector<glm::vec3> out(n);
+  std::vector<glm::dvec3> out(n);
   for (unsigned i = 0; i < n; ++i) {
-    const size_t t = std::min<size_t>(std::lower_bound(cum.begin(), cum.end(), uniform() * area) - cum.begin(), cum.size() - 1);
+    const size_t t = std::min<size_t>(size_t(std::lower_bound(cum.begin(), cum.end(), uniform() * area) - cum.begin()),
+                                      cum.size() - 1);
     const glm::dvec3 v0 = mesh.positions[mesh.indices[3 * t]], v1 = mesh.positions[mesh.indices[3 * t + 1]],
                      v2 = mesh.positions[mesh.indices[3 * t + 2]];
     const double r1 = std::sqrt(uniform()), r2 = uniform();
-    out[i] = glm::vec3((1 - r1) * v0 + r1 * (1 - r2) * v1 + r1 * r2 * v2);
+    out[i] = (1 - r1) * v0 + r1 * (1 - r2) * v1 + r1 * r2 * v2;
   }
   return out;
+}
+
+namespace {
+
+std::vector<glm::vec3> float_samples(const Mesh& mesh, unsigned n, uint64_t seed) {
+  const std::vector<glm::dvec3> d = surface_samples(mesh, n, seed);
+  return {d.begin(), d.end()};
 }
 
 // Truncated distance to the nearest of a set of points, and which point, on a regular grid.
@@ -118,8 +123,8 @@ double rotation_angle_deg(const glm::mat4& a, const glm::mat4& b) {
 
 std::vector<NearSymmetry> near_symmetries(const Mesh& mesh, const NearSymmetryParams& params) {
   if (mesh.triangle_count() == 0) throw Error("near_symmetries: mesh " + mesh.name + " has no triangles");
-  const std::vector<glm::vec3> samples = surface_samples(mesh, std::max(1u, params.samples), 1);
-  const std::vector<glm::vec3> queries = surface_samples(mesh, std::max(1u, params.queries), 2);
+  const std::vector<glm::vec3> samples = float_samples(mesh, std::max(1u, params.samples), 1);
+  const std::vector<glm::vec3> queries = float_samples(mesh, std::max(1u, params.queries), 2);
   const DistanceGrid grid(samples, params.cell, params.truncation);
   glm::dvec3 c(0.0);
   for (const glm::vec3& p : samples) c += glm::dvec3(p);

@@ -19,34 +19,6 @@ using glm::dvec3;
 
 namespace {
 
-// Area-weighted surface samples from a fixed 64-bit LCG (the same on every platform).
-std::vector<dvec3> surface_samples(const Mesh& mesh, unsigned n, uint64_t seed) {
-  std::vector<double> cum(mesh.triangle_count());
-  double area = 0;
-  for (size_t t = 0; t < mesh.triangle_count(); ++t) {
-    const dvec3 a = mesh.positions[mesh.indices[3 * t]], b = mesh.positions[mesh.indices[3 * t + 1]],
-                c = mesh.positions[mesh.indices[3 * t + 2]];
-    area += 0.5 * glm::length(glm::cross(b - a, c - a));
-    cum[t] = area;
-  }
-  if (!(area > 0)) throw Error("rendered_symmetries: mesh " + mesh.name + " has zero area");
-  uint64_t s = seed * 6364136223846793005ULL + 1442695040888963407ULL;
-  auto uniform = [&s] {
-    s = s * 6364136223846793005ULL + 1442695040888963407ULL;
-    return double(s >> 11) * (1.0 / 9007199254740992.0);  // [0, 1)
-  };
-  std::vector<dvec3> out(n);
-  for (unsigned i = 0; i < n; ++i) {
-    const size_t t = std::min<size_t>(size_t(std::lower_bound(cum.begin(), cum.end(), uniform() * area) - cum.begin()),
-                                      cum.size() - 1);
-    const dvec3 a = mesh.positions[mesh.indices[3 * t]], b = mesh.positions[mesh.indices[3 * t + 1]],
-                c = mesh.positions[mesh.indices[3 * t + 2]];
-    const double r1 = std::sqrt(uniform()), r2 = uniform();
-    out[i] = (1 - r1) * a + r1 * (1 - r2) * b + r1 * r2 * c;
-  }
-  return out;
-}
-
 // Closest point to p on triangle abc (Ericson, Real-Time Collision Detection, 5.1.5).
 dvec3 closest_on_triangle(const dvec3& p, const dvec3& a, const dvec3& b, const dvec3& c) {
   const dvec3 ab = b - a, ac = c - a, ap = p - a;

@@ -28,6 +28,9 @@
 // it), the glue 3, the LM-O can 2, the banana and the egg box 1, the ape, cat, driller, duck and
 // hole puncher none.
 
+#include <cstdint>
+#include <vector>
+
 #include <glm/glm.hpp>
 
 #include "sand/engine/mesh.hpp"
@@ -60,5 +63,9 @@ std::vector<NearSymmetry> near_symmetries(const Mesh& mesh, const NearSymmetryPa
 
 // Angle (degrees) of the rotation between the rotation parts of two transforms.
 double rotation_angle_deg(const glm::mat4& a, const glm::mat4& b);
+
+// n points on the mesh's surface, area-weighted (metres, model frame), from a fixed 64-bit LCG
+// seeded by `seed`: the same points on every platform. Throws sand::Error for a mesh of zero area.
+std::vector<glm::dvec3> surface_samples(const Mesh& mesh, unsigned n, uint64_t seed);
 
 }  // namespace sand
