@@ -72,6 +72,7 @@ TEST_CASE("cli: sand bench (the filter) runs, times the paper's configuration at
   CHECK(j.at("device").get<std::string>().find("llvmpipe") != std::string::npos);
   CHECK(j.at("cpu_device").get<bool>());
   CHECK_FALSE(j.at("stage_ms_reliable").get<bool>());  // lavapipe's timestamps (see bench_filter.cpp)
+  CHECK(out.find("Only wall ms is a measurement here") != std::string::npos);  // and the table says so
   CHECK(j.at("rows").size() == 2);                      // T 16, the paper and the sand weight
   const auto& g = j.at("backends").at("graphics");
   CHECK(g.at("tile_size") == 16);

@@ -205,7 +205,10 @@ void run_filter_bench(const FilterBenchArgs& a) {
   }
   std::printf("weight: paper (depth only) or sand (occlusion, violations and colour; renders triangle ids too).\n"
               "stage columns: GPU timestamps (ms); wall: record + submit + wait of one iteration; CPU: the scalar\n"
-              "single-thread reference (sand/src/filter_reference.cpp) of the same iteration; CPU/GPU > 1: the device is faster.\n");
+              "single-thread reference (sand/src/stage2/filter_reference.cpp) of the same iteration; CPU/GPU > 1: the device is faster.\n");
+  if (ctx.is_cpu_device())
+    std::printf("On this CPU device the stage columns are not where the time went: its worker threads run the compute\n"
+                "dispatches while the queue thread writes the timestamps. Only wall ms is a measurement here.\n");
   const double paper_s = a.paper_objects > 0 ? paper_config(ctx, s, a) : 0.0;
   if (!a.json.empty()) write_bench_json(ctx, a, rows, paper_s);
 }

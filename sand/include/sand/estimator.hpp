@@ -64,7 +64,9 @@ struct FrameEstimate {
 class Estimator {
  public:
   // Throws sand::Error naming the field (validate()) for a configuration it cannot run, and for
-  // a device that cannot be opened.
+  // a device that cannot be opened. A default `device` means "auto" (sand/engine/context.hpp);
+  // to honour $SAND_DEVICE as the CLI and the Python module do, pass
+  // ContextOptions{resolve_device_request("")}.
   explicit Estimator(EstimateConfig config, const ContextOptions& device = {});
   ~Estimator();
   Estimator(const Estimator&) = delete;
