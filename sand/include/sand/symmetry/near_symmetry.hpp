@@ -21,12 +21,8 @@
 // axes: on a lattice alone the mug's body axis is missed by 4.6 degrees, which moves its side out
 // of the bound), then the lattice.
 //
-// On the 14 models of the default set (2 cores, lavapipe; 0.3-0.8 s per model, found once per
-// model file per run): the mug 29 (its turns about the body axis by 40-180 degrees either way),
-// the foam brick 17, the gelatin box and the potted-meat can 6 each, the mustard bottle 3 (its
-// half turn about its long axis is exact to 0.09 mm: the untextured model cannot be told from
-// it), the glue 3, the LM-O can 2, the banana and the egg box 1, the ape, cat, driller, duck and
-// hole puncher none.
+// What it finds on the shipped and generated models, and its cost: docs/benchmarks.md
+// ("Near-symmetries of the models").
 
 #include <cstdint>
 #include <vector>
