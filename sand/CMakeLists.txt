@@ -9,6 +9,7 @@
 #   sand::detector  (detector/: stage 1; uses core, and io to read training scenes)
 #   sand::estimator include/sand/estimator.hpp, estimate_config.hpp: stage 2 as one call
 #   sand::pipeline  include/sand/pipeline.hpp: stage 1 in front of the estimator
+#   sand::baseline  include/sand/baseline/  the paper's baselines (Open3D ICP, FPFH) in place of stage 2
 add_library(sand_core INTERFACE)
 add_library(sand::core ALIAS sand_core)
 target_include_directories(sand_core INTERFACE include)
@@ -67,6 +68,11 @@ add_library(sand::pipeline ALIAS sand_pipeline)
 target_link_libraries(sand_pipeline PUBLIC sand::estimator sand::detector PRIVATE sand::warnings)
 target_compile_definitions(sand_pipeline PRIVATE SAND_ASSETS_DIR="${PROJECT_SOURCE_DIR}/assets")
 
+# The paper's baselines: Open3D registration in place of the particle filter (so3_grid from stage 2).
+add_library(sand_baseline STATIC src/baseline/baseline.cpp)
+add_library(sand::baseline ALIAS sand_baseline)
+target_link_libraries(sand_baseline PUBLIC sand::io PRIVATE sand::eval sand::stage2 Open3D::Open3D sand::warnings)
+
 add_executable(sand
   app/main.cpp
   app/cmd_info.cpp
@@ -81,7 +87,8 @@ add_executable(sand
   app/cmd_detect.cpp
   app/cmd_make_scenes.cpp
   app/cmd_eval.cpp
+  app/cmd_baseline.cpp
   app/eval_plot.cpp)
-target_link_libraries(sand PRIVATE sand::pipeline sand::eval sand::synth CLI11::CLI11 nlohmann_json::nlohmann_json sand::warnings)
+target_link_libraries(sand PRIVATE sand::pipeline sand::baseline sand::eval sand::synth CLI11::CLI11 nlohmann_json::nlohmann_json sand::warnings)
 # The bundled real data the defaults of `sand bench` and the demo point at.
 target_compile_definitions(sand PRIVATE SAND_ASSETS_DIR="${PROJECT_SOURCE_DIR}/assets")

@@ -25,9 +25,10 @@ add_executable(sand_tests
   test_color_render.cpp
   test_near_symmetry.cpp
   test_rendered_symmetry.cpp
+  test_baseline.cpp
   ${PROJECT_SOURCE_DIR}/sand/app/eval_plot.cpp)
 target_link_libraries(sand_tests PRIVATE
-  sand::pipeline sand::eval sand::synth doctest::doctest nlohmann_json::nlohmann_json sand::warnings)
+  sand::pipeline sand::baseline sand::eval sand::synth doctest::doctest nlohmann_json::nlohmann_json sand::warnings)
 target_include_directories(sand_tests PRIVATE ${PROJECT_SOURCE_DIR}/sand/app)
 target_compile_definitions(sand_tests PRIVATE
   SAND_ASSETS_DIR="${PROJECT_SOURCE_DIR}/assets"

@@ -6,7 +6,7 @@ packages=(
   build-essential cmake ninja-build pkg-config
   libvulkan-dev mesa-vulkan-drivers vulkan-validationlayers vulkan-tools glslang-tools
   libglm-dev libtinygltf-dev libopencv-dev libeigen3-dev doctest-dev libmeshoptimizer-dev
-  libcli11-dev nlohmann-json3-dev
+  libcli11-dev nlohmann-json3-dev libopen3d-dev
   python3 python3-dev python3-numpy python3-scipy python3-torch python3-torchvision
   pybind11-dev python3-pytest
 )

@@ -39,5 +39,6 @@ void register_make_train_data(CLI::App& app);
 void register_detect(CLI::App& app);
 void register_make_scenes(CLI::App& app);
 void register_eval(CLI::App& app);
+void register_baseline(CLI::App& app);
 
 }  // namespace sand::app

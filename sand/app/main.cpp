@@ -92,6 +92,7 @@ int main(int argc, char** argv) {
   sand::app::register_detect(app);
   sand::app::register_make_scenes(app);
   sand::app::register_eval(app);
+  sand::app::register_baseline(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

@@ -1,0 +1,154 @@
+// The paper's baselines (sand/baseline/baseline.hpp) on frames rendered from a real model at a
+// known pose: each method must recover the pose it can reach, and fail the way it should.
+#include <doctest/doctest.h>
+
+#include <algorithm>
+#include <cmath>
+
+#include <glm/gtc/matrix_transform.hpp>
+
+#include "sand/baseline/baseline.hpp"
+#include "sand/engine/error.hpp"
+#include "sand/engine/mesh.hpp"
+#include "sand/eval/pose_error.hpp"
+#include "test_support.hpp"
+
+using namespace sand;
+using sand::test::assets;
+
+namespace {
+
+Intrinsics camera() {
+  Intrinsics K;
+  K.cam = PinholeCamera{572.4, 573.6, 325.3, 242.0};
+  K.width = 640;
+  K.height = 480;
+  return K;
+}
+
+// The LM-O duck (asymmetric), seen from 0.7 m, as a depth-only frame with its footprint as box.
+struct Scene {
+  Mesh mesh;
+  glm::mat4 T;
+  Frame frame;
+  Box box;
+};
+
+Scene render(const glm::mat4& T) {
+  Scene s;
+  s.mesh = load_mesh(assets() / "lmo-models/models/obj_000009.ply");
+  s.T = T;
+  s.frame.K = camera();
+  s.frame.depth = cpu_render_image(s.mesh, T, s.frame.K);
+  int x0 = 1 << 30, y0 = 1 << 30, x1 = -1, y1 = -1;
+  for (int y = 0; y < s.frame.depth.height; ++y)
+    for (int x = 0; x < s.frame.depth.width; ++x)
+      if (s.frame.depth.at(x, y) > 0) {
+        x0 = std::min(x0, x), y0 = std::min(y0, y), x1 = std::max(x1, x), y1 = std::max(y1, y);
+      }
+  REQUIRE(x1 > x0);
+  s.box = Box{static_cast<double>(x0), static_cast<double>(y0), static_cast<double>(x1 + 1), static_cast<double>(y1 + 1), 0.9};
+  return s;
+}
+
+glm::mat4 pose(double angle_deg, glm::vec3 axis, glm::vec3 t) {
+  return glm::rotate(glm::translate(glm::mat4(1.0f), t), static_cast<float>(angle_deg * M_PI / 180.0), glm::normalize(axis));
+}
+
+double add_mm(const Scene& s, const glm::mat4& T_est) {
+  std::vector<glm::vec3> pts(s.mesh.positions.begin(), s.mesh.positions.end());
+  return add_error(pts, T_est, s.T) * 1000.0;
+}
+
+}  // namespace
+
+TEST_CASE("baseline: topbox-icp from the paper's fixed orientation recovers a pose near it, and not a far one") {
+  BaselineParams p;
+  p.method = BaselineMethod::topbox_icp;
+  Baseline b(p);
+  // 12 degrees from the identity: inside ICP's basin from the box's median depth.
+  const Scene near = render(pose(12, {1, 1, 0}, {0.03f, -0.02f, 0.7f}));
+  const BaselineFit f = b.fit(near.frame, {near.box}, near.mesh);
+  REQUIRE(f.found);
+  CHECK(f.starts == 1);
+  CHECK(add_mm(near, f.T_cam_obj) < 5.0);
+  CHECK(f.fitness > 0.2);
+  // A half turn away: the fixed orientation cannot reach it (what the paper's Figure 5 shows).
+  const Scene far = render(pose(180, {0, 1, 0}, {0.03f, -0.02f, 0.7f}));
+  const BaselineFit g = b.fit(far.frame, {far.box}, far.mesh);
+  REQUIRE(g.found);
+  CHECK(add_mm(far, g.T_cam_obj) > 20.0);
+}
+
+TEST_CASE("baseline: more ICP start orientations reach a pose the fixed one cannot") {
+  const Scene far = render(pose(150, {0.3f, 1, 0.2f}, {-0.05f, 0.04f, 0.8f}));
+  BaselineParams p;
+  p.method = BaselineMethod::topbox_icp;
+  p.orientations = 128;  // 64 (about 45 degrees apart) has no start in ICP's basin of this pose
+  Baseline b(p);
+  const BaselineFit f = b.fit(far.frame, {far.box}, far.mesh);
+  REQUIRE(f.found);
+  CHECK(f.starts == 128);
+  CHECK(add_mm(far, f.T_cam_obj) < 5.0);
+}
+
+TEST_CASE("baseline: heatmap-fpfh registers from any orientation and is deterministic by seed") {
+  const Scene s = render(pose(150, {0.3f, 1, 0.2f}, {-0.05f, 0.04f, 0.8f}));
+  BaselineParams p;
+  p.method = BaselineMethod::heatmap_fpfh;
+  Baseline b(p);
+  const BaselineFit f = b.fit(s.frame, {s.box}, s.mesh);
+  REQUIRE(f.found);
+  CHECK(add_mm(s, f.T_cam_obj) < 5.0);
+  Baseline again(p);
+  const BaselineFit g = again.fit(s.frame, {s.box}, s.mesh);
+  CHECK(g.T_cam_obj == f.T_cam_obj);
+  CHECK(g.fitness == f.fitness);
+}
+
+TEST_CASE("baseline: heatmap-icp keeps the best fit over its boxes, the most confident first") {
+  const Scene s = render(pose(10, {0, 0, 1}, {0.0f, 0.0f, 0.75f}));
+  // A decoy box on empty image (no depth), more confident, and the right one.
+  const Box empty{0, 0, 40, 40, 1.0};
+  BaselineParams p;
+  p.method = BaselineMethod::heatmap_icp;
+  Baseline b(p);
+  const BaselineFit f = b.fit(s.frame, {empty, s.box}, s.mesh);
+  REQUIRE(f.found);
+  CHECK(f.box_index == 1);
+  CHECK(add_mm(s, f.T_cam_obj) < 5.0);
+  // topbox-icp takes the most confident box only: nothing to fit there.
+  p.method = BaselineMethod::topbox_icp;
+  Baseline top(p);
+  const BaselineFit g = top.fit(s.frame, {empty, s.box}, s.mesh);
+  CHECK_FALSE(g.found);
+  CHECK(g.reason.find("observed points") != std::string::npos);
+}
+
+TEST_CASE("baseline: bad parameters name the field") {
+  BaselineParams p;
+  p.voxel_m = 0;
+  CHECK(sand::test::error_of([&] { Baseline b(p); }).find("voxel_m") != std::string::npos);
+  p = BaselineParams{};
+  p.icp_distances_m = {0.02, -1};
+  CHECK(sand::test::error_of([&] { validate(p); }).find("ICP distance") != std::string::npos);
+  p = BaselineParams{};
+  p.orientations = 0;
+  CHECK(sand::test::error_of([&] { validate(p); }).find("orientations") != std::string::npos);
+}
+
+TEST_CASE("cli: sand baseline writes BOP CSV of the real frame that sand eval scores, with its time per frame") {
+  const auto dir = sand::test::temp_dir("baseline_cli");
+  const std::string csv = (dir / "r.csv").string();
+  std::string out;
+  REQUIRE(sand::test::run_sand("baseline --validation --method heatmap-icp --dataset " + sand::test::ycbv() +
+                                   " --frame 1 --boxes gt --out-csv " + csv,
+                               out) == 0);
+  CHECK(out.find("heatmap-icp:") != std::string::npos);
+  const std::string text = sand::test::read_file(csv);
+  REQUIRE(text.rfind("scene_id,im_id,obj_id,score,R,t,time", 0) == 0);
+  CHECK(std::count(text.begin(), text.end(), '\n') == 4);  // header + the frame's three objects
+  REQUIRE(sand::test::run_sand("eval --dataset " + sand::test::ycbv() + " --results " + csv, out) == 0);
+  CHECK(out.find("all") != std::string::npos);
+  sand::test::expect_sand_error("baseline --method topbox-icp --dataset " + (dir / "missing").string(), "missing");
+}
