@@ -281,6 +281,24 @@ TEST_CASE("eval: matching, duplicates, missing estimates, presence and the frame
     CHECK(r.counts.instances_ignored == 2);
     CHECK(r.overall.instances == 5);
   }
+  SUBCASE("accuracy by visible fraction: the mugs (0.77) in 0.75-0.9, the rest (0.98-0.99) in 0.9-1") {
+    const sand::EvalResult r = sand::evaluate(ds, rf);
+    REQUIRE(r.visibility.size() == 5);
+    CHECK(r.visibility[0].lo == 0.0);
+    CHECK(r.visibility[4].hi == 1.0);
+    size_t total = 0;
+    for (const auto& b : r.visibility) total += b.summary.instances;
+    CHECK(total == 7);
+    CHECK(r.visibility[3].summary.instances == 2);
+    CHECK(r.visibility[3].summary.estimated == 0);
+    CHECK(r.visibility[3].summary.accuracy_at == 0.0);
+    CHECK(r.visibility[4].summary.instances == 5);
+    CHECK(r.visibility[4].summary.estimated == 3);
+    CHECK(r.visibility[4].summary.accuracy_at == doctest::Approx(3.0 / 5.0));
+    CHECK(r.visibility[4].summary.name == "visib 0.90-1.00");
+    REQUIRE(r.instances[1].visib_fract);
+    CHECK(*r.instances[1].visib_fract == doctest::Approx(0.7744));
+  }
 }
 
 TEST_CASE("eval: sand's JSON results: absent entries are failures, refined boxes against bbox_visib") {

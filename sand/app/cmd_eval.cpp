@@ -82,6 +82,10 @@ void print_table(const Run& r, const EvalArgs& a) {
               "est", "AUC", acc, rec, "mean(mm)", "median", "TP", "FP", "FN", "prec", "recall", "IoU", "n");
   for (const Summary& s : r.eval.objects) print_summary_row(s, std::to_string(s.obj_id).c_str());
   print_summary_row(r.eval.overall, "all");
+  if (!r.eval.visibility.empty()) {
+    std::printf("by visible fraction (scene_gt_info visib_fract):\n");
+    for (const VisibBin& b : r.eval.visibility) print_summary_row(b.summary, "");
+  }
   if (!a.per_instance) return;
   std::printf("%-6s %-6s %-4s %-7s %10s %8s %6s  %s\n", "scene", "im_id", "gt", "obj_id", "error(mm)", "score", "IoU", "row");
   for (const InstanceEval& i : r.eval.instances)
@@ -132,9 +136,17 @@ json run_json(const Run& r) {
   for (const InstanceEval& i : r.eval.instances)
     instances.push_back({{"scene_id", i.scene_id}, {"im_id", i.im_id}, {"gt_index", i.gt_index}, {"obj_id", i.obj_id},
                          {"error_mm", opt_json(i.error_m, 1000)}, {"score", i.error_m ? json(i.score) : json(nullptr)},
-                         {"iou", opt_json(i.iou)}, {"row", i.error_m ? json(i.where) : json(nullptr)}});
+                         {"iou", opt_json(i.iou)}, {"row", i.error_m ? json(i.where) : json(nullptr)},
+                         {"visib_fract", opt_json(i.visib_fract)}});
+  json visibility = json::array();
+  for (const VisibBin& b : r.eval.visibility) {
+    json j = summary_json(b.summary);
+    j["visib_lo"] = b.lo, j["visib_hi"] = b.hi;
+    visibility.push_back(j);
+  }
   return {{"label", r.label}, {"results", r.file.file.string()}, {"format", r.file.format}, {"counts", counts_json(r.eval.counts)},
-          {"overall", summary_json(r.eval.overall)}, {"objects", objects}, {"instances", instances}};
+          {"overall", summary_json(r.eval.overall)}, {"objects", objects}, {"instances", instances},
+          {"visibility", visibility}};
 }
 
 void write_text(const std::string& path, const std::string& text) {

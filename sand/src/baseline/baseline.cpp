@@ -156,33 +156,38 @@ BaselineFit Baseline::fit(const Frame& frame, const std::vector<Box>& boxes, con
     target->OrientNormalsTowardsCameraLocation(Eigen::Vector3d::Zero());
     // ICP of the model's points that face the camera at the current pose (the back of the model
     // has no observed counterpart and drags point-to-plane ICP off), chosen again at each distance.
+    const auto facing_points = [&](const Eigen::Matrix4d& T) {
+      const Eigen::Matrix3d R = T.block<3, 3>(0, 0);
+      const Eigen::Vector3d t = T.block<3, 1>(0, 3);
+      o3g::PointCloud facing;
+      for (size_t i = 0; i < mc.cloud->points_.size(); ++i)
+        if ((R * mc.cloud->normals_[i]).dot(R * mc.cloud->points_[i] + t) < 0) {
+          facing.points_.push_back(mc.cloud->points_[i]);
+          facing.normals_.push_back(mc.cloud->normals_[i]);
+        }
+      return facing;
+    };
     const auto icp = [&](Eigen::Matrix4d T) {
-      reg::RegistrationResult r;
       for (double d : params_.icp_distances_m) {
-        const Eigen::Matrix3d R = T.block<3, 3>(0, 0);
-        const Eigen::Vector3d t = T.block<3, 1>(0, 3);
-        o3g::PointCloud facing;
-        for (size_t i = 0; i < mc.cloud->points_.size(); ++i)
-          if ((R * mc.cloud->normals_[i]).dot(R * mc.cloud->points_[i] + t) < 0) {
-            facing.points_.push_back(mc.cloud->points_[i]);
-            facing.normals_.push_back(mc.cloud->normals_[i]);
-          }
-        if (facing.points_.empty()) return reg::RegistrationResult(T);
+        const o3g::PointCloud facing = facing_points(T);
+        if (facing.points_.empty()) break;
         // Tukey's loss at half the distance: plain least squares point-to-plane ICP diverged here
         // from 2 cm off the true pose (tests/test_baseline.cpp), the robust loss does not.
         const reg::TransformationEstimationPointToPlane point_to_plane(std::make_shared<reg::TukeyLoss>(0.5 * d));
-        r = reg::RegistrationICP(facing, *target, d, T, point_to_plane,
-                                 reg::ICPConvergenceCriteria(1e-6, 1e-6, params_.icp_iterations));
+        const reg::RegistrationResult r = reg::RegistrationICP(
+            facing, *target, d, T, point_to_plane, reg::ICPConvergenceCriteria(1e-6, 1e-6, params_.icp_iterations));
+        // A step that leaves no model point within the distance has diverged (a near-degenerate
+        // system: a flat patch, a wrong orientation): the stage is undone and ICP stops there.
+        if (r.correspondence_set_.empty()) break;
         T = r.transformation_;
       }
-      return r;
+      return reg::EvaluateRegistration(facing_points(T), *target, params_.icp_distances_m.back(), T);
     };
     const auto consider = [&](const reg::RegistrationResult& r) {
       ++best.starts;
       // Over all the model's points (not only those facing the camera at this pose): poses are
       // ranked by how much of the model's surface meets observed points.
       const double fitness = static_cast<double>(r.correspondence_set_.size()) / static_cast<double>(mc.cloud->points_.size());
-      if (!(fitness > 0)) return;  // no model point within the last distance: no fit
       if (!best.found || fitness > best.fitness) {
         best.found = true;
         best.T_cam_obj = to_glm(r.transformation_);
@@ -217,10 +222,8 @@ BaselineFit Baseline::fit(const Frame& frame, const std::vector<Box>& boxes, con
     }
   }
   if (!best.found)
-    best.reason = skipped ? "fewer than " + std::to_string(params_.min_points) + " observed points in each of its " +
-                                std::to_string(skipped) + " box(es) tried"
-                          : "no fit: no model point within " + std::to_string(params_.icp_distances_m.back()) +
-                                " m of an observed point after any of its " + std::to_string(best.starts) + " start(s)";
+    best.reason = "fewer than " + std::to_string(params_.min_points) + " observed points in each of its " +
+                  std::to_string(skipped) + " box(es) tried";
   return best;
 }
 

@@ -1,6 +1,7 @@
 #include "sand/eval/eval.hpp"
 
 #include <algorithm>
+#include <cstdio>
 #include <cctype>
 #include <cmath>
 #include <cstdlib>
@@ -299,7 +300,8 @@ void Evaluator::run() {
         continue;
       }
       targets[key].push_back(out.instances.size());
-      out.instances.push_back(InstanceEval{s, im, static_cast<int>(i), gt[i].obj_id, std::nullopt, 0, std::nullopt, ""});
+      out.instances.push_back(InstanceEval{s, im, static_cast<int>(i), gt[i].obj_id, std::nullopt, 0, std::nullopt, "",
+                                           info ? std::optional<double>(info->visib_fract) : std::nullopt});
     }
   }
   out.counts.scenes = scene_ids.size();
@@ -331,6 +333,23 @@ void Evaluator::run() {
   out.overall.metric = metrics.size() == 1 ? *metrics.begin() : "ADD(-S)";
   out.overall.name = "all";
   summarise(out.overall, all, opt, out.thresholds_m, per_object);
+  const bool visib_known = !all.empty() && std::all_of(all.begin(), all.end(), [](const InstanceEval* i) { return i->visib_fract.has_value(); });
+  if (visib_known) {
+    const std::vector<double> edges = visib_bin_edges();
+    for (size_t b = 0; b + 1 < edges.size(); ++b) {
+      VisibBin bin{edges[b], edges[b + 1], {}};
+      const bool last = b + 2 == edges.size();
+      std::vector<const InstanceEval*> in;
+      for (const InstanceEval* i : all)
+        if (*i->visib_fract >= bin.lo && (*i->visib_fract < bin.hi || (last && *i->visib_fract <= bin.hi))) in.push_back(i);
+      char name[32];
+      std::snprintf(name, sizeof name, "visib %.2f-%.2f", bin.lo, bin.hi);
+      bin.summary.name = name;
+      bin.summary.metric = out.overall.metric;
+      summarise(bin.summary, in, opt, out.thresholds_m, per_object);
+      out.visibility.push_back(std::move(bin));
+    }
+  }
 
   double time_sum = 0;
   size_t timed = 0;
@@ -340,6 +359,8 @@ void Evaluator::run() {
 }
 
 }  // namespace
+
+std::vector<double> visib_bin_edges() { return {0.0, 0.25, 0.5, 0.75, 0.9, 1.0}; }
 
 ResultsFile read_bop_results_csv(const fs::path& file) {
   std::ifstream in(file);

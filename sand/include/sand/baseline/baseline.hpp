@@ -57,9 +57,11 @@ void validate(const BaselineParams& p);
 // What one object's fit gives beside the pose. ICP aligns the model's sampled points that face
 // the camera at the current pose (chosen again at each distance; Tukey's loss at half the
 // distance) to the box's observed points, from the box centre back-projected at the median depth
-// plus the model's radius. fitness = those of the model's points within the last ICP distance of
-// an observed point, as a fraction of all its sampled points (a start that ends at 0 is no fit);
+// plus the model's radius; a stage after which no model point is within its distance has
+// diverged, is undone and ends the fit. fitness = the facing model points within the last ICP
+// distance of an observed point, as a fraction of all its sampled points (0 when none is);
 // rmse = their RMS distance (metres); box_index = the box of the object's list it started from.
+// found: some box had min_points observed points (the detection stands, whatever the fitness).
 struct BaselineFit {
   bool found = false;
   std::string reason;  // why not found
@@ -82,7 +84,8 @@ class Baseline {
   BaselineFit fit(const Frame& frame, const std::vector<Box>& boxes, const Mesh& model);
 
   // Every object of `boxes` (or exactly `objects`, in that order), as sand estimate reports them:
-  // an object is present when a fit was found (score = fitness), with ADD / ADD-S against
+  // an object is present when a fit was found (score = fitness; the baselines keep every
+  // detection, as the paper's hard-filtered detection does), with ADD / ADD-S against
   // frame.gt. time_s = this call's seconds. Throws sand::Error for an object without a model.
   FrameResult run(const Frame& frame, const BoxMap& boxes, ModelLibrary& models, const std::vector<int>& objects = {});
 

@@ -32,6 +32,8 @@
 //   denominator is 0).
 // - refined-box IoU of each matched estimate's refined_box (sand's JSON only) against the
 //   instance's bbox_visib (scene_gt_info.json), where both exist; n/a otherwise.
+// - by visible fraction (EvalResult::visibility), where scene_gt_info gives every target one:
+//   the pooled summary over the instances of each visib_fract bin.
 //
 // Bad input throws sand::Error naming the file and the row: malformed CSV rows (line number),
 // unknown object ids (not in models_info.json), scenes or frames not in the dataset, missing
@@ -102,6 +104,7 @@ struct InstanceEval {
   double score = 0;
   std::optional<double> iou;      // refined box vs bbox_visib
   std::string where;              // the matched row
+  std::optional<double> visib_fract;  // scene_gt_info's, where the dataset has it
 };
 
 struct Summary {
@@ -128,11 +131,21 @@ struct EvalCounts {
   std::optional<double> mean_time_s;  // per covered frame with a time >= 0
 };
 
+// Accuracy by visible fraction: the target instances whose visib_fract lies in [lo, hi) (the
+// last bin includes 1), summarised like the pooled row (name "visib lo-hi"; presence counts 0).
+struct VisibBin {
+  double lo = 0, hi = 1;
+  Summary summary;
+};
+// The bins' edges: 0, 0.25, 0.5, 0.75, 0.9, 1.
+std::vector<double> visib_bin_edges();
+
 struct EvalResult {
   std::vector<double> thresholds_m;
   std::vector<InstanceEval> instances;
   std::vector<Summary> objects;  // every object with a target instance or a row, by obj_id
   Summary overall;
+  std::vector<VisibBin> visibility;  // empty unless every target instance has a visib_fract
   EvalCounts counts;
 };
 
