@@ -4,8 +4,11 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
+#include <filesystem>
 
 #include <glm/gtc/matrix_transform.hpp>
+#include <nlohmann/json.hpp>
 
 #include "sand/baseline/baseline.hpp"
 #include "sand/engine/error.hpp"
@@ -151,4 +154,35 @@ TEST_CASE("cli: sand baseline writes BOP CSV of the real frame that sand eval sc
   REQUIRE(sand::test::run_sand("eval --dataset " + sand::test::ycbv() + " --results " + csv, out) == 0);
   CHECK(out.find("all") != std::string::npos);
   sand::test::expect_sand_error("baseline --method topbox-icp --dataset " + (dir / "missing").string(), "missing");
+}
+
+TEST_CASE("tools/paper_figures.sh: both comparison plots, tables by visible fraction and JSON from one command") {
+  const auto dir = sand::test::temp_dir("paper_figures");
+  std::string out;
+  REQUIRE(sand::test::run_sand("make-scenes --quiet --seed 5 --scenes 1 --width 320 --height 240 --min-objects 3 "
+                               "--max-objects 3 --out " + (dir / "ds").string(), out) == 0);
+  const std::string cfg = (dir / "quick.json").string();
+  sand::test::write_file(cfg, R"({"filter": {"max_iterations": 3, "particles": 32, "proposals": 64}})");
+  const std::string cmd = (sand::test::assets().parent_path() / "tools/paper_figures.sh").string() + " --dataset " +
+                          (dir / "ds").string() + " --out " + (dir / "fig").string() + " --boxes gt --validation --sand-config " +
+                          cfg + " --sand " + SAND_BINARY + " > " + (dir / "log.txt").string() + " 2>&1";
+  const int rc = std::system(cmd.c_str());
+  const std::string log = sand::test::read_file(dir / "log.txt");
+  INFO(log);
+  REQUIRE(rc == 0);
+  for (const char* f : {"fig5_sand_vs_topbox_icp.png", "fig6_stage2_vs_icp_fpfh.png", "fig5.json", "fig6.json", "sand.json",
+                        "topbox-icp.csv", "heatmap-icp.csv", "heatmap-fpfh.csv"})
+    CHECK_MESSAGE(std::filesystem::file_size(dir / "fig" / f) > 0, f);
+  const auto fig6 = nlohmann::json::parse(sand::test::read_file(dir / "fig" / "fig6.json"));
+  REQUIRE(fig6["evaluations"].size() == 3);
+  CHECK(fig6["evaluations"][2]["label"] == "heatmap-fpfh");
+  CHECK(fig6["evaluations"][0]["overall"]["instances"] == 3);
+  CHECK(fig6["evaluations"][1]["visibility"].size() == 5);
+  CHECK(log.find("by visible fraction") != std::string::npos);
+  // --reuse keeps what is there: nothing runs again.
+  const std::string again = (sand::test::assets().parent_path() / "tools/paper_figures.sh").string() + " --dataset " +
+                            (dir / "ds").string() + " --out " + (dir / "fig").string() + " --boxes gt --reuse --sand " +
+                            SAND_BINARY + " > " + (dir / "log2.txt").string() + " 2>&1";
+  REQUIRE(std::system(again.c_str()) == 0);
+  CHECK(sand::test::read_file(dir / "log2.txt").find("heatmap-fpfh: reusing") != std::string::npos);
 }
