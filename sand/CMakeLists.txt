@@ -56,22 +56,22 @@ add_library(sand_synth STATIC
 add_library(sand::synth ALIAS sand_synth)
 target_link_libraries(sand_synth PUBLIC sand::io sand::symmetry PRIVATE opencv_imgcodecs opencv_imgproc sand::warnings)
 
+# The paper's baselines: Open3D registration in place of the particle filter (so3_grid from stage 2).
+add_library(sand_baseline STATIC src/baseline/baseline.cpp)
+add_library(sand::baseline ALIAS sand_baseline)
+target_link_libraries(sand_baseline PUBLIC sand::io PRIVATE sand::eval sand::stage2 Open3D::Open3D sand::warnings)
+
 add_library(sand_estimator STATIC
   src/estimate_config.cpp
   src/estimator.cpp)
 add_library(sand::estimator ALIAS sand_estimator)
-target_link_libraries(sand_estimator PUBLIC sand::stage2 sand::io PRIVATE sand::eval sand::warnings)
+target_link_libraries(sand_estimator PUBLIC sand::stage2 sand::io PRIVATE sand::eval sand::baseline sand::warnings)
 
 # Both stages: stage 1 (sand::detector) in front of stage 2 (sand::estimator).
 add_library(sand_pipeline STATIC src/pipeline.cpp)
 add_library(sand::pipeline ALIAS sand_pipeline)
 target_link_libraries(sand_pipeline PUBLIC sand::estimator sand::detector PRIVATE sand::warnings)
 target_compile_definitions(sand_pipeline PRIVATE SAND_ASSETS_DIR="${PROJECT_SOURCE_DIR}/assets")
-
-# The paper's baselines: Open3D registration in place of the particle filter (so3_grid from stage 2).
-add_library(sand_baseline STATIC src/baseline/baseline.cpp)
-add_library(sand::baseline ALIAS sand_baseline)
-target_link_libraries(sand_baseline PUBLIC sand::io PRIVATE sand::eval sand::stage2 Open3D::Open3D sand::warnings)
 
 add_executable(sand
   app/main.cpp

@@ -258,3 +258,59 @@ TEST_CASE("pipeline: stage 1 picks the classes with models, or exactly the objec
   CHECK(e.result.time_s > e.stage2_s);
   CHECK(p.estimator().context().validation_errors() == 0);
 }
+
+TEST_CASE("estimator: the ICP polish (config.polish) replaces an estimate only by a pose the weight scores no lower") {
+  const sand::BopDataset ds(ycbv());
+  const sand::Frame frame = ds.load_frame(0, 1);
+  sand::ModelLibrary models(ds);
+  const sand::BoxMap gt = sand::gt_boxes(ds, frame);
+  sand::EstimateConfig cfg = small_config();
+  sand::Estimator plain(cfg, validated());
+  const sand::FrameEstimate a = plain.estimate(frame, gt, models);
+  CHECK(a.polished == 0);
+  CHECK(a.polish_s == 0);
+  cfg.polish.icp = true;
+  sand::Estimator polishing(cfg, validated());
+  const sand::FrameEstimate b = polishing.estimate(frame, gt, models);
+  REQUIRE(a.result.objects.size() == b.result.objects.size());
+  size_t changed = 0, present = 0;
+  for (size_t i = 0; i < a.result.objects.size(); ++i) {
+    const sand::ObjectEstimate &x = a.result.objects[i].estimate, &y = b.result.objects[i].estimate;
+    // The search is the same (same seed); only the pose of a replaced estimate differs.
+    CHECK(x.best_weight == y.best_weight);
+    CHECK(x.iterations == y.iterations);
+    present += x.present;
+    changed += x.T_cam_obj != y.T_cam_obj;
+  }
+  CHECK(changed == b.polished);
+  CHECK(b.polished <= present);
+  CHECK(b.polish_s > 0);
+  // The weights of the poses it kept, re-scored in one pass: never below the estimate's.
+  sand::ParticleFilter filter(sand::test::gpu(), std::vector<sand::Mesh>{models.mesh(8), models.mesh(14), models.mesh(21)},
+                              cfg.filter);
+  const std::vector<glm::vec4> colour = sand::observed_colour(frame.rgb, frame.depth);
+  const sand::Observation obs{&frame.depth, frame.K, &colour};
+  std::vector<sand::ObjectQuery> q;
+  for (uint32_t m = 0; m < 3; ++m) {
+    const int id = std::vector<int>{8, 14, 21}[m];
+    q.push_back({id, m, sand::clip_boxes(gt.at(id), 640, 480)});
+  }
+  filter.load(obs, q);
+  std::vector<sand::gpu::Particle> parts = filter.particles();
+  for (uint32_t o = 0; o < 3; ++o) {
+    const uint32_t first = filter.objects()[o].range.x;
+    const auto& before = a.result.objects[o].estimate;
+    const auto& after = b.result.objects[o].estimate;
+    parts[first] = sand::make_particle(before.T_cam_obj, o + before.box_index, o);
+    parts[first + 1] = sand::make_particle(after.T_cam_obj, o + after.box_index, o);
+  }
+  filter.set_particles(parts);
+  filter.score();
+  const std::vector<sand::gpu::TileScore> sc = filter.scores();
+  for (uint32_t o = 0; o < 3; ++o) {
+    const uint32_t first = filter.objects()[o].range.x;
+    CHECK(sc[first + 1].weight.x >= sc[first].weight.x);
+  }
+  cfg.polish.iterations = 0;
+  CHECK(error_of([&] { sand::validate(cfg); }).find("polish.iterations") != std::string::npos);
+}

@@ -120,6 +120,12 @@ void visit_noise(BoxNoise& n, F&& f) {
   f("distractors", n.distractors);
 }
 
+template <class F>
+void visit_polish(PolishOptions& p, F&& f) {
+  f("icp", p.icp);
+  f("iterations", p.iterations);
+}
+
 template <class Visit>
 json object_of(Visit&& visit) {
   json out = json::object();
@@ -158,18 +164,21 @@ std::string config_json(const EstimateConfig& config) {
   EstimateConfig c = config;
   json doc = {{"filter", filter_params_to_json(c.filter)},
               {"detector", object_of([&](auto&& f) { visit_detector(c.detector, f); })},
-              {"box_noise", object_of([&](auto&& f) { visit_noise(c.box_noise, f); })}};
+              {"box_noise", object_of([&](auto&& f) { visit_noise(c.box_noise, f); })},
+              {"polish", object_of([&](auto&& f) { visit_polish(c.polish, f); })}};
   return doc.dump(2) + "\n";
 }
 
 namespace {
 void apply_doc(const json& doc, const std::string& where, EstimateConfig& config) {
-  if (!doc.is_object()) throw Error(where + " must be a JSON object {\"filter\": {...}, \"detector\": {...}, \"box_noise\": {...}}");
+  if (!doc.is_object())
+    throw Error(where + " must be a JSON object {\"filter\": {...}, \"detector\": {...}, \"box_noise\": {...}, \"polish\": {...}}");
   for (const auto& [key, value] : doc.items()) {
     if (key == "filter") filter_params_from_json(value, where + " filter", config.filter);
     else if (key == "detector") apply_object(value, where + " detector", [&](auto&& f) { visit_detector(config.detector, f); });
     else if (key == "box_noise") apply_object(value, where + " box_noise", [&](auto&& f) { visit_noise(config.box_noise, f); });
-    else throw Error(where + ": unknown key \"" + key + "\" (a configuration has \"filter\", \"detector\" and \"box_noise\")");
+    else if (key == "polish") apply_object(value, where + " polish", [&](auto&& f) { visit_polish(config.polish, f); });
+    else throw Error(where + ": unknown key \"" + key + "\" (a configuration has \"filter\", \"detector\", \"box_noise\" and \"polish\")");
   }
 }
 }  // namespace
@@ -230,6 +239,7 @@ void validate(const EstimateConfig& c) {
   need(c.detector.min_box > 0, "detector.min_box must be > 0 pixels" + got(c.detector.min_box));
   need(c.box_noise.jitter >= 0, "box_noise.jitter must be >= 0" + got(c.box_noise.jitter));
   need(c.box_noise.distractors >= 0, "box_noise.distractors must be >= 0" + got(c.box_noise.distractors));
+  need(c.polish.iterations >= 1, "polish.iterations must be at least 1" + got(c.polish.iterations));
 }
 
 }  // namespace sand

@@ -4,6 +4,7 @@
 #include <chrono>
 #include <optional>
 
+#include "sand/baseline/baseline.hpp"
 #include "sand/engine/error.hpp"
 #include "sand/eval/pose_error.hpp"
 #include "sand/stage2/observed_colour.hpp"
@@ -112,11 +113,56 @@ void evaluate(ObjectResult& r, const Frame& frame, ModelLibrary& models) {
                    [&]() -> const std::vector<glm::vec3>& { return models.eval_points(r.estimate.obj_id); });
 }
 
+// config.polish: ICP from each present estimate on its box; the polished pose and the estimate
+// scored side by side in one pass; the polished pose kept where its weight is not lower.
+size_t polish(ParticleFilter& filter, Baseline& icp, const Observation& obs, const Frame& frame, const Plan& p,
+              ModelLibrary& models, std::vector<ObjectEstimate>& est) {
+  std::vector<std::optional<glm::mat4>> cand(p.queries.size());
+  bool any = false;
+  for (size_t o = 0; o < p.queries.size(); ++o) {
+    if (!est[o].present || est[o].iterations == 0) continue;
+    const BaselineFit f = icp.refine(frame, est[o].box, models.mesh(p.mesh_ids[o]), est[o].T_cam_obj);
+    if (f.found) cand[o] = f.T_cam_obj, any = true;
+  }
+  if (!any) return 0;
+  filter.load(obs, p.queries);
+  std::vector<gpu::Particle> parts = filter.particles();
+  const auto& objects = filter.objects();
+  std::vector<uint32_t> first_box(p.queries.size(), 0);
+  for (size_t o = 1; o < p.queries.size(); ++o)
+    first_box[o] = first_box[o - 1] + static_cast<uint32_t>(p.queries[o - 1].boxes.size());
+  for (size_t o = 0; o < p.queries.size(); ++o) {
+    if (!cand[o] || objects[o].range.y < 2) continue;
+    const uint32_t own = first_box[o] + est[o].box_index, ob = static_cast<uint32_t>(o);
+    parts[objects[o].range.x] = make_particle(est[o].T_cam_obj, own, ob);
+    parts[objects[o].range.x + 1] = make_particle(*cand[o], own, ob);
+  }
+  filter.set_particles(parts);
+  filter.score();
+  const std::vector<gpu::TileScore> sc = filter.scores();
+  size_t n = 0;
+  for (size_t o = 0; o < p.queries.size(); ++o) {
+    if (!cand[o] || objects[o].range.y < 2) continue;
+    if (sc[objects[o].range.x + 1].weight.x >= sc[objects[o].range.x].weight.x) {
+      est[o].T_cam_obj = *cand[o];
+      ++n;
+    }
+  }
+  return n;
+}
+
 }  // namespace
 
 Estimator::Estimator(EstimateConfig config, const ContextOptions& device) : config_(std::move(config)) {
   validate(config_);
   ctx_ = std::make_unique<Context>(device);
+  if (config_.polish.icp) {
+    BaselineParams bp;
+    bp.icp_distances_m = {0.02, 0.01};
+    bp.icp_iterations = static_cast<int>(config_.polish.iterations);
+    bp.seed = config_.filter.seed;
+    polish_ = std::make_unique<Baseline>(bp);
+  }
 }
 
 Estimator::~Estimator() = default;
@@ -151,6 +197,11 @@ FrameEstimate Estimator::estimate(const Frame& frame, const BoxMap& boxes, Model
     const Observation obs{&frame.depth, frame.K, &colour};
     t0 = Clock::now();
     est = filter.estimate(obs, plan.queries, options.progress);
+    if (polish_) {
+      const auto tp = Clock::now();
+      out.polished = polish(filter, *polish_, obs, frame, plan, models, est);
+      out.polish_s = seconds_since(tp);
+    }
     out.stage2_s = seconds_since(t0);
     if (options.score_gt) out.gt_scores = score_gt(filter, obs, frame, plan, est);
     if (ctx_->validation_enabled() && ctx_->validation_errors() > 0)

@@ -6,7 +6,8 @@
 //   {"filter": {the keys of a results JSON's "params" block (sand/io/results.hpp), units in the
 //               names: "epsilon_m", "sigma_r0_deg", ...},
 //    "detector": {"min_peak", "top_k", "min_box"},
-//    "box_noise": {"jitter", "distractors"}}
+//    "box_noise": {"jitter", "distractors"},
+//    "polish": {"icp", "iterations"}}
 // A file may give any subset of the keys: the others keep the value they had (the preset's).
 // An unknown key, a value of the wrong type (a string for a number, a negative or fractional
 // count) is an error naming the file and the key; validate() then checks the ranges.
@@ -26,10 +27,22 @@ struct DetectorBoxOptions {
   double min_box = 40;    // pixels: the smallest object box the pyramid covers
 };
 
+// An ICP polish of each present estimate after the filter (issue 24 item 2; off by default):
+// point-to-plane ICP (sand/baseline/baseline.hpp: the model points facing the camera, Tukey's
+// loss) at 2 cm then 1 cm, `iterations` each, from the estimate on its box's observed points.
+// The polished pose replaces the estimate only when its weight, scored beside the estimate in
+// one pass of the filter (without the explained-away pixels), is not lower. best_weight stays
+// the search's.
+struct PolishOptions {
+  bool icp = false;
+  uint32_t iterations = 10;
+};
+
 struct EstimateConfig {
   FilterParams filter = sand_defaults();
   DetectorBoxOptions detector;
   BoxNoise box_noise;  // its seed is the filter's (filter.seed)
+  PolishOptions polish;
 };
 
 // The defaults of a run: the filter with `weight` and the search `search` (set_search); the

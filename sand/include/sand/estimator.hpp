@@ -11,7 +11,7 @@
 // What a call does, in order: the configuration's box noise (box_noise, seeded by filter.seed)
 // on the given boxes; boxes clipped to the image; an object whose boxes all lie outside the
 // image, or that has none, is absent with that reason without running; the filter on the others;
-// evaluation against frame.gt. Per-model work is done once per run: `models` keeps each mesh
+// the ICP polish where config.polish asks for it; evaluation against frame.gt. Per-model work is done once per run: `models` keeps each mesh
 // and its evaluation points, the Estimator each model's FilterModel (its LOD and albedo, by mesh
 // file and filter.lod_triangles), for the frames that follow.
 #include <cstdint>
@@ -29,6 +29,8 @@
 #include "sand/stage2/filter.hpp"
 
 namespace sand {
+
+class Baseline;  // sand/baseline/baseline.hpp: the ICP of config.polish
 
 struct EstimateOptions {
   std::vector<int> objects;  // the ids to look for, in this order; empty: every id of the boxes, ascending
@@ -59,6 +61,8 @@ struct FrameEstimate {
   std::string device;                 // the Vulkan device's name
   std::map<int, Box> input_box;       // per object that ran: its most confident (clipped) box
   std::vector<GtScore> gt_scores;     // per object that ran, with EstimateOptions::score_gt
+  size_t polished = 0;                // estimates config.polish replaced (polish.icp)
+  double polish_s = 0;                // its seconds (in time_s)
 };
 
 class Estimator {
@@ -85,6 +89,7 @@ class Estimator {
   EstimateConfig config_;
   std::unique_ptr<Context> ctx_;
   std::map<std::pair<std::filesystem::path, size_t>, FilterModel> filter_models_;  // by mesh file, lod_triangles
+  std::unique_ptr<Baseline> polish_;  // config.polish.icp: keeps each model's points for the run
 };
 
 }  // namespace sand

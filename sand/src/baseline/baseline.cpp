@@ -128,6 +128,14 @@ const Baseline::ModelCloud& Baseline::model_cloud(const Mesh& model) {
 }
 
 BaselineFit Baseline::fit(const Frame& frame, const std::vector<Box>& boxes, const Mesh& model) {
+  return fit_from(frame, boxes, model, nullptr);
+}
+
+BaselineFit Baseline::refine(const Frame& frame, const Box& box, const Mesh& model, const glm::mat4& T0) {
+  return fit_from(frame, {box}, model, &T0);
+}
+
+BaselineFit Baseline::fit_from(const Frame& frame, const std::vector<Box>& boxes, const Mesh& model, const glm::mat4* T0) {
   const ModelCloud& mc = model_cloud(model);
   BaselineFit best;
   if (boxes.empty()) {
@@ -138,7 +146,7 @@ BaselineFit Baseline::fit(const Frame& frame, const std::vector<Box>& boxes, con
   std::vector<uint32_t> order(boxes.size());
   for (uint32_t j = 0; j < order.size(); ++j) order[j] = j;
   std::stable_sort(order.begin(), order.end(), [&](uint32_t a, uint32_t b) { return boxes[a].c > boxes[b].c; });
-  order.resize(params_.method == BaselineMethod::topbox_icp ? 1 : std::min<size_t>(order.size(), params_.boxes));
+  order.resize(T0 || params_.method == BaselineMethod::topbox_icp ? 1 : std::min<size_t>(order.size(), params_.boxes));
   const std::vector<glm::vec4> rotations =
       params_.orientations == 1 ? std::vector<glm::vec4>{glm::vec4(0, 0, 0, 1)} : so3_grid(params_.orientations);
   const double v = params_.voxel_m;
@@ -196,6 +204,13 @@ BaselineFit Baseline::fit(const Frame& frame, const std::vector<Box>& boxes, con
         best.box_index = j;
       }
     };
+    if (T0) {
+      Eigen::Matrix4d T;
+      for (int r = 0; r < 4; ++r)
+        for (int c = 0; c < 4; ++c) T(r, c) = (*T0)[c][r];
+      consider(icp(T));
+      continue;
+    }
     if (params_.method == BaselineMethod::heatmap_fpfh) {
       auto feat = reg::ComputeFPFHFeature(*target, o3g::KDTreeSearchParamHybrid(5.0 * v, 100));
       const reg::CorrespondenceCheckerBasedOnEdgeLength edge(0.9);

@@ -82,6 +82,10 @@ class Baseline {
 
   // One object: its boxes (any order; Box::c the confidence) on the frame's depth.
   BaselineFit fit(const Frame& frame, const std::vector<Box>& boxes, const Mesh& model);
+  // The same ICP (params().icp_distances_m) from the pose T0 on the observed points of one box:
+  // a refinement of another method's estimate (sand estimate's polish). found is false only
+  // when the box has fewer than min_points observed points.
+  BaselineFit refine(const Frame& frame, const Box& box, const Mesh& model, const glm::mat4& T0);
 
   // Every object of `boxes` (or exactly `objects`, in that order), as sand estimate reports them:
   // an object is present when a fit was found (score = fitness; the baselines keep every
@@ -92,6 +96,7 @@ class Baseline {
  private:
   struct ModelCloud;
   const ModelCloud& model_cloud(const Mesh& model);
+  BaselineFit fit_from(const Frame& frame, const std::vector<Box>& boxes, const Mesh& model, const glm::mat4* T0);
   BaselineParams params_;
   std::map<std::string, std::unique_ptr<ModelCloud>> clouds_;  // by mesh name + size: sampled once per run
 };
