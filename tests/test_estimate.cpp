@@ -6,6 +6,7 @@
 #include <filesystem>
 #include <fstream>
 #include <functional>
+#include <regex>
 #include <set>
 #include <sstream>
 #include <tuple>
@@ -694,4 +695,29 @@ TEST_CASE("estimate cli: the sand weight and search by default, the paper's on r
   CHECK(s2["weight"] == "sand");  // the rest keep the preset's values
   CHECK(s2["proposal_boxes"] == sand_lib.proposal_boxes);
   CHECK(s2["max_iterations"] == 2);
+}
+
+TEST_CASE("estimate cli: both stages twice on the demo frame, same seed and device: the same files, byte for byte") {
+  // Everything but the seconds: the JSON's "time_s" and the CSV's time column are blanked first
+  // (the only values that may differ between two runs of the same input).
+  const fs::path dir = sand::test::temp_dir("determinism");
+  const std::string small = sand::test::filter_config("\"max_iterations\": 4, \"particles\": 32, \"proposals\": 256");
+  std::string files[2][2];
+  for (int run = 0; run < 2; ++run) {
+    const std::string json = (dir / ("r" + std::to_string(run) + ".json")).string();
+    const std::string csv = (dir / ("r" + std::to_string(run) + ".csv")).string();
+    std::string out;
+    REQUIRE(run_sand("estimate --validation --quiet --dataset " + ycbv() + " --frame 1 --boxes detector" + small +
+                         " --out-json " + json + " --out-csv " + csv,
+                     out) == 0);
+    std::string j = read_file(json), c = read_file(csv);
+    REQUIRE(j.find("\"time_s\"") != std::string::npos);
+    j = std::regex_replace(j, std::regex("\"time_s\": *[-0-9.eE+]+"), "\"time_s\": T");
+    c = std::regex_replace(c, std::regex(",[-0-9.eE+]+\n"), ",T\n");  // time is the last column
+    files[run][0] = j;
+    files[run][1] = c;
+  }
+  CHECK(files[0][0] == files[1][0]);
+  CHECK(files[0][1] == files[1][1]);
+  CHECK(std::count(files[0][1].begin(), files[0][1].end(), '\n') >= 2);  // at least one present object
 }
