@@ -93,7 +93,7 @@ fs::path path_arg(const py::object& o) {
 sand::ContextOptions device_options(const std::string& device, bool validation) {
   sand::ContextOptions o;
   o.device = sand::resolve_device_request(device);
-  o.validation = validation;
+  o.validation = sand::resolve_validation_request(validation);
   return o;
 }
 

@@ -36,9 +36,12 @@ target_compile_definitions(sand_tests PRIVATE
 add_dependencies(sand_tests sand)
 
 # Every test runs on lavapipe with the validation layer on (tests/main.cpp fails a test process
-# that saw any validation error). The loader is pointed at the lavapipe ICD alone.
+# that saw any validation error; SAND_VALIDATION=1 turns it on in every `sand` the tests start,
+# and run_sand fails the test on a validation error in their output). The loader is pointed at
+# the lavapipe ICD alone.
 set(SAND_TEST_ENV
   "SAND_DEVICE=cpu"
+  "SAND_VALIDATION=1"
   "VK_ICD_FILENAMES=/usr/share/vulkan/icd.d/lvp_icd.x86_64.json"
   "GLIBC_TUNABLES=glibc.malloc.trim_threshold=2147483647:glibc.malloc.mmap_threshold=33554432")
 doctest_discover_tests(sand_tests

@@ -129,3 +129,14 @@ TEST_CASE("cli: bad input gives a clear error and exit code 2") {
     CHECK(out.find("bogus") != std::string::npos);
   }
 }
+
+TEST_CASE("cli: SAND_VALIDATION=1 turns the validation layer on in every sand the tests start; another value is an error") {
+  std::string out;
+  REQUIRE(run_sand("info --verbose", out, "SAND_VALIDATION=1") == 0);
+  CHECK(out.find("Vulkan validation layer on") != std::string::npos);
+  REQUIRE(run_sand("info --verbose", out, "SAND_VALIDATION=0") == 0);
+  CHECK(out.find("Vulkan validation layer on") == std::string::npos);
+  REQUIRE(run_sand("info --verbose --validation", out, "SAND_VALIDATION=0") == 0);
+  CHECK(out.find("Vulkan validation layer on") != std::string::npos);
+  sand::test::expect_sand_error("info", "SAND_VALIDATION must be 0 or 1", "SAND_VALIDATION=yes");
+}

@@ -49,6 +49,9 @@ int run_sand(const std::string& args, std::string& output, const std::string& en
   size_t n = 0;
   while ((n = fread(buf.data(), 1, buf.size(), pipe)) > 0) output.append(buf.data(), n);
   const int status = pclose(pipe);
+  // Every subprocess runs with the validation layer (SAND_VALIDATION=1 in the ctest environment):
+  // a message of severity error fails the calling test, whatever the exit code.
+  CHECK_MESSAGE(output.find("[vulkan] error:") == std::string::npos, "a Vulkan validation error in `sand " << args << "`:\n" << output);
   return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
 }
 

@@ -139,6 +139,13 @@ std::string resolve_device_request(const std::string& cli_value) {
   return "auto";
 }
 
+bool resolve_validation_request(bool cli_flag) {
+  const char* env = std::getenv("SAND_VALIDATION");
+  const std::string v = env ? env : "";
+  if (!v.empty() && v != "0" && v != "1") throw Error("SAND_VALIDATION must be 0 or 1, not '" + v + "'");
+  return cli_flag || v == "1";
+}
+
 Context::Context(const ContextOptions& options) : options_(options), counters_(std::make_unique<Counters>()) {
   vk::ApplicationInfo app{"sand", VK_MAKE_API_VERSION(0, 0, 1, 0), "sand", 1, VK_API_VERSION_1_2};
   std::vector<const char*> layers, extensions;
@@ -208,8 +215,9 @@ Context::Context(const ContextOptions& options) : options_(options), counters_(s
   physical_ = std::move(devices[*pick]);
   queue_family_ = *find_queue_family(physical_);
   if (options.verbose)
-    std::fprintf(stderr, "sand: using device %u: %s (%s, %s %s)\n", chosen_.index, chosen_.name.c_str(),
-                 chosen_.type.c_str(), chosen_.driver_name.c_str(), chosen_.driver_info.c_str());
+    std::fprintf(stderr, "sand: using device %u: %s (%s, %s %s)%s\n", chosen_.index, chosen_.name.c_str(),
+                 chosen_.type.c_str(), chosen_.driver_name.c_str(), chosen_.driver_info.c_str(),
+                 validation_ ? ", Vulkan validation layer on" : "");
 
   const float priority = 1.0f;
   vk::DeviceQueueCreateInfo qinfo{{}, queue_family_, 1, &priority};

@@ -17,14 +17,14 @@ void add_device_flags(CLI::App& cmd, DeviceFlags& flags) {
   cmd.add_option("--device", flags.device,
                  "Vulkan device: auto (discrete GPU, then integrated, then CPU), cpu, gpu, or an index "
                  "from `sand info`. Default: $SAND_DEVICE, else auto");
-  cmd.add_flag("--validation", flags.validation, "Enable the Vulkan validation layer and print its messages");
+  cmd.add_flag("--validation", flags.validation, "Enable the Vulkan validation layer and print its messages (also: SAND_VALIDATION=1)");
   cmd.add_flag("--verbose", flags.verbose, "Log device selection");
 }
 
 ContextOptions context_options(const DeviceFlags& flags) {
   ContextOptions o;
   o.device = resolve_device_request(flags.device);
-  o.validation = flags.validation;
+  o.validation = resolve_validation_request(flags.validation);
   o.verbose = flags.verbose;
   return o;
 }

@@ -5,7 +5,8 @@
 // Device choice: "auto" prefers a discrete GPU, then an integrated one, then a virtual one, then
 // a CPU device (lavapipe); "cpu" and "gpu" take the first device of that kind; a number takes
 // that index of `list_devices()`. When nothing fits, sand::Error says why each device was
-// rejected. The environment variable SAND_DEVICE is read by `resolve_device_request`.
+// rejected. The environment variable SAND_DEVICE is read by `resolve_device_request`,
+// SAND_VALIDATION by `resolve_validation_request`.
 #include <cstdint>
 #include <memory>
 #include <string>
@@ -23,6 +24,10 @@ struct ContextOptions {
 
 // Returns `cli_value` if the user gave one, else $SAND_DEVICE if set, else "auto".
 std::string resolve_device_request(const std::string& cli_value);
+// True when the user asked for the validation layer (`cli_flag`) or $SAND_VALIDATION is 1 (the
+// test suite sets it for every process it starts). Throws sand::Error for another value than
+// empty, 0 or 1.
+bool resolve_validation_request(bool cli_flag);
 
 struct DeviceReport {
   uint32_t index = 0;
