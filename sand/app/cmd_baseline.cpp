@@ -37,16 +37,10 @@ void print_fits(const FrameResult& f, const ModelLibrary& models) {
               "starts", "box", "metric", "error(mm)", "<0.1d", "ADD-S(mm)", "reason");
   for (const ObjectResult& r : f.objects) {
     const ObjectEstimate& e = r.estimate;
-    char err[32] = "-", ok[8] = "-", adds[32] = "-";
-    if (r.adds_m) std::snprintf(adds, sizeof adds, "%.1f", *r.adds_m * 1000);
-    if (r.error_m) {
-      std::snprintf(err, sizeof err, "%.1f", *r.error_m * 1000);
-      const ModelInfo* info = models.info(e.obj_id);
-      if (info && info->diameter > 0) std::snprintf(ok, sizeof ok, "%s", *r.error_m < 0.1 * info->diameter ? "yes" : "no");
-    }
+    const ErrorCells c = error_cells(r, models);
     std::printf("%-7d %-22s %-7s %7.3f %8.2f %6u %4u %-6s %9s %6s %9s  %s\n", e.obj_id, r.name.c_str(), e.present ? "yes" : "no",
-                e.best_weight, e.mean_weight * 1000, e.iterations, e.box_index, r.error_m ? r.metric.c_str() : "-", err, ok,
-                adds, e.reason.c_str());
+                e.best_weight, e.mean_weight * 1000, e.iterations, e.box_index, r.error_m ? r.metric.c_str() : "-",
+                c.error.c_str(), c.within.c_str(), c.adds.c_str(), e.reason.c_str());
   }
 }
 

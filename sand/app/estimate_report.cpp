@@ -31,22 +31,27 @@ void print_stage1(const Stage1& s, double min_peak) {
   std::fflush(stdout);
 }
 
+ErrorCells error_cells(const ObjectResult& r, const ModelLibrary& models) {
+  char err[32] = "-", ok[8] = "-", adds[32] = "-";
+  if (r.adds_m) std::snprintf(adds, sizeof adds, "%.1f", *r.adds_m * 1000);
+  if (r.error_m) {
+    std::snprintf(err, sizeof err, "%.1f", *r.error_m * 1000);
+    const ModelInfo* info = models.info(r.estimate.obj_id);
+    const double d = info ? info->diameter : 0;
+    if (d > 0) std::snprintf(ok, sizeof ok, "%s", *r.error_m < 0.1 * d ? "yes" : "no");
+  }
+  return {err, ok, adds};
+}
+
 void print_table(const FrameResult& f, const ModelLibrary& models) {
   std::printf("%-7s %-22s %-7s %7s %7s %6s %5s %-6s %9s %6s %9s  %s\n", "obj_id", "name", "present", "best", "mean",
               "iters", "conv", "metric", "error(mm)", "<0.1d", "ADD-S(mm)", "reason");
   for (const ObjectResult& r : f.objects) {
     const ObjectEstimate& e = r.estimate;
-    char err[32] = "-", ok[8] = "-", adds[32] = "-";
-    if (r.adds_m) std::snprintf(adds, sizeof adds, "%.1f", *r.adds_m * 1000);
-    if (r.error_m) {
-      std::snprintf(err, sizeof err, "%.1f", *r.error_m * 1000);
-      const ModelInfo* info = models.info(e.obj_id);
-      const double d = info ? info->diameter : 0;
-      if (d > 0) std::snprintf(ok, sizeof ok, "%s", *r.error_m < 0.1 * d ? "yes" : "no");
-    }
+    const ErrorCells c = error_cells(r, models);
     std::printf("%-7d %-22s %-7s %7.3f %7.3f %6u %5s %-6s %9s %6s %9s  %s\n", e.obj_id, r.name.c_str(),
                 e.present ? "yes" : "no", e.best_weight, e.mean_weight, e.iterations, e.converged ? "yes" : "no",
-                r.error_m ? r.metric.c_str() : "-", err, ok, adds, e.reason.c_str());
+                r.error_m ? r.metric.c_str() : "-", c.error.c_str(), c.within.c_str(), c.adds.c_str(), e.reason.c_str());
   }
 }
 

@@ -14,6 +14,11 @@ ProgressFn progress_line(bool quiet);
 void print_stage1(const Stage1& s, double min_peak);
 // The per-object table (presence, weights, iterations, ADD / ADD-S and whether under 0.1 x diameter).
 void print_table(const FrameResult& f, const ModelLibrary& models);
+// Its error columns, "-" where unknown: the error (mm), "yes"/"no" for under 0.1 x diameter, ADD-S (mm).
+struct ErrorCells {
+  std::string error, within, adds;
+};
+ErrorCells error_cells(const ObjectResult& r, const ModelLibrary& models);
 // --score-gt's table (GtScore).
 void print_gt_scores(const std::vector<GtScore>& rows);
 // "stage 2: ... s for N object(s) x P particles ...".

@@ -55,6 +55,13 @@ Plan make_plan(const Frame& frame, const BoxMap& boxes, ModelLibrary& models, co
   return p;
 }
 
+// Each query's first box in the filter's flattened box list.
+std::vector<uint32_t> first_boxes(const Plan& p) {
+  std::vector<uint32_t> first(p.queries.size(), 0);
+  for (size_t o = 1; o < p.queries.size(); ++o) first[o] = first[o - 1] + static_cast<uint32_t>(p.queries[o - 1].boxes.size());
+  return first;
+}
+
 // The estimate and the ground-truth pose (with every box of the object, as many as there are
 // particle slots) scored in one pass of the filter that made the estimates.
 std::vector<GtScore> score_gt(ParticleFilter& filter, const Observation& obs, const Frame& frame, const Plan& p,
@@ -62,9 +69,7 @@ std::vector<GtScore> score_gt(ParticleFilter& filter, const Observation& obs, co
   filter.load(obs, p.queries);
   std::vector<gpu::Particle> parts = filter.particles();
   const auto& objects = filter.objects();
-  std::vector<uint32_t> first_box(p.queries.size(), 0);
-  for (size_t o = 1; o < p.queries.size(); ++o)
-    first_box[o] = first_box[o - 1] + static_cast<uint32_t>(p.queries[o - 1].boxes.size());
+  const std::vector<uint32_t> first_box = first_boxes(p);
   std::vector<GtScore> rows(p.queries.size());
   for (size_t o = 0; o < p.queries.size(); ++o) {
     rows[o].obj_id = p.queries[o].obj_id;
@@ -128,9 +133,7 @@ size_t polish(ParticleFilter& filter, Baseline& icp, const Observation& obs, con
   filter.load(obs, p.queries);
   std::vector<gpu::Particle> parts = filter.particles();
   const auto& objects = filter.objects();
-  std::vector<uint32_t> first_box(p.queries.size(), 0);
-  for (size_t o = 1; o < p.queries.size(); ++o)
-    first_box[o] = first_box[o - 1] + static_cast<uint32_t>(p.queries[o - 1].boxes.size());
+  const std::vector<uint32_t> first_box = first_boxes(p);
   for (size_t o = 0; o < p.queries.size(); ++o) {
     if (!cand[o] || objects[o].range.y < 2) continue;
     const uint32_t own = first_box[o] + est[o].box_index, ob = static_cast<uint32_t>(o);
