@@ -51,6 +51,13 @@ void validate(const BaselineParams& p) {
 
 namespace {
 
+Eigen::Matrix4d to_eigen(const glm::mat4& T) {
+  Eigen::Matrix4d E;
+  for (int r = 0; r < 4; ++r)
+    for (int c = 0; c < 4; ++c) E(r, c) = T[c][r];
+  return E;
+}
+
 glm::mat4 to_glm(const Eigen::Matrix4d& E) {
   glm::mat4 T(1.0f);
   for (int r = 0; r < 4; ++r)
@@ -71,9 +78,8 @@ std::vector<Eigen::Vector3d> box_points(const Frame& f, const Box& b, double win
       if (const float d = D.at(x, y); d > 0 && std::isfinite(d)) depths.push_back(d);
   median = 0;
   if (depths.empty()) return {};
-  std::vector<float> sorted = depths;
-  std::nth_element(sorted.begin(), sorted.begin() + static_cast<long>(sorted.size() / 2), sorted.end());
-  median = sorted[sorted.size() / 2];
+  std::nth_element(depths.begin(), depths.begin() + static_cast<long>(depths.size() / 2), depths.end());
+  median = depths[depths.size() / 2];
   const auto& c = f.K.cam;
   std::vector<Eigen::Vector3d> pts;
   for (int y = y0; y < y1; ++y)
@@ -96,6 +102,7 @@ struct Baseline::ModelCloud {
 
 Baseline::Baseline(BaselineParams params) : params_(std::move(params)) {
   validate(params_);
+  rotations_ = params_.orientations == 1 ? std::vector<glm::vec4>{glm::vec4(0, 0, 0, 1)} : so3_grid(params_.orientations);
   open3d::utility::SetVerbosityLevel(open3d::utility::VerbosityLevel::Error);
 }
 
@@ -147,8 +154,6 @@ BaselineFit Baseline::fit_from(const Frame& frame, const std::vector<Box>& boxes
   for (uint32_t j = 0; j < order.size(); ++j) order[j] = j;
   std::stable_sort(order.begin(), order.end(), [&](uint32_t a, uint32_t b) { return boxes[a].c > boxes[b].c; });
   order.resize(T0 || params_.method == BaselineMethod::topbox_icp ? 1 : std::min<size_t>(order.size(), params_.boxes));
-  const std::vector<glm::vec4> rotations =
-      params_.orientations == 1 ? std::vector<glm::vec4>{glm::vec4(0, 0, 0, 1)} : so3_grid(params_.orientations);
   const double v = params_.voxel_m;
   uint32_t skipped = 0;
   for (const uint32_t j : order) {
@@ -205,10 +210,7 @@ BaselineFit Baseline::fit_from(const Frame& frame, const std::vector<Box>& boxes
       }
     };
     if (T0) {
-      Eigen::Matrix4d T;
-      for (int r = 0; r < 4; ++r)
-        for (int c = 0; c < 4; ++c) T(r, c) = (*T0)[c][r];
-      consider(icp(T));
+      consider(icp(to_eigen(*T0)));
       continue;
     }
     if (params_.method == BaselineMethod::heatmap_fpfh) {
@@ -228,7 +230,7 @@ BaselineFit Baseline::fit_from(const Frame& frame, const std::vector<Box>& boxes
     const double cx = 0.5 * (boxes[j].xmin + boxes[j].xmax - 1.0), cy = 0.5 * (boxes[j].ymin + boxes[j].ymax - 1.0);
     const double z = median + mc.radius;
     const Eigen::Vector3d at((cx - c.cx) / c.fx * z, (cy - c.cy) / c.fy * z, z);
-    for (const glm::vec4& q : rotations) {
+    for (const glm::vec4& q : rotations_) {
       const Eigen::Matrix3d R = Eigen::Quaterniond(q.w, q.x, q.y, q.z).normalized().toRotationMatrix();
       Eigen::Matrix4d T = Eigen::Matrix4d::Identity();
       T.block<3, 3>(0, 0) = R;

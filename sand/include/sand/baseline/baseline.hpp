@@ -98,6 +98,7 @@ class Baseline {
   const ModelCloud& model_cloud(const Mesh& model);
   BaselineFit fit_from(const Frame& frame, const std::vector<Box>& boxes, const Mesh& model, const glm::mat4* T0);
   BaselineParams params_;
+  std::vector<glm::vec4> rotations_;  // the ICP start rotations (params_.orientations), made once
   std::map<std::string, std::unique_ptr<ModelCloud>> clouds_;  // by mesh name + size: sampled once per run
 };
 
