@@ -25,6 +25,7 @@ find_package(Eigen3 REQUIRED NO_MODULE)
 find_package(CLI11 REQUIRED)
 find_package(nlohmann_json REQUIRED)
 find_package(Open3D REQUIRED)
+find_package(OpenMP REQUIRED)  # Open3D's runtime (libgomp): sand::baseline sets its thread count
 find_program(GLSLANG_VALIDATOR glslangValidator REQUIRED)
 
 # Warnings as an INTERFACE target, linked by every target of ours.

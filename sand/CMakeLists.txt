@@ -59,7 +59,7 @@ target_link_libraries(sand_synth PUBLIC sand::io sand::symmetry PRIVATE opencv_i
 # The paper's baselines: Open3D registration in place of the particle filter (so3_grid from stage 2).
 add_library(sand_baseline STATIC src/baseline/baseline.cpp)
 add_library(sand::baseline ALIAS sand_baseline)
-target_link_libraries(sand_baseline PUBLIC sand::io PRIVATE sand::eval sand::stage2 Open3D::Open3D sand::warnings)
+target_link_libraries(sand_baseline PUBLIC sand::io PRIVATE sand::eval sand::stage2 Open3D::Open3D OpenMP::OpenMP_CXX sand::warnings)
 
 add_library(sand_estimator STATIC
   src/estimate_config.cpp

@@ -128,6 +128,32 @@ TEST_CASE("baseline: heatmap-icp keeps the best fit over its boxes, the most con
   CHECK(g.reason.find("observed points") != std::string::npos);
 }
 
+TEST_CASE("baseline: fit_each gives one fit per box with observed points, fit() the best of them") {
+  const Scene s = render(pose(150, {0.3f, 1, 0.2f}, {-0.05f, 0.04f, 0.8f}));  // as heatmap-fpfh's test
+  // A box on empty image (skipped: no points), the object's own box, and a box on half of it.
+  const Box empty{0, 0, 40, 40, 1.0};
+  Box half = s.box;
+  half.xmax = 0.5 * (s.box.xmin + s.box.xmax);
+  half.c = 0.5;
+  BaselineParams p;
+  p.method = BaselineMethod::heatmap_fpfh;
+  Baseline b(p);
+  const std::vector<BaselineFit> each = b.fit_each(s.frame, {empty, s.box, half}, s.mesh);
+  REQUIRE(each.size() == 2);
+  CHECK(each[0].box_index == 1);  // the most confident box with points first
+  CHECK(each[1].box_index == 2);
+  for (const BaselineFit& f : each) {
+    CHECK(f.found);
+    CHECK(f.starts == 1);
+  }
+  CHECK(add_mm(s, each[0].T_cam_obj) < 5.0);
+  const BaselineFit best = Baseline(p).fit(s.frame, {empty, s.box, half}, s.mesh);
+  const BaselineFit& top = each[0].fitness >= each[1].fitness ? each[0] : each[1];
+  CHECK(best.box_index == top.box_index);
+  CHECK(best.T_cam_obj == top.T_cam_obj);
+  CHECK(best.starts == 2);
+}
+
 TEST_CASE("baseline: bad parameters name the field") {
   BaselineParams p;
   p.voxel_m = 0;

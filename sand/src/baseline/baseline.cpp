@@ -16,6 +16,7 @@
 #include <open3d/pipelines/registration/TransformationEstimation.h>
 #include <open3d/utility/Logging.h>
 #include <open3d/utility/Random.h>
+#include <omp.h>
 
 #include "sand/engine/error.hpp"
 #include "sand/eval/pose_error.hpp"
@@ -50,6 +51,17 @@ void validate(const BaselineParams& p) {
 }
 
 namespace {
+
+// Open3D's RANSAC draws from one shared generator in all its OpenMP threads, in whatever order
+// they reach it: with two threads the same seed gave different fits from run to run (under
+// load). One thread while it runs makes a fit a function of the seed.
+struct OneThread {
+  int was = omp_get_max_threads();
+  OneThread() { omp_set_num_threads(1); }
+  ~OneThread() { omp_set_num_threads(was); }
+  OneThread(const OneThread&) = delete;
+  OneThread& operator=(const OneThread&) = delete;
+};
 
 Eigen::Matrix4d to_eigen(const glm::mat4& T) {
   Eigen::Matrix4d E;
@@ -135,14 +147,21 @@ const Baseline::ModelCloud& Baseline::model_cloud(const Mesh& model) {
 }
 
 BaselineFit Baseline::fit(const Frame& frame, const std::vector<Box>& boxes, const Mesh& model) {
-  return fit_from(frame, boxes, model, nullptr);
+  return fit_from(frame, boxes, model, nullptr, nullptr);
+}
+
+std::vector<BaselineFit> Baseline::fit_each(const Frame& frame, const std::vector<Box>& boxes, const Mesh& model) {
+  std::vector<BaselineFit> each;
+  fit_from(frame, boxes, model, nullptr, &each);
+  return each;
 }
 
 BaselineFit Baseline::refine(const Frame& frame, const Box& box, const Mesh& model, const glm::mat4& T0) {
-  return fit_from(frame, {box}, model, &T0);
+  return fit_from(frame, {box}, model, &T0, nullptr);
 }
 
-BaselineFit Baseline::fit_from(const Frame& frame, const std::vector<Box>& boxes, const Mesh& model, const glm::mat4* T0) {
+BaselineFit Baseline::fit_from(const Frame& frame, const std::vector<Box>& boxes, const Mesh& model, const glm::mat4* T0,
+                               std::vector<BaselineFit>* each) {
   const ModelCloud& mc = model_cloud(model);
   BaselineFit best;
   if (boxes.empty()) {
@@ -196,21 +215,33 @@ BaselineFit Baseline::fit_from(const Frame& frame, const std::vector<Box>& boxes
       }
       return reg::EvaluateRegistration(facing_points(T), *target, params_.icp_distances_m.back(), T);
     };
+    BaselineFit here;  // this box's best fit
     const auto consider = [&](const reg::RegistrationResult& r) {
       ++best.starts;
+      ++here.starts;
       // Over all the model's points (not only those facing the camera at this pose): poses are
       // ranked by how much of the model's surface meets observed points.
       const double fitness = static_cast<double>(r.correspondence_set_.size()) / static_cast<double>(mc.cloud->points_.size());
-      if (!best.found || fitness > best.fitness) {
-        best.found = true;
-        best.T_cam_obj = to_glm(r.transformation_);
-        best.fitness = fitness;
-        best.rmse = r.inlier_rmse_;
-        best.box_index = j;
+      if (!here.found || fitness > here.fitness) {
+        here.found = true;
+        here.T_cam_obj = to_glm(r.transformation_);
+        here.fitness = fitness;
+        here.rmse = r.inlier_rmse_;
+        here.box_index = j;
+      }
+    };
+    // This box's fit joins the list (fit_each) and competes for the best.
+    const auto done_box = [&] {
+      if (each) each->push_back(here);
+      if (here.found && (!best.found || here.fitness > best.fitness)) {
+        const uint32_t starts = best.starts;
+        best = here;
+        best.starts = starts;
       }
     };
     if (T0) {
       consider(icp(to_eigen(*T0)));
+      done_box();
       continue;
     }
     if (params_.method == BaselineMethod::heatmap_fpfh) {
@@ -218,10 +249,12 @@ BaselineFit Baseline::fit_from(const Frame& frame, const std::vector<Box>& boxes
       const reg::CorrespondenceCheckerBasedOnEdgeLength edge(0.9);
       const reg::CorrespondenceCheckerBasedOnDistance dist(1.5 * v);
       open3d::utility::random::Seed(static_cast<int>((params_.seed + j) & 0x7fffffff));
+      const OneThread one_thread;
       const reg::RegistrationResult g = reg::RegistrationRANSACBasedOnFeatureMatching(
           *mc.cloud, *target, *mc.fpfh, *feat, false, 1.5 * v, reg::TransformationEstimationPointToPoint(false), 3,
           {edge, dist}, reg::RANSACConvergenceCriteria(params_.ransac_iterations, 0.999));
       consider(icp(g.transformation_));
+      done_box();
       continue;
     }
     // ICP from the box centre back-projected at the median depth plus the model's radius (the
@@ -237,6 +270,7 @@ BaselineFit Baseline::fit_from(const Frame& frame, const std::vector<Box>& boxes
       T.block<3, 1>(0, 3) = at - R * mc.centre;
       consider(icp(T));
     }
+    done_box();
   }
   if (!best.found)
     best.reason = "fewer than " + std::to_string(params_.min_points) + " observed points in each of its " +

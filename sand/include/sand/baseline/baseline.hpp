@@ -82,6 +82,10 @@ class Baseline {
 
   // One object: its boxes (any order; Box::c the confidence) on the frame's depth.
   BaselineFit fit(const Frame& frame, const std::vector<Box>& boxes, const Mesh& model);
+  // The same fits, one per box tried (those with min_points observed points), in the order
+  // tried (most confident first): what fit() chooses its best from. Each fit's starts counts its
+  // own box's fits only.
+  std::vector<BaselineFit> fit_each(const Frame& frame, const std::vector<Box>& boxes, const Mesh& model);
   // The same ICP (params().icp_distances_m) from the pose T0 on the observed points of one box:
   // a refinement of another method's estimate (sand estimate's polish). found is false only
   // when the box has fewer than min_points observed points.
@@ -96,7 +100,8 @@ class Baseline {
  private:
   struct ModelCloud;
   const ModelCloud& model_cloud(const Mesh& model);
-  BaselineFit fit_from(const Frame& frame, const std::vector<Box>& boxes, const Mesh& model, const glm::mat4* T0);
+  BaselineFit fit_from(const Frame& frame, const std::vector<Box>& boxes, const Mesh& model, const glm::mat4* T0,
+                       std::vector<BaselineFit>* each);
   BaselineParams params_;
   std::vector<glm::vec4> rotations_;  // the ICP start rotations (params_.orientations), made once
   std::map<std::string, std::unique_ptr<ModelCloud>> clouds_;  // by mesh name + size: sampled once per run
