@@ -342,3 +342,39 @@ TEST_CASE("filter: with two modes the proposals start one population at the best
   CHECK(std::abs(est[0].best_weight - std::max(mode0, mode1)) <= tol);
   CHECK(test::gpu().validation_errors() == 0);
 }
+
+TEST_CASE("filter: a seed pose (ObjectQuery::seeds) competes with the proposal grid and wins where it is the true pose") {
+  // 16 grid rotations cannot come near an arbitrary pose; a seed at the true pose, placed at the
+  // query's box, is scored beside them and starts the particles. A seed naming no box is an error.
+  const DrillerScene d;
+  const auto& [K, driller, T] = d;
+  const Synthetic s = synthesize(driller, T, K, 17);
+  FilterParams p;  // the paper's weight: depth only
+  p.particles = 8;
+  p.proposals = 16;
+  p.proposal_boxes = 1;
+  p.proposal_depths = 1;
+  p.max_iterations = 1;  // propose, score the start generation once, stop
+  ParticleFilter pf(test::gpu(), std::span<const Mesh>(&driller, 1), p);
+  const Observation obs{&s.depth, K};
+  const auto angle_deg = [](const glm::mat4& a, const glm::mat4& b) {
+    return rotation_angle(make_particle(a, 0, 0).rotation, make_particle(b, 0, 0).rotation) * 180.0 / M_PI;
+  };
+  const std::vector<ObjectQuery> grid_only{{8, 0, {s.box}}};
+  const auto without = pf.estimate(obs, grid_only);
+  REQUIRE(without.size() == 1);
+  MESSAGE("grid alone: ", angle_deg(without[0].T_cam_obj, T), " degrees from the truth");
+  CHECK(angle_deg(without[0].T_cam_obj, T) > 10.0);
+
+  std::vector<ObjectQuery> seeded{{8, 0, {s.box}}};
+  seeded[0].seeds.push_back(SeedPose{0, T});
+  const auto with = pf.estimate(obs, seeded);
+  REQUIRE(with.size() == 1);
+  CHECK(angle_deg(with[0].T_cam_obj, T) < 0.1);
+  CHECK(glm::length(glm::vec3(with[0].T_cam_obj[3] - T[3])) < 1e-4f);
+  CHECK(with[0].best_weight > without[0].best_weight);
+
+  seeded[0].seeds[0].box = 1;  // the query has one box
+  CHECK(test::error_of([&] { pf.estimate(obs, seeded); }).find("seed pose names box 1") != std::string::npos);
+  CHECK(test::gpu().validation_errors() == 0);
+}

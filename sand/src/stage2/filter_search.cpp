@@ -5,6 +5,7 @@
 #include <limits>
 
 #include "filter_impl.hpp"
+#include "sand/engine/error.hpp"
 
 namespace sand {
 
@@ -101,8 +102,17 @@ void ParticleFilter::propose(const Observation& obs, std::span<const ObjectQuery
       const uint32_t boxes = std::min<uint32_t>(m.params.proposal_boxes ? m.params.proposal_boxes : UINT32_MAX,
                                                 static_cast<uint32_t>(queries[q].boxes.size()));
       const uint32_t places = std::max<uint32_t>(boxes, 1) * std::max<uint32_t>(m.params.proposal_depths, 1);
-      const std::vector<glm::vec4> grid = so3_grid(std::max<uint32_t>(1, m.params.proposals / places));
+      // The seeds take the place of grid candidates, so that the proposals' renders stay as many.
+      const uint32_t n_seeds = static_cast<uint32_t>(queries[q].seeds.size());
+      const uint32_t grid_n = m.params.proposals > n_seeds ? (m.params.proposals - n_seeds) / places : 0;
+      const std::vector<glm::vec4> grid = so3_grid(std::max<uint32_t>(1, grid_n));
       cand[q] = proposal_candidates(obs, queries[q], m.lods[queries[q].mesh], q * M, 0, grid, m.params);
+      for (const SeedPose& seed : queries[q].seeds) {
+        if (seed.box >= queries[q].boxes.size())
+          throw Error("object " + std::to_string(queries[q].obj_id) + ": a seed pose names box " + std::to_string(seed.box) +
+                      " of " + std::to_string(queries[q].boxes.size()));
+        cand[q].push_back(make_particle(seed.T_cam_obj, seed.box, q * M));
+      }
     }
     most = std::max(most, cand[q].size());
   }

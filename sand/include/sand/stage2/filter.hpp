@@ -161,11 +161,20 @@ inline constexpr double k_graded_tau = 2.3;
 // weighs about 1.5-2, so 0.6 never fires (docs/benchmarks.md).
 inline constexpr double k_graded_presence = 2.0;
 
+// A pose another method proposes for an object (e.g. a global registration of the model to one
+// box's points, sand::Baseline::fit_each): with FilterParams::proposals > 0 it is scored beside
+// the grid's candidates and competes with them for the starting particles on its weight alone.
+struct SeedPose {
+  uint32_t box = 0;           // index into the query's boxes (where its particles are scored)
+  glm::mat4 T_cam_obj{1.0f};  // model to camera, metres
+};
+
 // What to look for: one object with its model and its boxes.
 struct ObjectQuery {
   int obj_id = 0;             // the dataset's id, carried through to results
   uint32_t mesh = 0;          // index into the meshes given to the filter
   std::vector<Box> boxes;     // at least one; confidences need not sum to 1
+  std::vector<SeedPose> seeds{};  // extra proposal candidates (used only with proposals > 0)
 };
 
 struct Progress {
