@@ -53,6 +53,7 @@ TEST_CASE("config: JSON round trip of every key, partial files, and errors namin
   c.detector.top_k = 7;
   c.box_noise.jitter = 0.05;
   c.box_noise.distractors = 3;
+  c.seeds.fpfh = !c.seeds.fpfh;
   const std::string text = sand::config_json(c);
   EstimateConfig back;
   sand::apply_config_json(text, "t", back);
@@ -60,6 +61,7 @@ TEST_CASE("config: JSON round trip of every key, partial files, and errors namin
   CHECK(back.filter.z_near == c.filter.z_near);
   CHECK(back.filter.seed == c.filter.seed);
   CHECK(back.box_noise.distractors == 3);
+  CHECK(back.seeds.fpfh == c.seeds.fpfh);
   const nlohmann::json j = nlohmann::json::parse(text);
   CHECK(j["filter"]["epsilon_m"] == 0.0125);  // units in the names, as in a results JSON's params
   CHECK(j["filter"]["weight"] == "paper");

@@ -8,6 +8,7 @@
 
 #include <opencv2/imgcodecs.hpp>
 
+#include "sand/baseline/baseline.hpp"
 #include "sand/engine/error.hpp"
 #include "sand/estimator.hpp"
 #include "sand/io/bop.hpp"
@@ -257,6 +258,36 @@ TEST_CASE("pipeline: stage 1 picks the classes with models, or exactly the objec
   REQUIRE(e.result.objects.size() == 1);
   CHECK(e.result.time_s > e.stage2_s);
   CHECK(p.estimator().context().validation_errors() == 0);
+}
+
+TEST_CASE("estimator: config.seeds gives the filter one FPFH fit per box with points, counted and timed") {
+  const sand::BopDataset ds(ycbv());
+  const sand::Frame frame = ds.load_frame(0, 1);
+  sand::ModelLibrary models(ds);
+  const sand::BoxMap gt = sand::gt_boxes(ds, frame);
+  sand::EstimateConfig cfg = small_config();
+  cfg.filter.max_iterations = 1;
+  const sand::FrameEstimate a = sand::Estimator(cfg, validated()).estimate(frame, gt, models);
+  CHECK(a.seeds == 0);
+  CHECK(a.seeds_s == 0);
+  cfg.seeds.fpfh = true;
+  const sand::FrameEstimate b = sand::Estimator(cfg, validated()).estimate(frame, gt, models);
+  // As many as sand::Baseline's heatmap-fpfh fits on the same (clipped) boxes.
+  sand::BaselineParams bp;
+  bp.method = sand::BaselineMethod::heatmap_fpfh;
+  bp.boxes = cfg.filter.proposal_boxes;
+  sand::Baseline fpfh(bp);
+  size_t fits = 0;
+  for (const auto& [id, boxes] : gt) fits += fpfh.fit_each(frame, sand::clip_boxes(boxes, 640, 480), models.mesh(id)).size();
+  CHECK(fits >= gt.size());  // every object of the real frame has points in its box
+  CHECK(b.seeds == fits);
+  CHECK(b.seeds_s > 0);
+  CHECK(b.seeds_s <= b.stage2_s);
+  // Without proposals there is nothing for them to join: none are made.
+  cfg.filter.proposals = 0;
+  cfg.filter.modes = 1;
+  const sand::FrameEstimate c = sand::Estimator(cfg, validated()).estimate(frame, gt, models);
+  CHECK(c.seeds == 0);
 }
 
 TEST_CASE("estimator: the ICP polish (config.polish) replaces an estimate only by a pose the weight scores no lower") {

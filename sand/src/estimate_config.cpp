@@ -126,6 +126,11 @@ void visit_polish(PolishOptions& p, F&& f) {
   f("iterations", p.iterations);
 }
 
+template <class F>
+void visit_seeds(SeedOptions& p, F&& f) {
+  f("fpfh", p.fpfh);
+}
+
 template <class Visit>
 json object_of(Visit&& visit) {
   json out = json::object();
@@ -165,20 +170,22 @@ std::string config_json(const EstimateConfig& config) {
   json doc = {{"filter", filter_params_to_json(c.filter)},
               {"detector", object_of([&](auto&& f) { visit_detector(c.detector, f); })},
               {"box_noise", object_of([&](auto&& f) { visit_noise(c.box_noise, f); })},
-              {"polish", object_of([&](auto&& f) { visit_polish(c.polish, f); })}};
+              {"polish", object_of([&](auto&& f) { visit_polish(c.polish, f); })},
+              {"seeds", object_of([&](auto&& f) { visit_seeds(c.seeds, f); })}};
   return doc.dump(2) + "\n";
 }
 
 namespace {
 void apply_doc(const json& doc, const std::string& where, EstimateConfig& config) {
   if (!doc.is_object())
-    throw Error(where + " must be a JSON object {\"filter\": {...}, \"detector\": {...}, \"box_noise\": {...}, \"polish\": {...}}");
+    throw Error(where + " must be a JSON object {\"filter\": {...}, \"detector\": {...}, \"box_noise\": {...}, \"polish\": {...}, \"seeds\": {...}}");
   for (const auto& [key, value] : doc.items()) {
     if (key == "filter") filter_params_from_json(value, where + " filter", config.filter);
     else if (key == "detector") apply_object(value, where + " detector", [&](auto&& f) { visit_detector(config.detector, f); });
     else if (key == "box_noise") apply_object(value, where + " box_noise", [&](auto&& f) { visit_noise(config.box_noise, f); });
     else if (key == "polish") apply_object(value, where + " polish", [&](auto&& f) { visit_polish(config.polish, f); });
-    else throw Error(where + ": unknown key \"" + key + "\" (a configuration has \"filter\", \"detector\", \"box_noise\" and \"polish\")");
+    else if (key == "seeds") apply_object(value, where + " seeds", [&](auto&& f) { visit_seeds(config.seeds, f); });
+    else throw Error(where + ": unknown key \"" + key + "\" (a configuration has \"filter\", \"detector\", \"box_noise\", \"polish\" and \"seeds\")");
   }
 }
 }  // namespace

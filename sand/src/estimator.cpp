@@ -166,6 +166,13 @@ Estimator::Estimator(EstimateConfig config, const ContextOptions& device) : conf
     bp.seed = config_.filter.seed;
     polish_ = std::make_unique<Baseline>(bp);
   }
+  if (config_.seeds.fpfh) {
+    BaselineParams bp;
+    bp.method = BaselineMethod::heatmap_fpfh;
+    bp.boxes = config_.filter.proposal_boxes;
+    bp.seed = config_.filter.seed;
+    seeder_ = std::make_unique<Baseline>(bp);
+  }
 }
 
 Estimator::~Estimator() = default;
@@ -175,7 +182,7 @@ FrameEstimate Estimator::estimate(const Frame& frame, const BoxMap& boxes, Model
   BoxNoise noise = config_.box_noise;
   noise.seed = config_.filter.seed;
   const BoxMap noisy = perturb_boxes(boxes, noise, frame.K.width, frame.K.height);
-  const Plan plan = make_plan(frame, noisy, models, options.objects);
+  Plan plan = make_plan(frame, noisy, models, options.objects);
   FrameEstimate out;
   out.result.scene_id = frame.scene;
   out.result.im_id = frame.im_id;
@@ -198,7 +205,14 @@ FrameEstimate Estimator::estimate(const Frame& frame, const BoxMap& boxes, Model
                                               ? observed_colour(frame.rgb, frame.depth)
                                               : std::vector<glm::vec4>{};
     const Observation obs{&frame.depth, frame.K, &colour};
-    t0 = Clock::now();
+    t0 = Clock::now();  // stage 2 includes the seeds' registration
+    if (seeder_ && config_.filter.proposals > 0)
+      for (size_t o = 0; o < plan.queries.size(); ++o)
+        for (const BaselineFit& f : seeder_->fit_each(frame, plan.queries[o].boxes, models.mesh(plan.mesh_ids[o]))) {
+          plan.queries[o].seeds.push_back(SeedPose{f.box_index, f.T_cam_obj});
+          ++out.seeds;
+        }
+    out.seeds_s = seeder_ ? seconds_since(t0) : 0.0;
     est = filter.estimate(obs, plan.queries, options.progress);
     if (polish_) {
       const auto tp = Clock::now();

@@ -7,7 +7,8 @@
 //               names: "epsilon_m", "sigma_r0_deg", ...},
 //    "detector": {"min_peak", "top_k", "min_box"},
 //    "box_noise": {"jitter", "distractors"},
-//    "polish": {"icp", "iterations"}}
+//    "polish": {"icp", "iterations"},
+//    "seeds": {"fpfh"}}
 // A file may give any subset of the keys: the others keep the value they had (the preset's).
 // An unknown key, a value of the wrong type (a string for a number, a negative or fractional
 // count) is an error naming the file and the key; validate() then checks the ranges.
@@ -38,11 +39,20 @@ struct PolishOptions {
   uint32_t iterations = 10;
 };
 
+// Seed poses for the proposal search (issue 21): with fpfh, each object's filter.proposal_boxes
+// most confident boxes are registered to the model by FPFH + RANSAC + ICP (sand::Baseline's
+// heatmap-fpfh, one fit per box) before the filter runs, and each fit joins the proposals
+// (ObjectQuery::seeds) in place of a grid candidate: the weight decides between them and the grid.
+struct SeedOptions {
+  bool fpfh = false;
+};
+
 struct EstimateConfig {
   FilterParams filter = sand_defaults();
   DetectorBoxOptions detector;
   BoxNoise box_noise;  // its seed is the filter's (filter.seed)
   PolishOptions polish;
+  SeedOptions seeds;
 };
 
 // The defaults of a run: the filter with `weight` and the search `search` (set_search); the

@@ -10,8 +10,9 @@
 //
 // What a call does, in order: the configuration's box noise (box_noise, seeded by filter.seed)
 // on the given boxes; boxes clipped to the image; an object whose boxes all lie outside the
-// image, or that has none, is absent with that reason without running; the filter on the others;
-// the ICP polish where config.polish asks for it; evaluation against frame.gt. Per-model work is done once per run: `models` keeps each mesh
+// image, or that has none, is absent with that reason without running; the seed poses where
+// config.seeds asks for them (FPFH registration per box); the filter on the others; the ICP
+// polish where config.polish asks for it; evaluation against frame.gt. Per-model work is done once per run: `models` keeps each mesh
 // and its evaluation points, the Estimator each model's FilterModel (its LOD and albedo, by mesh
 // file and filter.lod_triangles), for the frames that follow.
 #include <cstdint>
@@ -30,7 +31,7 @@
 
 namespace sand {
 
-class Baseline;  // sand/baseline/baseline.hpp: the ICP of config.polish
+class Baseline;  // sand/baseline/baseline.hpp: the ICP of config.polish, the FPFH of config.seeds
 
 struct EstimateOptions {
   std::vector<int> objects;  // the ids to look for, in this order; empty: every id of the boxes, ascending
@@ -63,6 +64,8 @@ struct FrameEstimate {
   std::vector<GtScore> gt_scores;     // per object that ran, with EstimateOptions::score_gt
   size_t polished = 0;                // estimates config.polish replaced (polish.icp)
   double polish_s = 0;                // its seconds (in time_s)
+  size_t seeds = 0;                   // seed poses given to the proposals (config.seeds)
+  double seeds_s = 0;                 // their seconds (in time_s)
 };
 
 class Estimator {
@@ -90,6 +93,7 @@ class Estimator {
   std::unique_ptr<Context> ctx_;
   std::map<std::pair<std::filesystem::path, size_t>, FilterModel> filter_models_;  // by mesh file, lod_triangles
   std::unique_ptr<Baseline> polish_;  // config.polish.icp: keeps each model's points for the run
+  std::unique_ptr<Baseline> seeder_;  // config.seeds.fpfh: keeps each model's points and features
 };
 
 }  // namespace sand
