@@ -149,12 +149,21 @@ TEST_CASE("estimator: the filter's estimates in the order asked, absent objects 
   CHECK(e.result.objects[0].metric == "ADD-S");  // the foam brick is symmetric in models_info
   CHECK(std::isfinite(*e.result.objects[0].error_m));
 
-  // The Estimator adds nothing to the filter: the same poses as ParticleFilter::estimate on the
-  // same query, colour and seed.
+  // The Estimator adds nothing to the filter but the seeds (config.seeds: sand::Baseline's FPFH
+  // fit of each box): the same poses as ParticleFilter::estimate on the same query with those
+  // seeds, colour and seed.
+  REQUIRE(cfg.seeds.fpfh);
   sand::ParticleFilter filter(sand::test::gpu(), std::vector<sand::Mesh>{models.mesh(21)}, cfg.filter);
   const std::vector<glm::vec4> colour = sand::observed_colour(frame.rgb, frame.depth);
   const sand::Observation obs{&frame.depth, frame.K, &colour};
-  const std::vector<sand::ObjectQuery> q{{21, 0, sand::clip_boxes(gt.at(21), 640, 480)}};
+  std::vector<sand::ObjectQuery> q{{21, 0, sand::clip_boxes(gt.at(21), 640, 480)}};
+  sand::BaselineParams bp;
+  bp.method = sand::BaselineMethod::heatmap_fpfh;
+  bp.boxes = cfg.filter.proposal_boxes;
+  bp.seed = cfg.filter.seed;
+  for (const sand::BaselineFit& f : sand::Baseline(bp).fit_each(frame, q[0].boxes, models.mesh(21)))
+    q[0].seeds.push_back({f.box_index, f.T_cam_obj});
+  CHECK(e.seeds == q[0].seeds.size());
   const std::vector<sand::ObjectEstimate> direct = filter.estimate(obs, q);
   REQUIRE(direct.size() == 1);
   CHECK(direct[0].T_cam_obj == e.result.objects[0].estimate.T_cam_obj);
@@ -267,6 +276,7 @@ TEST_CASE("estimator: config.seeds gives the filter one FPFH fit per box with po
   const sand::BoxMap gt = sand::gt_boxes(ds, frame);
   sand::EstimateConfig cfg = small_config();
   cfg.filter.max_iterations = 1;
+  cfg.seeds.fpfh = false;
   const sand::FrameEstimate a = sand::Estimator(cfg, validated()).estimate(frame, gt, models);
   CHECK(a.seeds == 0);
   CHECK(a.seeds_s == 0);

@@ -156,6 +156,7 @@ EstimateConfig preset_config(WeightKind weight, SearchKind search, bool detector
   c.filter = FilterParams{};
   c.filter.weight = weight;
   set_search(c.filter, search);
+  c.seeds.fpfh = search == SearchKind::sand;
   if (weight == WeightKind::sand) c.filter.presence_threshold = k_sand_presence;
   if (weight == WeightKind::paper && detector_boxes) {
     c.filter.gamma = k_graded_gamma;

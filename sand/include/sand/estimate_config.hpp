@@ -43,8 +43,9 @@ struct PolishOptions {
 // most confident boxes are registered to the model by FPFH + RANSAC + ICP (sand::Baseline's
 // heatmap-fpfh, one fit per box) before the filter runs, and each fit joins the proposals
 // (ObjectQuery::seeds) in place of a grid candidate: the weight decides between them and the grid.
+// On for the sand search (preset_config), off for the paper's (it has no proposals).
 struct SeedOptions {
-  bool fpfh = false;
+  bool fpfh = true;
 };
 
 struct EstimateConfig {
@@ -55,7 +56,8 @@ struct EstimateConfig {
   SeedOptions seeds;
 };
 
-// The defaults of a run: the filter with `weight` and the search `search` (set_search); the
+// The defaults of a run: the filter with `weight` and the search `search` (set_search), FPFH
+// seeds with the sand search only; the
 // sand weight's presence threshold k_sand_presence; with the paper's weight and detector boxes
 // (graded confidences) gamma, tau and the presence threshold k_graded_*.
 EstimateConfig preset_config(WeightKind weight, SearchKind search, bool detector_boxes);
