@@ -15,6 +15,7 @@
 #include "sand/engine/error.hpp"
 #include "sand/engine/mesh.hpp"
 #include "sand/io/bop.hpp"
+#include "sand/io/boxes.hpp"
 #include "test_support.hpp"
 
 using namespace sand;
@@ -224,6 +225,124 @@ TEST_CASE("bop: missing and malformed input names the file and the key") {
     const std::string e = error_of([&] { BopDataset(tmp.root).load_frame(0, 1); });
     CHECK(e.find("320x240") != std::string::npos);
     CHECK(e.find("640x480") != std::string::npos);
+  }
+}
+
+// Issue 26's untried bad input: each is one sand::Error naming the file and the value, or, for a
+// missing mask_visib, an object without a box (which sand estimate reports absent: "no box").
+TEST_CASE("bop: undecodable or wrong-format images, bad poses, scene_gt_info and cameras name the file") {
+  TempDataset tmp;
+  const auto frame_error = [&] { return error_of([&] { BopDataset(tmp.root).load_frame(0, 1); }); };
+  const auto expect = [](const std::string& e, const std::string& a, const std::string& b) {
+    CAPTURE(e);
+    CHECK(e.find(a) != std::string::npos);
+    CHECK(e.find(b) != std::string::npos);
+    CHECK(e.find('\n') == std::string::npos);
+  };
+  SUBCASE("a depth PNG that does not decode") {
+    tmp.write(tmp.scene() / "depth" / "000001.png", "\x89PNG\r\n\x1a\n but then nothing an image has");
+    expect(frame_error(), "depth/000001.png", "cannot decode image");
+  }
+  SUBCASE("an RGB PNG that does not decode") {
+    const fs::path rgb = tmp.scene() / "rgb" / "000001.png";
+    std::string bytes = test::read_file(rgb);
+    bytes.resize(bytes.size() / 3);  // truncated: the header is fine, the pixels are not there
+    test::write_file(rgb, bytes);
+    expect(frame_error(), "rgb/000001.png", "cannot decode image");
+  }
+  SUBCASE("a mask_visib that does not decode") {
+    tmp.write(tmp.scene() / "mask_visib" / "000001_000001.png", "GIF89a");
+    expect(frame_error(), "mask_visib/000001_000001.png", "cannot decode image");
+  }
+  SUBCASE("an 8-bit depth PNG") {
+    cv::imwrite((tmp.scene() / "depth" / "000001.png").string(), cv::Mat(480, 640, CV_8UC1, cv::Scalar(80)));
+    expect(frame_error(), "depth/000001.png", "16-bit single-channel");
+  }
+  SUBCASE("a 3-channel 16-bit depth PNG (not silently made grey)") {
+    cv::imwrite((tmp.scene() / "depth" / "000001.png").string(), cv::Mat(480, 640, CV_16UC3, cv::Scalar(8000, 8000, 8000)));
+    expect(frame_error(), "depth/000001.png", "16-bit single-channel");
+  }
+  SUBCASE("a 16-bit depth PNG with an alpha channel") {
+    cv::imwrite((tmp.scene() / "depth" / "000001.png").string(), cv::Mat(480, 640, CV_16UC4, cv::Scalar::all(8000)));
+    expect(frame_error(), "depth/000001.png", "16-bit single-channel");
+  }
+  SUBCASE("a missing mask_visib without scene_gt_info: that object has no box, the others keep theirs") {
+    fs::remove(tmp.scene() / "mask_visib" / "000001_000001.png");
+    fs::remove(tmp.scene() / "scene_gt_info.json");
+    const BopDataset ds(tmp.root);
+    const Frame f = ds.load_frame(0, 1);
+    REQUIRE(f.gt.size() == 3);
+    CHECK(f.mask_visib[1].empty());
+    const BoxMap boxes = gt_boxes(ds, f);
+    CHECK(boxes.at(f.gt[0].obj_id).size() == 1);
+    CHECK(boxes.at(f.gt[1].obj_id).empty());  // looked for, no box: sand estimate says "no box for this object"
+    CHECK(boxes.at(f.gt[2].obj_id).size() == 1);
+  }
+  const std::string R = "[1, 0, 0, 0, 1, 0, 0, 0, 1]";
+  const auto gt_with = [&](const std::string& entry) {
+    tmp.write(tmp.scene() / "scene_gt.json", "{\"1\": [" + entry + "], \"2\": []}");
+  };
+  const auto gt_errors = [&](const std::string& a, const std::string& b) {
+    expect(frame_error(), "scene_gt.json", a);
+    expect(error_of([&] { BopDataset(tmp.root).scene_gt(0); }), "scene_gt.json", b);
+  };
+  SUBCASE("NaN in a scene_gt pose: JSON has no NaN, so the file is malformed") {
+    gt_with(R"({"obj_id": 8, "cam_R_m2c": [1, 0, 0, 0, NaN, 0, 0, 0, 1], "cam_t_m2c": [0, 0, 500]})");
+    gt_errors("malformed JSON", "malformed JSON");
+  }
+  SUBCASE("a number beyond double range in a scene_gt pose (1e999): the file is malformed") {
+    gt_with(R"({"obj_id": 8, "cam_R_m2c": [1, 0, 0, 0, 1e999, 0, 0, 0, 1], "cam_t_m2c": [0, 0, 500]})");
+    gt_errors("number overflow parsing '1e999'", "malformed JSON");
+  }
+  SUBCASE("null or a string in a scene_gt pose") {
+    gt_with(R"({"obj_id": 8, "cam_R_m2c": [1, 0, 0, 0, null, 0, 0, 0, 1], "cam_t_m2c": [0, 0, 500]})");
+    gt_errors("\"cam_R_m2c\" must be a finite number, got null", "frame \"1\" entry 0 \"cam_R_m2c\" must be a finite number");
+    gt_with(R"({"obj_id": 8, "cam_R_m2c": )" + R + R"(, "cam_t_m2c": [0, "0", 500]})");
+    gt_errors("\"cam_t_m2c\" must be a finite number, got \"0\"", "\"cam_t_m2c\" must be a finite number");
+  }
+  SUBCASE("a scene_gt R that is not a rotation") {
+    gt_with(R"({"obj_id": 8, "cam_R_m2c": [1, 0, 0, 0, 1, 0, 0, 0.5, 1], "cam_t_m2c": [0, 0, 500]})");
+    gt_errors("\"cam_R_m2c\" is not a rotation", "frame \"1\" entry 0 \"cam_R_m2c\" is not a rotation");
+  }
+  SUBCASE("a scene_gt translation beyond single precision") {
+    gt_with(R"({"obj_id": 8, "cam_R_m2c": )" + R + R"(, "cam_t_m2c": [0, 0, 1e300]})");
+    gt_errors("\"cam_t_m2c\"", "out of range");
+  }
+  SUBCASE("a scene_gt obj_id that is not an integer id") {
+    gt_with(R"({"obj_id": 8.5, "cam_R_m2c": )" + R + R"(, "cam_t_m2c": [0, 0, 500]})");
+    gt_errors("\"obj_id\" must be a whole number", "8.5");
+    gt_with(R"({"obj_id": 1e12, "cam_R_m2c": )" + R + R"(, "cam_t_m2c": [0, 0, 500]})");
+    gt_errors("\"obj_id\" must be a whole number", "1000000000000");
+  }
+  const fs::path info = tmp.scene() / "scene_gt_info.json";
+  const auto info_errors = [&](const std::string& needle) {
+    const BopDataset ds(tmp.root);
+    expect(error_of([&] { ds.scene_gt_info(0); }), info.string(), needle);
+    expect(error_of([&] { gt_boxes(ds, ds.load_frame(0, 1)); }), info.string(), needle);
+  };
+  SUBCASE("malformed scene_gt_info: JSON syntax") {
+    tmp.write(info, R"({"1": [{"bbox_visib": [186, 132, 139, 191], "visib_fract": 0.98}, )");
+    info_errors("malformed JSON");
+  }
+  SUBCASE("malformed scene_gt_info: a box that is not 4 numbers") {
+    tmp.write(info, R"({"1": [{"bbox_visib": [186, 132, 139], "visib_fract": 0.98}]})");
+    info_errors("\"bbox_visib\" must be 4 numbers");
+    tmp.write(info, R"({"1": [{"bbox_visib": [186, 132, "139", 191], "visib_fract": 0.98}]})");
+    info_errors("\"bbox_visib\" must be");
+    tmp.write(info, R"({"1": {"bbox_visib": [186, 132, 139, 191], "visib_fract": 0.98}})");
+    info_errors("frame \"1\"");
+  }
+  SUBCASE("malformed scene_gt_info: fewer entries than scene_gt") {
+    tmp.write(info, R"({"1": [{"bbox_visib": [186, 132, 139, 191], "visib_fract": 0.98}], "2": []})");
+    const BopDataset ds(tmp.root);
+    expect(error_of([&] { gt_boxes(ds, ds.load_frame(0, 1)); }), info.string(), "has 1 entries, scene_gt.json 3");
+  }
+  SUBCASE("fx <= 0 in scene_camera.json") {
+    for (const char* fx : {"0", "-1066.778"}) {
+      tmp.write(tmp.scene() / "scene_camera.json",
+                std::string(R"({"1": {"cam_K": [)") + fx + R"(, 0, 312.9, 0, 1067.4, 241.3, 0, 0, 1], "depth_scale": 0.1}})");
+      expect(frame_error(), "scene_camera.json", "with fx, fy > 0");
+    }
   }
 }
 

@@ -272,6 +272,37 @@ TEST_CASE("results: JSON round trip") {
   CHECK(error_of([&] { sand::read_results_json(file); }).find("frame 0 object 0 has no \"name\"") != std::string::npos);
 }
 
+TEST_CASE("results: a results JSON with broken syntax or numbers no field can hold names the file and the entry") {
+  const fs::path file = sand::test::temp_dir("resultsbad") / "r.json";
+  const sand::FrameResult f = sample_result();
+  sand::write_results_json(file, std::span(&f, 1));
+  const std::string good = read_file(file);
+  const auto bad = [&](const std::string& text, const std::string& needle) {
+    write_file(file, text);
+    const std::string msg = error_of([&] { (void)sand::read_results_json(file); });
+    INFO(text.substr(0, 80), " -> ", msg);
+    CHECK(msg.find(file.string()) != std::string::npos);
+    CHECK(msg.find(needle) != std::string::npos);
+  };
+  bad(good.substr(0, good.size() / 2), "malformed JSON");
+  bad("", "malformed JSON");
+  bad(R"({"frames": {"scene_id": 0}})", "\"frames\" must be a list");
+  // Each replaces one value of the good file's first object: the entry is named, nothing is cast blindly.
+  const auto with = [&](const std::string& from, const std::string& to) {
+    const size_t at = good.find(from);
+    REQUIRE(at != std::string::npos);
+    return good.substr(0, at) + to + good.substr(at + from.size());
+  };
+  bad(with("\"obj_id\": 8", "\"obj_id\": 1e20"), "frame 0 object 0 \"obj_id\" must be a whole number");
+  bad(with("\"obj_id\": 8", "\"obj_id\": 8.5"), "frame 0 object 0 \"obj_id\" must be a whole number");
+  bad(with("\"iterations\": 37", "\"iterations\": -1"), "frame 0 object 0 \"iterations\" must be a whole number");
+  bad(with("\"scene_id\": 3", "\"scene_id\": 1e40"), "frame 0 \"scene_id\" must be a whole number");
+  bad(with("\"box_index\": 3", "\"box_index\": 5e9"), "frame 0 object 0 \"box_index\" must be a whole number");
+  bad(with("\"time_s\": 1.25", "\"time_s\": 1e999"), "malformed JSON ([json.exception.out_of_range.406] number overflow");
+  bad(with("\"time_s\": 1.25", "\"time_s\": null"), "frame 0 \"time_s\" must be a finite number, got null");
+  bad(with("\"t_m\": [", "\"t_m\": [1e300, 0, 0], \"t_old\": ["), "frame 0 object 0 \"t_m\" must hold 3 finite numbers");
+}
+
 TEST_CASE("metrics: ADD and ADD-S on the real models_eval points") {
   const sand::BopDataset ds(ycbv());
   const auto points = sand::model_points(ds, 8);
@@ -375,6 +406,35 @@ TEST_CASE("estimate cli: bad input gives one clear error and exit code 2") {
                      "/models --boxes " + (dir / "b.json").string(),
                  "depth at pixel (200, 100) is");
   }
+}
+
+TEST_CASE("estimate cli: malformed --camera JSON and fx <= 0 are one clear error naming the file") {
+  const fs::path dir = sand::test::temp_dir("estcam");
+  write_file(dir / "b.json", R"({"8": [{"xmin": 10, "ymin": 10, "xmax": 50, "ymax": 50}]})");
+  const std::string tail = " --models " + ycbv() + "/models --boxes " + (dir / "b.json").string();
+  const std::string depth = "estimate --quiet --depth " + frame_dir() + "/depth/000001.png --camera ";
+  write_file(dir / "syntax.json", R"({"cam_K": [1066.778, 0.0, 312.9869, 0.0,)");
+  expect_sand_error(depth + (dir / "syntax.json").string() + tail, (dir / "syntax.json").string() + ": malformed JSON");
+  write_file(dir / "fx.json", R"({"cam_K": [-1066.778, 0, 312.9, 0, 1067.4, 241.3, 0, 0, 1], "width": 640, "height": 480})");
+  expect_sand_error(depth + (dir / "fx.json").string() + tail, (dir / "fx.json").string() + ": \"cam_K\" is not [fx, 0, cx, 0, fy, cy, 0, 0, 1] with fx, fy > 0");
+}
+
+TEST_CASE("estimate cli: a missing mask_visib (no scene_gt_info) makes that object absent: no box") {
+  const fs::path ds = dataset_copy("estnomask");
+  fs::remove(ds / "test/000000/scene_gt_info.json");
+  fs::remove(ds / "test/000000/mask_visib/000001_000001.png");  // gt entry 1 of frame 1: object 14
+  const fs::path json = sand::test::temp_dir("estnomask-out") / "r.json";
+  std::string out;
+  const int rc = run_sand("estimate --quiet --dataset " + ds.string() + " --scene 0 --frame 1 --boxes gt --objects 14 --out-json " +
+                              json.string(), out);
+  INFO(out);
+  REQUIRE(rc == 0);
+  const auto back = sand::read_results_json(json);
+  REQUIRE(back.size() == 1);
+  REQUIRE(back[0].objects.size() == 1);
+  CHECK(back[0].objects[0].estimate.obj_id == 14);
+  CHECK_FALSE(back[0].objects[0].estimate.present);
+  CHECK(back[0].objects[0].estimate.reason == "no box for this object");
 }
 
 TEST_CASE("estimate cli: a box entirely outside the image makes the object absent with the reason") {

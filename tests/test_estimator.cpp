@@ -119,6 +119,72 @@ TEST_CASE("frame files: explicit files give the dataset's frame; bad cameras and
         std::string::npos);
 }
 
+// Issue 26's untried bad input for explicit files (--depth, --rgb, --camera): one sand::Error each,
+// naming the file and the value.
+TEST_CASE("frame files: malformed --camera JSON, fx <= 0, +Inf depth, undecodable or 3-channel images name the file") {
+  const fs::path dir = sand::test::temp_dir("framebad");
+  const fs::path depth = frame_dir() / "depth/000001.png", rgb = frame_dir() / "rgb/000001.png";
+  const auto expect = [](const std::string& e, const std::string& a, const std::string& b) {
+    CAPTURE(e);
+    CHECK(e.find(a) != std::string::npos);
+    CHECK(e.find(b) != std::string::npos);
+    CHECK(e.find('\n') == std::string::npos);
+  };
+  const auto camera_error = [&](const std::string& text) {
+    const fs::path cam = dir / "camera.json";
+    write_file(cam, text);
+    return error_of([&] { (void)sand::load_frame_files(depth, cam, rgb); });
+  };
+  const std::string cam = (dir / "camera.json").string();
+  SUBCASE("--camera JSON syntax") {
+    expect(camera_error(R"({"cam_K": [1066.778, 0.0, 312.9869, 0.0, 1067.487,)"), cam, "malformed JSON");
+    expect(camera_error("[1066.778, 0, 312.9, 0, 1067.4, 241.3, 0, 0, 1]"), cam, "\"cam_K\" must be 9 numbers");
+    expect(camera_error(R"({"cam_K": "1066.778 0 312.9 0 1067.4 241.3 0 0 1"})"), cam, "\"cam_K\" must be 9 numbers");
+  }
+  SUBCASE("fx <= 0 or an entry that is not a number in --camera") {
+    expect(camera_error(R"({"cam_K": [-1066.778, 0, 312.9, 0, 1067.4, 241.3, 0, 0, 1]})"), cam, "with fx, fy > 0");
+    expect(camera_error(R"({"cam_K": [1066.778, 0, 312.9, 0, 0, 241.3, 0, 0, 1]})"), cam, "with fx, fy > 0");
+    expect(camera_error(R"({"cam_K": [1e999, 0, 312.9, 0, 1067.4, 241.3, 0, 0, 1]})"), cam, "number overflow parsing '1e999'");
+    expect(camera_error(R"({"cam_K": [1066.778, 0, "312.9", 0, 1067.4, 241.3, 0, 0, 1]})"), cam, "\"cam_K\" must hold finite numbers");
+    expect(camera_error(R"({"cam_K": [1066.778, 0, null, 0, 1067.4, 241.3, 0, 0, 1]})"), cam, "\"cam_K\" must hold finite numbers");
+  }
+  SUBCASE("--camera width or height that is not a pixel count") {
+    const std::string K = R"("cam_K": [1066.778, 0, 312.9, 0, 1067.4, 241.3, 0, 0, 1])";
+    expect(camera_error("{" + K + R"(, "width": 1e30, "height": 480})"), cam, "\"width\" must be a whole number");
+    expect(camera_error("{" + K + R"(, "width": 640, "height": 479.5})"), cam, "\"height\" must be a whole number");
+    expect(camera_error("{" + K + R"(, "width": 640, "height": -480})"), cam, "\"height\" must be a whole number");
+  }
+  const fs::path good_cam = dir / "good.json";
+  write_file(good_cam, R"({"cam_K": [1066.778, 0, 312.9869, 0, 1067.487, 241.3109, 0, 0, 1], "depth_scale": 0.1, "width": 640, "height": 480})");
+  SUBCASE("+Inf depth in a float image") {
+    cv::Mat d(480, 640, CV_32F, cv::Scalar(0.8f));
+    d.at<float>(7, 300) = INFINITY;
+    const fs::path tif = dir / "inf.tiff";
+    REQUIRE(cv::imwrite(tif.string(), d));
+    expect(error_of([&] { (void)sand::load_frame_files(tif, good_cam); }), tif.string(), "depth at pixel (300, 7) is inf");
+  }
+  SUBCASE("a depth file that does not decode") {
+    write_file(dir / "d.png", "\x89PNG\r\n\x1a\n and no more");
+    expect(error_of([&] { (void)sand::load_frame_files(dir / "d.png", good_cam); }), (dir / "d.png").string(),
+           "cannot decode depth image");
+  }
+  SUBCASE("8-bit, 3-channel or 4-channel depth") {
+    for (const int type : {CV_8UC1, CV_16UC3, CV_16UC4, CV_32FC3}) {
+      CAPTURE(type);
+      const fs::path f = dir / (type == CV_32FC3 ? "d.tiff" : "d.png");
+      REQUIRE(cv::imwrite(f.string(), cv::Mat(480, 640, type, cv::Scalar::all(8000))));
+      expect(error_of([&] { (void)sand::load_frame_files(f, good_cam); }), f.string(), "depth must be a 16-bit PNG");
+    }
+  }
+  SUBCASE("a colour image that does not decode") {
+    std::string bytes = sand::test::read_file(rgb);
+    bytes.resize(bytes.size() / 3);
+    write_file(dir / "rgb.png", bytes);
+    expect(error_of([&] { (void)sand::load_frame_files(depth, good_cam, dir / "rgb.png"); }), (dir / "rgb.png").string(),
+           "cannot decode image");
+  }
+}
+
 TEST_CASE("estimator: the filter's estimates in the order asked, absent objects with the reason, ADD against ground truth") {
   const sand::BopDataset ds(ycbv());
   const sand::Frame frame = ds.load_frame(0, 1);

@@ -428,6 +428,8 @@ TEST_CASE("eval cli: bad input names the file and the row") {
     run_with(header + good, "one --label per --results", " --label a --label b");
     expect_sand_error("eval --dataset " + ycbv() + " --results " + (dir / "none.csv").string(), "none.csv: cannot open file");
     expect_sand_error("eval --dataset " + ycbv() + " --results " + (dir / "r.txt").string(), "BOP CSV (.csv) or sand's results JSON");
+    write_file(dir / "r.json", R"({"frames": [{"scene_id": 0, "im_id": 1, "time_s": 1.0, "objects": [)");
+    expect_sand_error("eval --dataset " + ycbv() + " --results " + (dir / "r.json").string(), (dir / "r.json").string() + ": malformed JSON");
   }
   SUBCASE("a dataset missing files: the file") {
     write_file(dir / "r.csv", header + good);

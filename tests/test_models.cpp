@@ -358,6 +358,19 @@ TEST_CASE("mesh_io: bad files throw sand::Error naming the file") {
     bad("garbage.glb", b.s + "{ not json", "corrupt glTF");
   }
   SUBCASE("broken gltf json") { bad("broken.gltf", "{\"asset\": ", "corrupt glTF"); }
+  SUBCASE("a corrupt embedded texture") {
+    // The real banana (obj_000010.glb) with the first 64 bytes of its embedded PNG overwritten.
+    std::ifstream in(test::assets() / "ycbv-real/models/obj_000010.glb", std::ios::binary);
+    std::string glb((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    uint32_t json_len = 0;
+    std::memcpy(&json_len, glb.data() + 12, 4);
+    const nlohmann::json j = nlohmann::json::parse(glb.substr(20, json_len));
+    const auto& view = j.at("bufferViews").at(j.at("images").at(0).at("bufferView").get<size_t>());
+    const size_t image = 20 + json_len + 8 + view.at("byteOffset").get<size_t>();
+    REQUIRE(glb.compare(image + 1, 3, "PNG") == 0);
+    glb.replace(image, 64, std::string(64, '\xab'));
+    bad("corrupt_texture.glb", glb, "corrupt glTF");
+  }
 }
 
 namespace {

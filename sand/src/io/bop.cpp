@@ -6,6 +6,7 @@
 #include <cmath>
 #include <cstdio>
 #include <fstream>
+#include <limits>
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <string>
@@ -62,6 +63,15 @@ std::vector<double> numbers(const json& v, size_t n, const std::string& key, con
   std::vector<double> out;
   for (const json& x : v) out.push_back(number(x, key, file, where));
   return out;
+}
+
+// An id or count stored as a JSON number: a whole number that an int holds (a cast of 8.5 or 1e12
+// would silently give another id, or be undefined).
+int whole_number(const json& v, const std::string& key, const fs::path& file, const std::string& where) {
+  const double x = number(v, key, file, where);
+  if (x != std::floor(x) || x < 0 || x > std::numeric_limits<int>::max())
+    throw Error(file.string() + ": " + where + " \"" + key + "\" must be a whole number >= 0, got " + v.dump());
+  return static_cast<int>(x);
 }
 
 double optional_number(const json& obj, const std::string& key, double fallback,
@@ -128,9 +138,12 @@ fs::path find_rgb(const fs::path& scene_dir, int im_id) {
 
 GtPose parse_gt_entry(const json& e, const fs::path& file, const std::string& where) {
   GtPose g;
-  g.obj_id = static_cast<int>(number(member(e, "obj_id", file, where), "obj_id", file, where));
+  g.obj_id = whole_number(member(e, "obj_id", file, where), "obj_id", file, where);
   const auto R = numbers(member(e, "cam_R_m2c", file, where), 9, "cam_R_m2c", file, where);
   const auto t = numbers(member(e, "cam_t_m2c", file, where), 3, "cam_t_m2c", file, where);
+  for (const double x : t)
+    if (!(std::abs(x) / 1000.0 <= std::numeric_limits<float>::max()))
+      throw Error(file.string() + ": " + where + " \"cam_t_m2c\" " + json(x).dump() + " mm is out of range");
   g.T_cam_obj = pose_from_bop(R, t, file, where);
   return g;
 }
@@ -201,6 +214,10 @@ glm::mat4 bop_pose(const std::vector<double>& R, const std::vector<double>& t_mm
       if (!(std::abs(err[c][r]) <= 1e-2)) throw Error(what + " is not a rotation");
     }
   }
+  // The pose is single precision: a translation a float cannot hold would be undefined to convert.
+  for (const double t : t_mm)
+    if (!(std::abs(t) / 1000.0 <= std::numeric_limits<float>::max()))
+      throw Error(what + ": translation " + json(t).dump() + " mm is out of range");
   glm::mat4 T(1.0f);
   for (int c = 0; c < 3; ++c) {
     for (int r = 0; r < 3; ++r) T[c][r] = static_cast<float>(Rm[c][r]);
@@ -211,7 +228,9 @@ glm::mat4 bop_pose(const std::vector<double>& R, const std::vector<double>& t_mm
 
 DepthImage read_depth_png(const fs::path& file, double depth_scale) {
   if (!fs::exists(file)) throw Error(file.string() + ": no such file");
-  const cv::Mat raw = read_image(file, cv::IMREAD_ANYDEPTH);
+  // IMREAD_UNCHANGED: IMREAD_ANYDEPTH alone would turn a 3-channel (or grey + alpha) 16-bit PNG
+  // into grey silently, and the check below would pass a picture as depth.
+  const cv::Mat raw = read_image(file, cv::IMREAD_UNCHANGED);
   if (raw.type() != CV_16UC1)
     throw Error(file.string() + ": depth must be a 16-bit single-channel PNG");
   DepthImage d;

@@ -132,7 +132,8 @@ std::optional<std::vector<std::optional<Box>>> read_gt_info_boxes(const fs::path
     double v[4];
     for (size_t k = 0; k < 4; ++k) {
       const json& x = e["bbox_visib"][k];
-      if (!x.is_number()) throw Error(file.string() + ": " + where + " \"bbox_visib\" must be 4 numbers, got " + x.dump());
+      if (!x.is_number() || !std::isfinite(x.get<double>()))
+        throw Error(file.string() + ": " + where + " \"bbox_visib\" must be 4 finite numbers, got " + e["bbox_visib"].dump());
       v[k] = x.get<double>();
     }
     if (v[2] > 0 && v[3] > 0) out.push_back(Box{v[0], v[1], v[0] + v[2], v[1] + v[3], 1.0});
@@ -157,7 +158,12 @@ BoxMap gt_boxes(const Frame& frame, const std::optional<std::vector<std::optiona
 }
 
 BoxMap gt_boxes(const BopDataset& dataset, const Frame& frame) {
-  return gt_boxes(frame, read_gt_info_boxes(dataset.scene_dir(frame.scene) / "scene_gt_info.json", frame.im_id));
+  const fs::path file = dataset.scene_dir(frame.scene) / "scene_gt_info.json";
+  const auto info = read_gt_info_boxes(file, frame.im_id);
+  if (info && info->size() != frame.gt.size())  // the message names the file, which the other overload cannot
+    throw Error(file.string() + ": frame " + std::to_string(frame.im_id) + " has " + std::to_string(info->size()) +
+                " entries, scene_gt.json " + std::to_string(frame.gt.size()));
+  return gt_boxes(frame, info);
 }
 
 BoxMap perturb_boxes(const BoxMap& boxes, const BoxNoise& noise, int width, int height) {

@@ -1,6 +1,7 @@
 #include "sand/io/frame_files.hpp"
 
 #include <cmath>
+#include <limits>
 #include <string>
 
 #include <nlohmann/json.hpp>
@@ -28,7 +29,8 @@ Intrinsics read_camera_file(const fs::path& file, double& depth_scale, cv::Size 
     throw Error(file.string() + ": \"cam_K\" must be 9 numbers [fx, 0, cx, 0, fy, cy, 0, 0, 1]");
   double k[9];
   for (size_t i = 0; i < 9; ++i) {
-    if (!j["cam_K"][i].is_number()) throw Error(file.string() + ": \"cam_K\" must hold numbers");
+    if (!j["cam_K"][i].is_number() || !std::isfinite(j["cam_K"][i].get<double>()))
+      throw Error(file.string() + ": \"cam_K\" must hold finite numbers, got " + j["cam_K"].dump());
     k[i] = j["cam_K"][i].get<double>();
   }
   if (k[1] != 0 || k[3] != 0 || k[6] != 0 || k[7] != 0 || k[8] != 1 || !(k[0] > 0) || !(k[4] > 0))
@@ -37,9 +39,16 @@ Intrinsics read_camera_file(const fs::path& file, double& depth_scale, cv::Size 
   if (!(depth_scale > 0)) throw Error(file.string() + ": \"depth_scale\" must be > 0");
   Intrinsics K;
   K.cam = PinholeCamera{k[0], k[4], k[2], k[5]};
-  K.width = static_cast<int>(num("width", fallback.width, fallback.width <= 0));
-  K.height = static_cast<int>(num("height", fallback.height, fallback.height <= 0));
-  if (K.width <= 0 || K.height <= 0) throw Error(file.string() + ": \"width\" and \"height\" must be > 0");
+  // A pixel count: a whole number > 0 that an int holds (casting 1e30 or 479.5 would be wrong).
+  const auto pixels = [&](const char* key, int dflt) {
+    const double v = num(key, dflt, dflt <= 0);
+    if (!(v >= 1 && v <= std::numeric_limits<int>::max() && v == std::floor(v)))
+      throw Error(file.string() + ": \"" + key + "\" must be a whole number of pixels > 0, got " +
+                  (j.contains(key) ? j[key].dump() : std::to_string(dflt)));
+    return static_cast<int>(v);
+  };
+  K.width = pixels("width", fallback.width);
+  K.height = pixels("height", fallback.height);
   return K;
 }
 
@@ -64,7 +73,8 @@ void check_size(const std::string& what, int w, int h, const Intrinsics& K, cons
 
 DepthImage read_depth_file(const fs::path& file, double depth_scale) {
   if (!fs::exists(file)) throw Error(file.string() + ": no such file");
-  const cv::Mat raw = cv::imread(file.string(), cv::IMREAD_ANYDEPTH);
+  // IMREAD_UNCHANGED keeps the channels: IMREAD_ANYDEPTH would make a 3-channel image grey and pass it.
+  const cv::Mat raw = cv::imread(file.string(), cv::IMREAD_UNCHANGED);
   if (raw.empty()) throw Error(file.string() + ": cannot decode depth image");
   if (raw.channels() != 1 || (raw.depth() != CV_16U && raw.depth() != CV_32F))
     throw Error(file.string() + ": depth must be a 16-bit PNG (depth_scale mm) or a 32-bit float image (metres)");

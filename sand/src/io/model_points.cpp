@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <fstream>
+#include <limits>
 #include <sstream>
 #include <string>
 
@@ -21,7 +22,8 @@ std::vector<glm::vec3> load_model_points(const fs::path& file) {
     if (line.find_first_not_of(" \t\r") == std::string::npos) continue;
     std::istringstream ls(line);
     double x = 0, y = 0, z = 0;
-    if (!(ls >> x >> y >> z) || !std::isfinite(x) || !std::isfinite(y) || !std::isfinite(z))
+    constexpr double kMax = std::numeric_limits<float>::max();  // points are single precision
+    if (!(ls >> x >> y >> z) || !(std::abs(x) <= kMax) || !(std::abs(y) <= kMax) || !(std::abs(z) <= kMax))
       throw Error(file.string() + ": line " + std::to_string(n) + " is not three finite numbers x y z");
     points.emplace_back(static_cast<float>(x), static_cast<float>(y), static_cast<float>(z));
   }

@@ -87,8 +87,23 @@ struct Reader {
   }
   double num(const json& obj, const char* key, const std::string& where) const {
     const json& v = at(obj, key, where);
-    if (!v.is_number()) throw Error(file.string() + ": " + where + " \"" + key + "\" must be a number, got " + v.dump());
+    if (!v.is_number() || !std::isfinite(v.get<double>()))
+      throw Error(file.string() + ": " + where + " \"" + key + "\" must be a finite number, got " + v.dump());
     return v.get<double>();
+  }
+  // An id, index or count: a whole number in [lo, hi] (casting 8.5, -1 or 1e20 would be wrong or undefined).
+  double whole(const json& obj, const char* key, double lo, double hi, const std::string& where) const {
+    const double x = num(obj, key, where);
+    if (x != std::floor(x) || x < lo || x > hi)
+      throw Error(file.string() + ": " + where + " \"" + key + "\" must be a whole number in [" + std::to_string(static_cast<long long>(lo)) +
+                  ", " + std::to_string(static_cast<long long>(hi)) + "], got " + at(obj, key, where).dump());
+    return x;
+  }
+  int id(const json& obj, const char* key, const std::string& where) const {
+    return static_cast<int>(whole(obj, key, 0, std::numeric_limits<int>::max(), where));
+  }
+  uint32_t count(const json& obj, const char* key, const std::string& where) const {
+    return static_cast<uint32_t>(whole(obj, key, 0, std::numeric_limits<uint32_t>::max(), where));
   }
   bool flag(const json& obj, const char* key, const std::string& where) const {
     const json& v = at(obj, key, where);
@@ -100,8 +115,10 @@ struct Reader {
     if (!v.is_array() || v.size() != n)
       throw Error(file.string() + ": " + where + " \"" + key + "\" must be " + std::to_string(n) + " numbers");
     std::vector<double> out;
-    for (const json& x : v) {
-      if (!x.is_number()) throw Error(file.string() + ": " + where + " \"" + key + "\" must hold numbers");
+    for (const json& x : v) {  // poses are single precision: a value a float cannot hold is corrupt
+      if (!x.is_number() || !(std::abs(x.get<double>()) <= std::numeric_limits<float>::max()))
+        throw Error(file.string() + ": " + where + " \"" + key + "\" must hold " + std::to_string(n) +
+                    " finite numbers (single precision), got " + v.dump());
       out.push_back(x.get<double>());
     }
     return out;
@@ -118,7 +135,7 @@ struct Reader {
 ObjectResult Reader::object(const json& j, const std::string& where) const {
   ObjectResult o;
   ObjectEstimate& e = o.estimate;
-  e.obj_id = static_cast<int>(num(j, "obj_id", where));
+  e.obj_id = id(j, "obj_id", where);
   const json& name = at(j, "name", where);
   o.name = name.is_string() ? name.get<std::string>() : "";
   e.present = flag(j, "present", where);
@@ -126,7 +143,7 @@ ObjectResult Reader::object(const json& j, const std::string& where) const {
   e.reason = reason.is_string() ? reason.get<std::string>() : "";
   e.best_weight = num(j, "best_weight", where);
   e.mean_weight = num(j, "mean_weight", where);
-  e.iterations = static_cast<uint32_t>(num(j, "iterations", where));
+  e.iterations = count(j, "iterations", where);
   e.converged = flag(j, "converged", where);
   const auto R = nums(j, "R", 9, where), t = nums(j, "t_m", 3, where);
   for (int r = 0; r < 3; ++r) {
@@ -136,7 +153,7 @@ ObjectResult Reader::object(const json& j, const std::string& where) const {
   e.refined_box = box(j, "refined_box", where);
   if (j.contains("box")) {  // optional: files written before it was recorded lack it
     e.box = box(j, "box", where);
-    e.box_index = static_cast<uint32_t>(num(j, "box_index", where));
+    e.box_index = count(j, "box_index", where);
   }
   if (j.contains("error_mm")) {
     o.error_m = num(j, "error_mm", where) / 1000.0;
@@ -148,8 +165,8 @@ ObjectResult Reader::object(const json& j, const std::string& where) const {
 
 FrameResult Reader::frame(const json& j, const std::string& where) const {
   FrameResult f;
-  f.scene_id = static_cast<int>(num(j, "scene_id", where));
-  f.im_id = static_cast<int>(num(j, "im_id", where));
+  f.scene_id = id(j, "scene_id", where);
+  f.im_id = id(j, "im_id", where);
   f.time_s = num(j, "time_s", where);
   const json& objs = at(j, "objects", where);
   if (!objs.is_array()) throw Error(file.string() + ": " + where + " \"objects\" must be a list");
