@@ -17,6 +17,7 @@ add_executable(sand_tests
   test_estimate_config.cpp
   test_estimator.cpp
   test_eval.cpp
+  test_fuzz_regressions.cpp
   test_filter_reference.cpp
   test_sand_weight.cpp
   test_filter_gpu.cpp
