@@ -10,6 +10,7 @@
 #include <cmath>
 #include <cstdio>
 #include <fstream>
+#include <functional>
 #include <set>
 #include <sstream>
 
@@ -258,6 +259,21 @@ TEST_CASE("detector: bad input gives clear errors") {
     cfg["classes"] = nlohmann::json::array({{{"index", 2}, {"obj_id", 7}}});
     std::ofstream(dir / "idx.json") << cfg.dump();
     CHECK_THROWS_WITH_AS(Detector(dir / "probe.onnx", dir / "idx.json"), doctest::Contains("expected 1"), sand::Error);
+  }
+  SUBCASE("ids and sizes that are not whole numbers an int holds (a cast of 1e20 was undefined)") {
+    const nlohmann::json good = nlohmann::json::parse(slurp(dir / "probe.json"));
+    const auto bad = [&](const std::function<void(nlohmann::json&)>& change, const std::string& needle) {
+      nlohmann::json cfg = good;
+      change(cfg);
+      std::ofstream(dir / "big.json") << cfg.dump();
+      CHECK_THROWS_WITH_AS(read_detector_config(dir / "big.json"), doctest::Contains(((dir / "big.json").string() + ": " + needle).c_str()),
+                           sand::Error);
+    };
+    bad([](nlohmann::json& c) { c["classes"][0]["obj_id"] = 1e20; }, "\"obj_id\" must be a whole number >= 0, got 1e+20");
+    bad([](nlohmann::json& c) { c["classes"][0]["obj_id"] = 8.5; }, "\"obj_id\" must be a whole number >= 0, got 8.5");
+    bad([](nlohmann::json& c) { c["classes"][0]["index"] = -1e12; }, "\"index\" must be a whole number >= 0");
+    bad([](nlohmann::json& c) { c["input_size"] = 1e300; }, "\"input_size\" must be a whole number >= 0, got 1e+300");
+    bad([](nlohmann::json& c) { c["input_size"] = 48; }, "\"input_size\" must be a positive multiple of 32, got 48");
   }
   SUBCASE("images of unexpected type or channels, bad scales") {
     Detector det(dir / "probe.onnx");

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <limits>
 #include <numeric>
 #include <set>
 
@@ -29,15 +30,23 @@ double need_number(const nlohmann::json& j, const char* key, const fs::path& fil
   return v.get<double>();
 }
 
+// An id, index or size: a whole number an int holds (casting 1.5 or 1e20 would be wrong or undefined).
+int need_whole(const nlohmann::json& j, const char* key, const fs::path& file) {
+  const double v = need_number(j, key, file);
+  if (v != std::floor(v) || v < 0 || v > std::numeric_limits<int>::max())
+    throw Error(file.string() + ": \"" + key + "\" must be a whole number >= 0, got " + need(j, key, file).dump());
+  return static_cast<int>(v);
+}
+
 }  // namespace
 
 DetectorConfig read_detector_config(const fs::path& file) {
   const nlohmann::json j = read_json_file(file);
   DetectorConfig c;
-  const double s = need_number(j, "input_size", file);
-  if (s < kStride || std::fmod(s, kStride) != 0)
+  const int s = need_whole(j, "input_size", file);
+  if (s < kStride || s % kStride != 0)
     throw Error(file.string() + ": \"input_size\" must be a positive multiple of 32, got " + std::to_string(s));
-  c.input_size = static_cast<int>(s);
+  c.input_size = s;
   if (j.contains("width")) c.width = need_number(j, "width", file);
   if (j.contains("stride") && need_number(j, "stride", file) != kStride)
     throw Error(file.string() + ": \"stride\" must be 32 (VGG-16's five poolings)");
@@ -48,8 +57,8 @@ DetectorConfig read_detector_config(const fs::path& file) {
   std::set<int> ids;
   for (size_t i = 0; i < classes.size(); ++i) {
     ClassInfo ci;
-    ci.index = static_cast<int>(need_number(classes[i], "index", file));
-    ci.obj_id = static_cast<int>(need_number(classes[i], "obj_id", file));
+    ci.index = need_whole(classes[i], "index", file);
+    ci.obj_id = need_whole(classes[i], "obj_id", file);
     if (classes[i].contains("name") && classes[i]["name"].is_string()) ci.name = classes[i]["name"].get<std::string>();
     if (ci.index != static_cast<int>(i) + 1)
       throw Error(file.string() + ": classes[" + std::to_string(i) + "] has index " + std::to_string(ci.index) +
