@@ -4,7 +4,9 @@
 // optional scene_gt_info.json. Units on the way out: metres and pixels; BOP stores t in mm,
 // depth as uint16 * depth_scale mm. Missing or malformed files throw sand::Error naming the file
 // (and the key or value that is wrong): cam_K must be [fx, 0, cx, 0, fy, cy, 0, 0, 1], cam_R_m2c a
-// rotation (R^T R = I within 1e-2), depth a 16-bit PNG of the RGB image's size.
+// rotation (R^T R = I within 1e-2), cam_t_m2c within single precision, obj_id a whole number >= 0,
+// depth a 16-bit single-channel PNG of the RGB image's size (3 or 4 channels are refused, not
+// made grey), every image decodable; a missing mask_visib file is an empty mask (no box).
 #include <filesystem>
 #include <map>
 #include <optional>

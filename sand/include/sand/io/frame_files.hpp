@@ -11,7 +11,8 @@ namespace sand {
 // A camera JSON: {"cam_K": [fx, 0, cx, 0, fy, cy, 0, 0, 1] (pixels), "depth_scale": mm per depth
 // unit (default 1), "width", "height" (pixels)}. Width and height may be left out when
 // `fallback` is non-empty (the colour image's size). Sets `depth_scale`. Throws sand::Error
-// naming the file and the key.
+// naming the file and the key: cam_K must be finite numbers with fx, fy > 0, width and height
+// whole numbers of pixels > 0.
 Intrinsics read_camera_file(const std::filesystem::path& file, double& depth_scale, cv::Size fallback = {});
 
 // Depth: a 16-bit PNG in units of `depth_scale` mm (converted as the BOP reader does), or a
