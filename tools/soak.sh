@@ -76,8 +76,9 @@ base, end, peak = at(warm), at(n), max(tail)
 growth = end - base
 limit = 16 * 1024 + 0.02 * base
 print(f"tools/soak.sh: {n} frames in {rows[-1][0]:.0f} s, {len(rows)} samples")
-print(f"  RSS at frame 100: {at(100) / 1024:.1f} MiB; at frame {warm}: {base / 1024:.1f} MiB; at frame {n}: {end / 1024:.1f} MiB; "
-      f"peak after frame {warm}: {peak / 1024:.1f} MiB")
+marks = sorted({100, warm, n})
+print("  RSS " + "; ".join(f"at frame {k}: {at(k) / 1024:.1f} MiB" for k in marks if k <= n) +
+      f"; peak after frame {warm}: {peak / 1024:.1f} MiB")
 print(f"  growth over frames {warm}-{n}: {growth / 1024:+.1f} MiB (limit {limit / 1024:.1f} MiB)")
 sys.exit(0 if growth <= limit else 1)
 EOF
