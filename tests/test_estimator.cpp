@@ -44,6 +44,14 @@ sand::ContextOptions validated() {
 
 fs::path frame_dir() { return fs::path(ycbv()) / "test/000000"; }
 
+// Real frame 1 with its models and ground-truth boxes.
+struct RealFrame1 {
+  sand::BopDataset ds{ycbv()};
+  sand::Frame frame = ds.load_frame(0, 1);
+  sand::ModelLibrary models{ds};
+  sand::BoxMap gt = sand::gt_boxes(ds, frame);
+};
+
 }  // namespace
 
 TEST_CASE("models: a folder's ids are its obj_XXXXXX files, a dataset's its models_info; meshes load once") {
@@ -336,10 +344,8 @@ TEST_CASE("pipeline: stage 1 picks the classes with models, or exactly the objec
 }
 
 TEST_CASE("estimator: config.seeds gives the filter one FPFH fit per box with points, counted and timed") {
-  const sand::BopDataset ds(ycbv());
-  const sand::Frame frame = ds.load_frame(0, 1);
-  sand::ModelLibrary models(ds);
-  const sand::BoxMap gt = sand::gt_boxes(ds, frame);
+  RealFrame1 r;
+  auto& [ds, frame, models, gt] = r;
   sand::EstimateConfig cfg = small_config();
   cfg.filter.max_iterations = 1;
   cfg.seeds.fpfh = false;
@@ -367,10 +373,8 @@ TEST_CASE("estimator: config.seeds gives the filter one FPFH fit per box with po
 }
 
 TEST_CASE("estimator: the ICP polish (config.polish) replaces an estimate only by a pose the weight scores no lower") {
-  const sand::BopDataset ds(ycbv());
-  const sand::Frame frame = ds.load_frame(0, 1);
-  sand::ModelLibrary models(ds);
-  const sand::BoxMap gt = sand::gt_boxes(ds, frame);
+  RealFrame1 r;
+  auto& [ds, frame, models, gt] = r;
   sand::EstimateConfig cfg = small_config();
   sand::Estimator plain(cfg, validated());
   const sand::FrameEstimate a = plain.estimate(frame, gt, models);

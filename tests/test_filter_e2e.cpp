@@ -53,6 +53,19 @@ struct DrillerScene {
   }
 };
 
+// The paper's weight (depth only) with a proposal search that only proposes: n proposals in one
+// box at one depth, the start generation scored once, then the estimate.
+FilterParams propose_once(uint32_t particles, uint32_t modes, uint32_t proposals) {
+  FilterParams p;
+  p.particles = particles;
+  p.modes = modes;
+  p.proposals = proposals;
+  p.proposal_boxes = 1;
+  p.proposal_depths = 1;
+  p.max_iterations = 1;
+  return p;
+}
+
 }  // namespace
 
 TEST_CASE("filter end to end: a synthetic frame of a real asymmetric model, ADD under 5 mm") {
@@ -276,13 +289,7 @@ TEST_CASE("filter: with two modes the proposals start one population at the best
   const DrillerScene d;
   const auto& [K, driller, T] = d;
   const Synthetic s = synthesize(driller, T, K, 13);
-  FilterParams p;  // the paper's weight: depth only
-  p.particles = 8;
-  p.modes = 2;
-  p.proposals = 512;
-  p.proposal_boxes = 1;
-  p.proposal_depths = 1;
-  p.max_iterations = 1;  // propose, score the start generation once, stop
+  const FilterParams p = propose_once(8, 2, 512);
   ParticleFilter pf(test::gpu(), std::span<const Mesh>(&driller, 1), p);
   const std::vector<ObjectQuery> q{{8, 0, {s.box}}};
   const Observation obs{&s.depth, K};
@@ -349,12 +356,7 @@ TEST_CASE("filter: a seed pose (ObjectQuery::seeds) competes with the proposal g
   const DrillerScene d;
   const auto& [K, driller, T] = d;
   const Synthetic s = synthesize(driller, T, K, 17);
-  FilterParams p;  // the paper's weight: depth only
-  p.particles = 8;
-  p.proposals = 16;
-  p.proposal_boxes = 1;
-  p.proposal_depths = 1;
-  p.max_iterations = 1;  // propose, score the start generation once, stop
+  const FilterParams p = propose_once(8, 1, 16);
   ParticleFilter pf(test::gpu(), std::span<const Mesh>(&driller, 1), p);
   const Observation obs{&s.depth, K};
   const auto angle_deg = [](const glm::mat4& a, const glm::mat4& b) {
