@@ -82,9 +82,7 @@ ResultRow parse_csv_row(const CsvLine& line, const std::vector<std::string>& f, 
   const auto R = line.reals(f[4], 9, "R");
   const auto t = line.reals(f[5], 3, "t");
   time_s = line.reals(f[6], 1, "time")[0];
-  for (const double x : t)  // the pose is single precision (metres): beyond a float is corrupt, not far
-    if (!(std::abs(x) / 1000.0 <= std::numeric_limits<float>::max())) line.fail("t: " + (std::ostringstream() << x).str() + " mm is out of range");
-  r.T_cam_obj = bop_pose(R, t, line.where() + ": R");
+  r.T_cam_obj = bop_pose(R, t, line.where() + ": R", line.where() + ": t:");
   return r;
 }
 

@@ -104,7 +104,7 @@ ModelInfo parse_model_info(int obj_id, const json& e, const fs::path& file) {
 
 glm::mat4 pose_from_bop(const std::vector<double>& R, const std::vector<double>& t_mm,
                         const fs::path& file, const std::string& where) {
-  return bop_pose(R, t_mm, file.string() + ": " + where + " \"cam_R_m2c\"");
+  return bop_pose(R, t_mm, file.string() + ": " + where + " \"cam_R_m2c\"", file.string() + ": " + where + " \"cam_t_m2c\"");
 }
 
 Intrinsics parse_camera(const json& cam, const fs::path& file, const std::string& where) {
@@ -141,9 +141,6 @@ GtPose parse_gt_entry(const json& e, const fs::path& file, const std::string& wh
   g.obj_id = whole_number(member(e, "obj_id", file, where), "obj_id", file, where);
   const auto R = numbers(member(e, "cam_R_m2c", file, where), 9, "cam_R_m2c", file, where);
   const auto t = numbers(member(e, "cam_t_m2c", file, where), 3, "cam_t_m2c", file, where);
-  for (const double x : t)
-    if (!(std::abs(x) / 1000.0 <= std::numeric_limits<float>::max()))
-      throw Error(file.string() + ": " + where + " \"cam_t_m2c\" " + json(x).dump() + " mm is out of range");
   g.T_cam_obj = pose_from_bop(R, t, file, where);
   return g;
 }
@@ -201,8 +198,14 @@ std::map<int, std::vector<T>> per_frame_lists(const fs::path& file, Parse parse)
 
 }  // namespace
 
-glm::mat4 bop_pose(const std::vector<double>& R, const std::vector<double>& t_mm, const std::string& what) {
-  if (R.size() != 9 || t_mm.size() != 3) throw Error(what + ": a pose needs 9 + 3 numbers");
+glm::mat4 bop_pose(const std::vector<double>& R, const std::vector<double>& t_mm, const std::string& what_R,
+                   const std::string& what_t) {
+  if (R.size() != 9 || t_mm.size() != 3) throw Error(what_R + ": a pose needs 9 + 3 numbers");
+  // The pose is single precision: a translation a float cannot hold in metres is corrupt, not
+  // far, and undefined to convert.
+  for (const double t : t_mm)
+    if (!(std::abs(t) / 1000.0 <= std::numeric_limits<float>::max()))
+      throw Error(what_t + " " + json(t).dump() + " mm is out of range");
   // cam_R_m2c is row-major and t in mm; glm matrices are column-major (T[col][row]).
   glm::dmat3 Rm(1.0);
   for (int r = 0; r < 3; ++r) {
@@ -211,13 +214,9 @@ glm::mat4 bop_pose(const std::vector<double>& R, const std::vector<double>& t_mm
   const glm::dmat3 err = glm::transpose(Rm) * Rm - glm::dmat3(1.0);
   for (int c = 0; c < 3; ++c) {
     for (int r = 0; r < 3; ++r) {
-      if (!(std::abs(err[c][r]) <= 1e-2)) throw Error(what + " is not a rotation");
+      if (!(std::abs(err[c][r]) <= 1e-2)) throw Error(what_R + " is not a rotation");
     }
   }
-  // The pose is single precision: a translation a float cannot hold would be undefined to convert.
-  for (const double t : t_mm)
-    if (!(std::abs(t) / 1000.0 <= std::numeric_limits<float>::max()))
-      throw Error(what + ": translation " + json(t).dump() + " mm is out of range");
   glm::mat4 T(1.0f);
   for (int c = 0; c < 3; ++c) {
     for (int r = 0; r < 3; ++r) T[c][r] = static_cast<float>(Rm[c][r]);

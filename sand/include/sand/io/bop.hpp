@@ -75,10 +75,11 @@ class BopDataset {
 // invalid). Throws sand::Error naming the file if it is missing or not 16-bit single-channel.
 DepthImage read_depth_png(const std::filesystem::path& file, double depth_scale);
 
-// A BOP pose (R row-major, t in mm) as T_cam_obj in metres. Throws sand::Error "<what> is not a
+// A BOP pose (R row-major, t in mm) as T_cam_obj in metres. Throws sand::Error "<what_t> <value>
+// mm is out of range" for a translation a float cannot hold in metres, and "<what_R> is not a
 // rotation" when R^T R differs from I by more than 1e-2 (a corrupt or misread value, not noise).
 glm::mat4 bop_pose(const std::vector<double>& R_row_major, const std::vector<double>& t_mm,
-                   const std::string& what);
+                   const std::string& what_R, const std::string& what_t);
 
 // Reads models_info.json (diameters and extents in mm -> metres).
 std::map<int, ModelInfo> read_models_info(const std::filesystem::path& file);
