@@ -35,7 +35,8 @@ add_library(sand_stage2 STATIC
   src/stage2/filter_search.cpp
   src/stage2/filter_reference.cpp
   src/stage2/observed_colour.cpp
-  src/stage2/pose_scan.cpp)
+  src/stage2/pose_scan.cpp
+  src/stage2/support.cpp)
 add_library(sand::stage2 ALIAS sand_stage2)
 target_link_libraries(sand_stage2 PUBLIC sand::core PRIVATE opencv_imgproc sand::warnings)
 

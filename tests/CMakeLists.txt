@@ -20,6 +20,7 @@ add_executable(sand_tests
   test_fuzz_regressions.cpp
   test_filter_reference.cpp
   test_sand_weight.cpp
+  test_support_plane.cpp
   test_filter_gpu.cpp
   test_filter_e2e.cpp
   test_synth.cpp

@@ -54,6 +54,7 @@ struct Case {
   uint32_t tile = 64;
   bool sand = false;        // the sand weight with the frame's colour
   bool claim = false;       // object 0's ground-truth pose claims its pixels (explaining away)
+  bool support = false;     // the support plane claims its pixels (FilterParams::explain_support)
 };
 
 // Particles around the ground truth: 1/4 at it within 2 mm / 1 degree, 1/2 within 2 cm / 15
@@ -90,6 +91,7 @@ struct Harness {
     params.particles = c.particles;
     params.tile_size = c.tile;
     params.seed = 0xC0FFEE'0000'0042ull;
+    params.explain_support = c.support;
     if (c.zero_weights) params.alpha = params.beta = params.gamma = params.colour_weight = 0.0;
     if (c.sand) {
       params.weight = WeightKind::sand;
@@ -108,6 +110,13 @@ struct Harness {
     place_near_truth(ps, s.frame.gt);
     filter->set_particles(ps);
     if (c.frozen >= 0) filter->set_active(static_cast<uint32_t>(c.frozen), false);
+    if (c.support) {
+      // The real frame's table: a large share of the frame, every one of its pixels claimed.
+      REQUIRE(filter->support().found);
+      CHECK(filter->support().fraction > 0.3);
+      const auto& cl = filter->claims();
+      CHECK(static_cast<uint32_t>(std::count(cl.begin(), cl.end(), k_support_claim)) == filter->support().pixels);
+    }
     if (c.claim) REQUIRE(filter->claim(0, s.frame.gt[0].T_cam_obj) > 1000);
   }
   Observation observation() const { return Observation{&scene().frame.depth, scene().frame.K, &colour}; }
@@ -296,4 +305,7 @@ TEST_CASE("filter gpu: one iteration equals the CPU reference on the real frame"
   SUBCASE("the sand weight with colour, 625 particles, a frozen object") { run(Case{625, 3, 2, false, 64, true}); }
   SUBCASE("the sand weight, all coefficients zero") { run(Case{37, 2, -1, true, 64, true}); }
   SUBCASE("the sand weight with object 0's pixels claimed") { run(Case{37, 3, -1, false, 64, true, true}); }
+  SUBCASE("the sand weight with the support plane's pixels claimed, and object 0's") {
+    run(Case{37, 3, -1, false, 64, true, true, true});
+  }
 }

@@ -8,6 +8,7 @@
 
 #include "sand/stage2/filter_reference.hpp"
 #include "sand/stage2/observed_colour.hpp"
+#include "sand/stage2/support.hpp"
 #include "test_support.hpp"
 
 using namespace sand;
@@ -246,4 +247,35 @@ TEST_CASE("sand weight: a pose that leaves the image is not confirmed by its few
   CHECK(s.n_in * 10 < s.n_r);
   const gpu::TileScore on = w.score(1.0f, w.red);
   CHECK(s.weight.x < 0.5 * on.weight.x);
+}
+
+TEST_CASE("sand weight: the support plane's pixels confirm no model; an object standing out of it keeps its inliers") {
+  // The wall is the frame's largest plane. A box whose front face lies in it (sunk into the
+  // support: the false positives of the benchmark's both-stage run) is confirmed everywhere
+  // without the support's claims and nowhere with them. A real box 5 cm in front of the wall
+  // (observed) keeps every inlier.
+  Wall w;
+  for (int y = 20; y < 40; ++y)
+    for (int x = 20; x < 40; ++x) w.depth.depth[static_cast<size_t>(y) * 80 + x] = 0.95f;  // a box's face, 20 x 20 px
+  const gpu::TileScore sunk_free = w.score(1.0f, w.red);
+  // A 4 cm box whose front face (at 0.95 m) covers pixels 21.6-38.4: inside the observed face.
+  const Mesh small = test::box_mesh(glm::vec3(0.02f));
+  const glm::vec3 at(-0.0226f, -0.0226f, 0.97f);
+  const gpu::TileScore real_free = w.score_at(at, small);
+  const SupportPlane plane = find_support_plane(w.depth, w.K);
+  REQUIRE(plane.found);
+  CHECK(std::abs(plane.normal.z) > 0.9999);
+  CHECK(plane.offset == doctest::Approx(1.0).epsilon(1e-4));
+  const std::vector<uint8_t> on = support_mask(w.depth, w.K, plane, w.params.epsilon);
+  w.claims.assign(on.size(), 0u);
+  for (size_t i = 0; i < on.size(); ++i)
+    if (on[i]) w.claims[i] = k_support_claim;
+  const gpu::TileScore sunk = w.score(1.0f, w.red);
+  const gpu::TileScore real = w.score_at(at, small);
+  REQUIRE(sunk_free.n_in > 1000);
+  CHECK(sunk.n_in == 0);  // the rest of its footprint is the real box's face, 5 cm in front: occluded
+  CHECK(sunk.weight.x < sunk_free.weight.x - 1.5f);
+  REQUIRE(real_free.n_in > 100);
+  CHECK(real.n_in == real_free.n_in);
+  CHECK(real.weight.x == real_free.weight.x);
 }

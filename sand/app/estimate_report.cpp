@@ -77,6 +77,9 @@ void print_stage2(const FrameEstimate& e, uint32_t particles) {
   std::printf("stage 2: %.3f s for %zu object(s) x %u particles (setup %.3f s: LOD and pipelines)%s%s\n", e.stage2_s,
               e.queries, particles, e.setup_s, e.device.empty() ? "" : ", device ", e.device.c_str());
   if (e.seeds_s > 0) std::printf("seeds (FPFH): %zu pose(s) among the proposals, %.3f s of stage 2\n", e.seeds, e.seeds_s);
+  if (e.support.found)
+    std::printf("support plane: %.1f %% of the valid depth (%u pixels) explained by the scene, not by objects\n",
+                100.0 * e.support.fraction, e.support.pixels);
   if (e.polish_s > 0) std::printf("polish (ICP): %zu estimate(s) replaced, %.3f s of stage 2\n", e.polished, e.polish_s);
 }
 

@@ -59,6 +59,7 @@ void visit_filter(P& p, F&& f) {
   f("give_up_iterations", p.give_up_iterations);
   f("give_up_fraction", p.give_up_fraction);
   f("explain_away", p.explain_away);
+  f("explain_support", p.explain_support);
   f("modes", p.modes);
   f("mode_separation_deg", p.mode_separation_deg);
   f("mode_margin", p.mode_margin);

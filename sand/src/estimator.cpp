@@ -214,6 +214,7 @@ FrameEstimate Estimator::estimate(const Frame& frame, const BoxMap& boxes, Model
         }
     out.seeds_s = seeder_ ? seconds_since(t0) : 0.0;
     est = filter.estimate(obs, plan.queries, options.progress);
+    out.support = filter.support();
     if (polish_) {
       const auto tp = Clock::now();
       out.polished = polish(filter, *polish_, obs, frame, plan, models, est);

@@ -66,6 +66,7 @@ struct FrameEstimate {
   double polish_s = 0;                // its seconds (in time_s)
   size_t seeds = 0;                   // seed poses given to the proposals (config.seeds)
   double seeds_s = 0;                 // their seconds (in time_s)
+  SupportPlane support;               // the frame's support plane (filter.explain_support; found = false otherwise)
 };
 
 class Estimator {

@@ -24,7 +24,8 @@ struct ParticleFilter::Impl {
   uint32_t current = 0;  // which particle buffer holds the current generation
   Buffer particles[2], box_buf, object_buf, windows, scores, reductions, cumsum, depth, ancestors;
   Buffer tile_ids, colour, albedo_buf, mesh_buf, claim_buf;
-  std::vector<uint32_t> claims;  // per pixel: 0 or 1 + the object whose estimate explains it
+  std::vector<uint32_t> claims;  // per pixel: 0, 1 + the object whose estimate explains it, or k_support_claim
+  SupportPlane support;          // the loaded frame's (FilterParams::explain_support)
   std::vector<std::vector<gpu::Particle>> proposal_pool;  // per object: the best proposals, for re-proposals
   DepthImage observed;           // the cleaned observed depth of the loaded frame
   bool has_colour = false;  // the current frame's colour is compared

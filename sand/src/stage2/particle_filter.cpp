@@ -319,6 +319,15 @@ void ParticleFilter::load(const Observation& obs, std::span<const ObjectQuery> o
   m.object_buf.write(m.objects.data(), m.objects.size() * sizeof(gpu::ObjectData));
   m.depth.write(clean.depth.data(), clean.depth.size() * sizeof(float));
   m.claims.assign(clean.depth.size(), 0u);
+  m.support = SupportPlane{};
+  if (m.params.explain_support) {
+    SupportParams sp;
+    sp.distance = m.params.epsilon;
+    m.support = find_support_plane(clean, obs.K, sp);
+    const std::vector<uint8_t> on = support_mask(clean, obs.K, m.support, sp.distance);
+    for (size_t i = 0; i < on.size(); ++i)
+      if (on[i]) m.claims[i] = k_support_claim;
+  }
   m.proposal_pool.clear();
   m.claim_buf.write(m.claims.data(), m.claims.size() * sizeof(uint32_t));
   m.has_colour = obs.colour && !obs.colour->empty();
@@ -388,6 +397,7 @@ std::span<const uint32_t> ParticleFilter::tile_ids(uint32_t particle) const {
 }
 const std::vector<glm::vec4>& ParticleFilter::albedo(uint32_t mesh) const { return impl_->albedo.at(mesh); }
 const std::vector<uint32_t>& ParticleFilter::claims() const { return impl_->claims; }
+const SupportPlane& ParticleFilter::support() const { return impl_->support; }
 
 uint32_t ParticleFilter::claim(uint32_t object, const glm::mat4& T_cam_obj) {
   Impl& m = *impl_;

@@ -21,6 +21,7 @@
 #include "sand/engine/context.hpp"
 #include "sand/engine/cpu_raster.hpp"
 #include "sand/engine/mesh.hpp"
+#include "sand/stage2/support.hpp"
 
 #include <filter_interface.h>
 
@@ -114,6 +115,11 @@ struct FilterParams {
   // then count those pixels as occluded, not as inliers, and restart from their best proposals re-scored (their
   // best so far may have used them).
   bool explain_away = false;
+  // The support explains its pixels: at load() the frame's largest plane (find_support_plane with
+  // the filter's epsilon as its distance) claims its pixels for the scene (k_support_claim), so that
+  // every object counts samples there as occluded, not as inliers. A model sunk into the table,
+  // one face in the table's plane and the rest hidden under it, is then confirmed nowhere.
+  bool explain_support = false;
   // Modes: a query's particles run as `modes` populations of particles / modes each (rounded
   // down). The proposals' seeds are picked greedily by weight, each at least mode_separation_deg
   // of rotation from the seeds before it; every candidate joins its nearest seed, and each
@@ -160,6 +166,10 @@ inline constexpr double k_graded_tau = 2.3;
 // The presence threshold for graded boxes: at gamma 1 a poor fit in a box of c near 1 already
 // weighs about 1.5-2, so 0.6 never fires (docs/benchmarks.md).
 inline constexpr double k_graded_presence = 2.0;
+
+// The claim (ParticleFilter::claims) of a pixel that the support plane explains
+// (FilterParams::explain_support): no object's, so it is foreign to every particle.
+inline constexpr uint32_t k_support_claim = 0xFFFFFFFFu;
 
 // A pose another method proposes for an object (e.g. a global registration of the model to one
 // box's points, sand::Baseline::fit_each): with FilterParams::proposals > 0 it is scored beside
@@ -244,10 +254,12 @@ class ParticleFilter {
   std::vector<uint32_t> ancestors() const;      // per child of the last resample(): its parent
   std::span<const float> tile(uint32_t particle) const;  // rendered depth (metres) of the last score()
   std::span<const uint32_t> tile_ids(uint32_t particle) const;
-  // Explaining away: per pixel of the loaded frame, 0 or 1 + the object whose estimate explains
-  // it. claim(o, T) gives object o every unclaimed pixel where its LOD at pose T is within epsilon
-  // of the observed depth (returns how many); other objects' samples there count as occluded.
+  // Explaining away: per pixel of the loaded frame, 0, 1 + the object whose estimate explains
+  // it, or k_support_claim (the support plane's, FilterParams::explain_support). claim(o, T)
+  // gives object o every unclaimed pixel where its LOD at pose T is within epsilon of the
+  // observed depth (returns how many); other objects' samples there count as occluded.
   const std::vector<uint32_t>& claims() const;
+  const SupportPlane& support() const;  // the loaded frame's (found = false without explain_support)
   uint32_t claim(uint32_t object, const glm::mat4& T_cam_obj);  // its triangle ids (1 + index in the LOD, 0 = empty)
   const std::vector<glm::vec4>& albedo(uint32_t mesh) const;   // the LOD's per-triangle albedo (triangle_albedo)
   const std::vector<gpu::BoxData>& boxes() const;
