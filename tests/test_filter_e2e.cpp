@@ -380,3 +380,36 @@ TEST_CASE("filter: a seed pose (ObjectQuery::seeds) competes with the proposal g
   CHECK(test::error_of([&] { pf.estimate(obs, seeded); }).find("seed pose names box 1") != std::string::npos);
   CHECK(test::gpu().validation_errors() == 0);
 }
+
+TEST_CASE("filter: a stopped object explains its pixels away only at or above the claim threshold") {
+  // The driller seeded at its true pose stops after one iteration (tau 0). It claims its pixels
+  // (explain_away) when its best weight reaches FilterParams::claim_threshold, and not below it.
+  const DrillerScene d;
+  const auto& [K, driller, T] = d;
+  const Synthetic s = synthesize(driller, T, K, 19);
+  FilterParams p = propose_once(8, 1, 16);
+  p.min_iterations = 1;
+  p.tau = 0.0;
+  p.presence_threshold = 0.0;
+  p.explain_away = true;
+  const Observation obs{&s.depth, K};
+  std::vector<ObjectQuery> q{{8, 0, {s.box}}};
+  q[0].seeds.push_back(SeedPose{0, T});
+  const auto claimed = [&](double threshold, double* weight) {
+    FilterParams pt = p;
+    pt.claim_threshold = threshold;
+    ParticleFilter pf(test::gpu(), std::span<const Mesh>(&driller, 1), pt);
+    const auto est = pf.estimate(obs, q);
+    REQUIRE(est.size() == 1);
+    REQUIRE(est[0].present);
+    if (weight) *weight = est[0].best_weight;
+    const auto& c = pf.claims();
+    return std::count(c.begin(), c.end(), 1u);  // 1 + object 0
+  };
+  double w = 0;
+  CHECK(claimed(0.0, &w) > 1000);
+  REQUIRE(w > 1.0);
+  CHECK(claimed(w - 0.01, nullptr) > 1000);
+  CHECK(claimed(w + 0.01, nullptr) == 0);
+  CHECK(test::gpu().validation_errors() == 0);
+}

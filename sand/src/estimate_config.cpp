@@ -60,6 +60,7 @@ void visit_filter(P& p, F&& f) {
   f("give_up_fraction", p.give_up_fraction);
   f("explain_away", p.explain_away);
   f("explain_support", p.explain_support);
+  f("claim_threshold", p.claim_threshold);
   f("modes", p.modes);
   f("mode_separation_deg", p.mode_separation_deg);
   f("mode_margin", p.mode_margin);
@@ -237,6 +238,7 @@ void validate(const EstimateConfig& c) {
   need(p.mode_separation_deg >= 0 && p.mode_separation_deg <= 180, "filter.mode_separation_deg must be 0-180 degrees" + got(p.mode_separation_deg));
   need(p.mode_margin >= 0, "filter.mode_margin must be >= 0" + got(p.mode_margin));
   need(p.give_up_fraction >= 0, "filter.give_up_fraction must be >= 0" + got(p.give_up_fraction));
+  need(std::isfinite(p.claim_threshold), "filter.claim_threshold must be finite (a weight)" + got(p.claim_threshold));
   // The weight's coefficients (the filter checks them again when it is built, naming no field).
   for (const auto& [name, v] : {std::pair<const char*, double>{"alpha", p.alpha}, {"beta", p.beta}, {"gamma", p.gamma},
                                 {"violation_weight", p.violation_weight}, {"occlusion_weight", p.occlusion_weight},

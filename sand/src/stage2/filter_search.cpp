@@ -270,7 +270,8 @@ std::vector<ObjectEstimate> ParticleFilter::estimate(const Observation& obs, std
       }
       done[q] = 1;
       const uint32_t b = best_slot(q);
-      if (P.explain_away && best[b] >= P.presence_threshold && claim(b, pose[b]) > 0) claimed = true;
+      if (P.explain_away && best[b] >= P.presence_threshold && best[b] >= P.claim_threshold && claim(b, pose[b]) > 0)
+        claimed = true;
     }
     if (claimed && active > 0) {
       // What the others saw of the claimed pixels is explained: their search starts again on the rest.

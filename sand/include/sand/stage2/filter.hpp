@@ -115,6 +115,9 @@ struct FilterParams {
   // then count those pixels as occluded, not as inliers, and restart from their best proposals re-scored (their
   // best so far may have used them).
   bool explain_away = false;
+  // ... but only when its best weight is also at least claim_threshold: a weak fit (a wrong model on
+  // another object's surface) that stops first must not take that object's pixels from it.
+  double claim_threshold = 0.0;
   // The support explains its pixels: at load() the frame's largest plane (find_support_plane with
   // the filter's epsilon as its distance) claims its pixels for the scene (k_support_claim), so that
   // every object counts samples there as occluded, not as inliers. A model sunk into the table,
