@@ -723,6 +723,8 @@ TEST_CASE("estimate cli: the sand weight and search by default, the paper's on r
     CHECK(p["proposals"] == sand_lib.proposals);
     CHECK(p["stall_iterations"] == sand_lib.stall_iterations);
     CHECK(p["explain_away"] == true);
+    CHECK(p["explain_support"] == true);
+    CHECK(p["claim_threshold"] == 2.0);
     CHECK(p["sharpness_ramp"] == 0);
   }
   CHECK(sand_lib.proposals > 0);
@@ -737,6 +739,8 @@ TEST_CASE("estimate cli: the sand weight and search by default, the paper's on r
   CHECK(pg["proposals"] == 0);
   CHECK(pg["stall_iterations"] == 0);
   CHECK(pg["explain_away"] == false);
+  CHECK(pg["explain_support"] == false);
+  CHECK(pg["claim_threshold"] == 0.0);
   CHECK(pg["sharpness_ramp"] == paper.sharpness_ramp);
   const auto pd = run_json(" --boxes detector --weight paper --search paper")["params"];
   CHECK(pd["gamma"] == sand::k_graded_gamma);

@@ -172,6 +172,11 @@ void set_search(FilterParams& p, SearchKind kind) {
   p.give_up_iterations = sand ? 30 : 0;
   p.give_up_fraction = 0.7;
   p.explain_away = sand;
+  // Only a confident fit explains away: with the support claimed, absent classes settle on real
+  // objects at W 1.3-1.8, and one that stopped first took a present object's pixels. The table's
+  // pixels are the scene's, not any object's (docs/benchmarks.md, "The support explains its pixels").
+  p.claim_threshold = sand ? 2.0 : 0.0;
+  p.explain_support = sand;
   // Two populations of 128 from seeds 30 degrees apart: a half turn of an elongated object (the
   // hole puncher, the banana end for end) explains the depth about as well as the truth, and one
   // population commits to whichever proposal scored first (docs/benchmarks.md).

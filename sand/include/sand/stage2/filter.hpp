@@ -144,7 +144,9 @@ struct FilterParams {
 // (FilterParams::modes: populations from seeds apart in rotation) with a first perturbation of
 // 8 degrees and 1 cm, no tempering; a mode stops after 20 iterations without its best weight
 // rising by 0.01 (tau 3 is out of reach) and is given up after 30 under 0.7 x the presence
-// threshold; an object explains away what it found (FilterParams::explain_away). set_search sets
+// threshold; an object whose best weight reaches 2 explains away what it found
+// (FilterParams::explain_away, claim_threshold), and the support plane's pixels are the scene's
+// (FilterParams::explain_support). set_search sets
 // exactly these fields (the values and their measurements: filter_init.cpp, docs/benchmarks.md).
 enum class SearchKind { paper, sand };
 void set_search(FilterParams& params, SearchKind kind);
