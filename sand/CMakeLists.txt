@@ -3,7 +3,7 @@
 #   sand::core      include/sand/core/      Box, Frame, ObjectEstimate, JSON files (headers only)
 #   sand::io        include/sand/io/        BOP datasets, box lists, results files, camera files, models
 #   sand::symmetry  include/sand/symmetry/  a mesh's near-symmetries
-#   sand::stage2    include/sand/stage2/    the particle filter, its CPU reference, observed colour
+#   sand::stage2    include/sand/stage2/    the particle filter, its CPU reference, observed colour, the support plane
 #   sand::eval      include/sand/eval/      ADD / ADD-S, BOP-style evaluation, box recall
 #   sand::synth     include/sand/synth/     the synthetic scene generator
 #   sand::detector  (detector/: stage 1; uses core, and io to read training scenes)
