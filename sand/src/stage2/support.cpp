@@ -46,6 +46,18 @@ struct Plane {
   double d = 0;
 };
 
+// Per pixel: 1 where the depth is valid and its point lies within `distance` of the plane.
+std::vector<uint8_t> plane_mask(const DepthImage& depth, const Intrinsics& K, const Plane& p, double distance) {
+  std::vector<uint8_t> mask(depth.depth.size(), 0);
+  for (int y = 0; y < depth.height; ++y)
+    for (int x = 0; x < depth.width; ++x) {
+      const float z = depth.at(x, y);
+      if (z > 0 && std::isfinite(z) && std::abs(glm::dot(p.n, back_project(K, x, y, z)) + p.d) < distance)
+        mask[static_cast<size_t>(y) * static_cast<size_t>(depth.width) + static_cast<size_t>(x)] = 1;
+    }
+  return mask;
+}
+
 // Least squares through the points within `distance` of `p` (centroid and normal).
 Plane refit(const std::vector<glm::dvec3>& pts, const Plane& p, double distance) {
   glm::dvec3 c(0);
@@ -104,15 +116,11 @@ SupportPlane find_support_plane(const DepthImage& depth, const Intrinsics& K, co
   if (best.d < 0) { best.n = -best.n; best.d = -best.d; }  // the normal towards the camera
   out.normal = best.n;
   out.offset = best.d;
-  // The fraction at full resolution, as the mask counts it.
-  size_t valid = 0, on = 0;
-  for (int y = 0; y < depth.height; ++y)
-    for (int x = 0; x < depth.width; ++x) {
-      const float z = depth.at(x, y);
-      if (!(z > 0) || !std::isfinite(z)) continue;
-      ++valid;
-      on += std::abs(glm::dot(best.n, back_project(K, x, y, z)) + best.d) < params.distance;
-    }
+  // The fraction at full resolution, as support_mask counts it.
+  const std::vector<uint8_t> mask = plane_mask(depth, K, best, params.distance);
+  const size_t on = static_cast<size_t>(std::count(mask.begin(), mask.end(), uint8_t{1}));
+  const size_t valid = static_cast<size_t>(
+      std::count_if(depth.depth.begin(), depth.depth.end(), [](float z) { return z > 0 && std::isfinite(z); }));
   out.pixels = static_cast<uint32_t>(on);
   out.fraction = valid ? static_cast<double>(on) / static_cast<double>(valid) : 0.0;
   out.found = out.fraction >= params.min_fraction;
@@ -120,15 +128,8 @@ SupportPlane find_support_plane(const DepthImage& depth, const Intrinsics& K, co
 }
 
 std::vector<uint8_t> support_mask(const DepthImage& depth, const Intrinsics& K, const SupportPlane& plane, double distance) {
-  std::vector<uint8_t> mask(depth.depth.size(), 0);
-  if (!plane.found) return mask;
-  for (int y = 0; y < depth.height; ++y)
-    for (int x = 0; x < depth.width; ++x) {
-      const float z = depth.at(x, y);
-      if (z > 0 && std::isfinite(z) && std::abs(glm::dot(plane.normal, back_project(K, x, y, z)) + plane.offset) < distance)
-        mask[static_cast<size_t>(y) * static_cast<size_t>(depth.width) + static_cast<size_t>(x)] = 1;
-    }
-  return mask;
+  if (!plane.found) return std::vector<uint8_t>(depth.depth.size(), 0);
+  return plane_mask(depth, K, Plane{plane.normal, plane.offset}, distance);
 }
 
 }  // namespace sand
