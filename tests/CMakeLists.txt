@@ -30,7 +30,8 @@ add_executable(sand_tests
   test_baseline.cpp
   ${PROJECT_SOURCE_DIR}/sand/app/eval_plot.cpp)
 target_link_libraries(sand_tests PRIVATE
-  sand::pipeline sand::baseline sand::eval sand::synth doctest::doctest nlohmann_json::nlohmann_json sand::warnings)
+  sand::pipeline sand::baseline sand::eval sand::synth doctest::doctest nlohmann_json::nlohmann_json
+  OpenMP::OpenMP_CXX sand::warnings)  # OpenMP: test_baseline sets the thread count
 target_include_directories(sand_tests PRIVATE ${PROJECT_SOURCE_DIR}/sand/app)
 target_compile_definitions(sand_tests PRIVATE
   SAND_ASSETS_DIR="${PROJECT_SOURCE_DIR}/assets"

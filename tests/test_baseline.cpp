@@ -1,6 +1,7 @@
 // The paper's baselines (sand/baseline/baseline.hpp) on frames rendered from a real model at a
 // known pose: each method must recover the pose it can reach, and fail the way it should.
 #include <doctest/doctest.h>
+#include <omp.h>
 
 #include <algorithm>
 #include <cmath>
@@ -107,6 +108,36 @@ TEST_CASE("baseline: heatmap-fpfh registers from any orientation and is determin
   const BaselineFit g = again.fit(s.frame, {s.box}, s.mesh);
   CHECK(g.T_cam_obj == f.T_cam_obj);
   CHECK(g.fitness == f.fitness);
+}
+
+TEST_CASE("baseline: an object's boxes are fitted in parallel, and the fits do not depend on the threads") {
+  const Scene s = render(pose(150, {0.3f, 1, 0.2f}, {-0.05f, 0.04f, 0.8f}));  // as heatmap-fpfh's test
+  Box left = s.box, shifted = s.box;
+  left.xmax = 0.5 * (s.box.xmin + s.box.xmax);
+  left.c = 0.6;
+  shifted.xmin += 6;
+  shifted.xmax += 6;
+  shifted.c = 0.5;
+  const std::vector<Box> boxes{s.box, left, shifted};
+  for (const BaselineMethod m : {BaselineMethod::heatmap_fpfh, BaselineMethod::heatmap_icp}) {
+    CAPTURE(to_string(m));
+    BaselineParams p;
+    p.method = m;
+    const int threads = omp_get_max_threads();
+    omp_set_num_threads(1);
+    const std::vector<BaselineFit> one = Baseline(p).fit_each(s.frame, boxes, s.mesh);
+    omp_set_num_threads(std::max(2, threads));
+    const std::vector<BaselineFit> many = Baseline(p).fit_each(s.frame, boxes, s.mesh);
+    omp_set_num_threads(threads);
+    REQUIRE(one.size() == 3);
+    REQUIRE(many.size() == 3);
+    for (size_t i = 0; i < 3; ++i) {
+      CHECK(many[i].box_index == one[i].box_index);
+      CHECK(many[i].T_cam_obj == one[i].T_cam_obj);
+      CHECK(many[i].fitness == one[i].fitness);
+    }
+    if (m == BaselineMethod::heatmap_fpfh) CHECK(add_mm(s, one[0].T_cam_obj) < 5.0);  // ICP from 150 degrees: no
+  }
 }
 
 TEST_CASE("baseline: heatmap-icp keeps the best fit over its boxes, the most confident first") {

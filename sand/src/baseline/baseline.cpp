@@ -6,10 +6,11 @@
 #include <chrono>
 #include <cmath>
 
+#include <Eigen/Geometry>
+#include <open3d/geometry/KDTreeFlann.h>
 #include <open3d/geometry/KDTreeSearchParam.h>
 #include <open3d/geometry/PointCloud.h>
 #include <open3d/geometry/TriangleMesh.h>
-#include <open3d/pipelines/registration/CorrespondenceChecker.h>
 #include <open3d/pipelines/registration/Feature.h>
 #include <open3d/pipelines/registration/Registration.h>
 #include <open3d/pipelines/registration/RobustKernel.h>
@@ -21,6 +22,7 @@
 #include "sand/engine/error.hpp"
 #include "sand/eval/pose_error.hpp"
 #include "sand/stage2/filter.hpp"
+#include "sand/synth/random.hpp"
 
 namespace sand {
 
@@ -52,9 +54,9 @@ void validate(const BaselineParams& p) {
 
 namespace {
 
-// Open3D's RANSAC draws from one shared generator in all its OpenMP threads, in whatever order
-// they reach it: with two threads the same seed gave different fits from run to run (under
-// load). One thread while it runs makes a fit a function of the seed.
+// Open3D's loops in the calling thread only: its OpenMP reductions (ICP's normal equations) add
+// per-thread partial sums in whatever order the threads finish, so with several threads the same
+// input gave fits differing in the last bits; in one thread a fit is a function of its input.
 struct OneThread {
   int was = omp_get_max_threads();
   OneThread() { omp_set_num_threads(1); }
@@ -160,9 +162,176 @@ BaselineFit Baseline::refine(const Frame& frame, const Box& box, const Mesh& mod
   return fit_from(frame, {box}, model, &T0, nullptr);
 }
 
+namespace {
+
+// FPFH correspondences and RANSAC over them: Open3D 0.16's RegistrationRANSACBasedOnFeatureMatching
+// (no mutual filter, 3 correspondences per draw, the edge-length checker at 0.9 and the distance
+// checker, point-to-point estimation, a draw's fitness over the source's points, the best by
+// fitness then RMS, the confidence stop from the correspondences' inlier ratio) with a generator of our own. Open3D's draws come from
+// one process-wide generator under a mutex, in whatever order its threads reach it, so neither
+// its threads nor two registrations at once give fits that are a function of the seed; with one
+// generator per registration, boxes are registered in parallel and each fit is the same whatever
+// the threads. Differences from Open3D: the 3 correspondences of a draw are distinct (Open3D's may
+// repeat one, a degenerate draw the edge checker lets through), and the edge check comes before
+// the estimate, which it does not need.
+reg::RegistrationResult ransac_fpfh(const o3g::PointCloud& source, const reg::Feature& source_fpfh,
+                                    const o3g::PointCloud& target, const reg::Feature& target_fpfh, double distance,
+                                    int max_iterations, double confidence, uint64_t seed) {
+  reg::RegistrationResult best;
+  const int n = static_cast<int>(source.points_.size());
+  if (n < 3 || target.points_.size() < 3) return best;
+  // Each source point's nearest target point in feature space.
+  std::vector<int> corr(static_cast<size_t>(n));
+  {
+    const o3g::KDTreeFlann features(target_fpfh);
+    std::vector<int> idx(1);
+    std::vector<double> d2(1);
+    for (int i = 0; i < n; ++i) {
+      features.SearchKNN(Eigen::VectorXd(source_fpfh.data_.col(i)), 1, idx, d2);
+      corr[static_cast<size_t>(i)] = idx[0];
+    }
+  }
+  const o3g::KDTreeFlann tree(target);
+  std::vector<int> idx(1);
+  std::vector<double> d2(1);
+  synth::Rng rng(seed);
+  long stop = max_iterations;  // the confidence stop: draws needed to see an all-inlier triple
+  for (long it = 0; it < stop; ++it) {
+    int s[3];
+    s[0] = rng.uniform_int(0, n - 1);
+    do s[1] = rng.uniform_int(0, n - 1); while (s[1] == s[0]);
+    do s[2] = rng.uniform_int(0, n - 1); while (s[2] == s[0] || s[2] == s[1]);
+    Eigen::Matrix3d S, D;
+    for (int k = 0; k < 3; ++k) {
+      S.col(k) = source.points_[static_cast<size_t>(s[k])];
+      D.col(k) = target.points_[static_cast<size_t>(corr[static_cast<size_t>(s[k])])];
+    }
+    bool ok = true;
+    for (int a = 0; a < 3 && ok; ++a)
+      for (int b = a + 1; b < 3 && ok; ++b) {
+        const double ds = (S.col(a) - S.col(b)).norm(), dt = (D.col(a) - D.col(b)).norm();
+        ok = !(ds < 0.9 * dt || dt < 0.9 * ds);
+      }
+    if (!ok) continue;
+    const Eigen::Matrix4d T = Eigen::umeyama(S, D, false);
+    const Eigen::Matrix3d R = T.block<3, 3>(0, 0);
+    const Eigen::Vector3d t = T.block<3, 1>(0, 3);
+    for (int k = 0; k < 3 && ok; ++k) ok = (R * S.col(k) + t - D.col(k)).norm() <= distance;
+    if (!ok) continue;
+    size_t inliers = 0;
+    double err = 0;
+    for (const Eigen::Vector3d& p : source.points_)
+      if (tree.SearchHybrid(Eigen::Vector3d(R * p + t), distance, 1, idx, d2) > 0) {
+        ++inliers;
+        err += d2[0];
+      }
+    const double fitness = static_cast<double>(inliers) / n;
+    const double rmse = inliers > 0 ? std::sqrt(err / static_cast<double>(inliers)) : 0.0;
+    if (fitness > best.fitness_ || (fitness == best.fitness_ && fitness > 0 && rmse < best.inlier_rmse_)) {
+      best.transformation_ = T;
+      best.fitness_ = fitness;
+      best.inlier_rmse_ = rmse;
+      // The stop, as Open3D's: from the fraction of the feature correspondences (not of the
+      // source's points) that this pose makes inliers, the chance of a draw of three of them.
+      size_t agree = 0;
+      for (int i = 0; i < n; ++i)
+        agree += (R * source.points_[static_cast<size_t>(i)] + t - target.points_[static_cast<size_t>(corr[static_cast<size_t>(i)])])
+                     .norm() < distance;
+      const double p3 = std::pow(static_cast<double>(agree) / n, 3);
+      const double need = p3 >= 1.0 ? 1.0 : p3 > 0.0 ? std::log(1.0 - confidence) / std::log(1.0 - p3) : static_cast<double>(stop);
+      if (need < static_cast<double>(stop)) stop = std::max(it + 1, static_cast<long>(std::ceil(need)));
+    }
+  }
+  return best;
+}
+
+}  // namespace
+
+BaselineFit Baseline::fit_box(const Frame& frame, const Box& box, uint32_t j, const ModelCloud& mc,
+                              const glm::mat4* T0) const {
+  const OneThread one_thread;  // Open3D's own loops (normals, FPFH, ICP) in this thread: the same sums every run
+  const double v = params_.voxel_m;
+  BaselineFit here;  // this box's best fit
+  here.box_index = j;
+  double median = 0;
+  o3g::PointCloud scene;
+  scene.points_ = box_points(frame, box, params_.depth_window_diameters * mc.diameter, median);
+  auto target = scene.VoxelDownSample(v);
+  if (target->points_.size() < params_.min_points) {
+    here.reason = "fewer than " + std::to_string(params_.min_points) + " observed points";
+    return here;
+  }
+  target->EstimateNormals(o3g::KDTreeSearchParamHybrid(3.0 * v, 30));
+  target->OrientNormalsTowardsCameraLocation(Eigen::Vector3d::Zero());
+  // ICP of the model's points that face the camera at the current pose (the back of the model
+  // has no observed counterpart and drags point-to-plane ICP off), chosen again at each distance.
+  const auto facing_points = [&](const Eigen::Matrix4d& T) {
+    const Eigen::Matrix3d R = T.block<3, 3>(0, 0);
+    const Eigen::Vector3d t = T.block<3, 1>(0, 3);
+    o3g::PointCloud facing;
+    for (size_t i = 0; i < mc.cloud->points_.size(); ++i)
+      if ((R * mc.cloud->normals_[i]).dot(R * mc.cloud->points_[i] + t) < 0) {
+        facing.points_.push_back(mc.cloud->points_[i]);
+        facing.normals_.push_back(mc.cloud->normals_[i]);
+      }
+    return facing;
+  };
+  const auto icp = [&](Eigen::Matrix4d T) {
+    for (double d : params_.icp_distances_m) {
+      const o3g::PointCloud facing = facing_points(T);
+      if (facing.points_.empty()) break;
+      // Tukey's loss at half the distance: plain least squares point-to-plane ICP diverged here
+      // from 2 cm off the true pose (tests/test_baseline.cpp), the robust loss does not.
+      const reg::TransformationEstimationPointToPlane point_to_plane(std::make_shared<reg::TukeyLoss>(0.5 * d));
+      const reg::RegistrationResult r = reg::RegistrationICP(facing, *target, d, T, point_to_plane,
+                                                             reg::ICPConvergenceCriteria(1e-6, 1e-6, params_.icp_iterations));
+      // A step that leaves no model point within the distance has diverged (a near-degenerate
+      // system: a flat patch, a wrong orientation): the stage is undone and ICP stops there.
+      if (r.correspondence_set_.empty()) break;
+      T = r.transformation_;
+    }
+    return reg::EvaluateRegistration(facing_points(T), *target, params_.icp_distances_m.back(), T);
+  };
+  const auto consider = [&](const reg::RegistrationResult& r) {
+    ++here.starts;
+    // Over all the model's points (not only those facing the camera at this pose): poses are
+    // ranked by how much of the model's surface meets observed points.
+    const double fitness = static_cast<double>(r.correspondence_set_.size()) / static_cast<double>(mc.cloud->points_.size());
+    if (!here.found || fitness > here.fitness) {
+      here.found = true;
+      here.T_cam_obj = to_glm(r.transformation_);
+      here.fitness = fitness;
+      here.rmse = r.inlier_rmse_;
+    }
+  };
+  if (T0) {
+    consider(icp(to_eigen(*T0)));
+  } else if (params_.method == BaselineMethod::heatmap_fpfh) {
+    const auto feat = reg::ComputeFPFHFeature(*target, o3g::KDTreeSearchParamHybrid(5.0 * v, 100));
+    const reg::RegistrationResult g = ransac_fpfh(*mc.cloud, *mc.fpfh, *target, *feat, 1.5 * v, params_.ransac_iterations,
+                                                  0.999, synth::derive_seed(params_.seed, j));
+    consider(icp(g.transformation_));
+  } else {
+    // ICP from the box centre back-projected at the median depth plus the model's radius (the
+    // visible surface is in front of the centre), each start rotation about the model's centre.
+    const auto& c = frame.K.cam;
+    const double cx = 0.5 * (box.xmin + box.xmax - 1.0), cy = 0.5 * (box.ymin + box.ymax - 1.0);
+    const double z = median + mc.radius;
+    const Eigen::Vector3d at((cx - c.cx) / c.fx * z, (cy - c.cy) / c.fy * z, z);
+    for (const glm::vec4& q : rotations_) {
+      const Eigen::Matrix3d R = Eigen::Quaterniond(q.w, q.x, q.y, q.z).normalized().toRotationMatrix();
+      Eigen::Matrix4d T = Eigen::Matrix4d::Identity();
+      T.block<3, 3>(0, 0) = R;
+      T.block<3, 1>(0, 3) = at - R * mc.centre;
+      consider(icp(T));
+    }
+  }
+  return here;
+}
+
 BaselineFit Baseline::fit_from(const Frame& frame, const std::vector<Box>& boxes, const Mesh& model, const glm::mat4* T0,
                                std::vector<BaselineFit>* each) {
-  const ModelCloud& mc = model_cloud(model);
+  const ModelCloud& mc = model_cloud(model);  // before the threads: the cache is not shared-writable
   BaselineFit best;
   if (boxes.empty()) {
     best.reason = "no boxes";
@@ -173,104 +342,35 @@ BaselineFit Baseline::fit_from(const Frame& frame, const std::vector<Box>& boxes
   for (uint32_t j = 0; j < order.size(); ++j) order[j] = j;
   std::stable_sort(order.begin(), order.end(), [&](uint32_t a, uint32_t b) { return boxes[a].c > boxes[b].c; });
   order.resize(T0 || params_.method == BaselineMethod::topbox_icp ? 1 : std::min<size_t>(order.size(), params_.boxes));
-  const double v = params_.voxel_m;
+  // Each box's fit on its own (its own generator, Open3D in one thread inside), the boxes spread
+  // over the cores; the results are then taken in the order above, so the choice does not
+  // depend on the threads.
+  std::vector<BaselineFit> fits(order.size());
+  std::vector<std::string> errors(order.size());
+#pragma omp parallel for schedule(dynamic, 1)
+  for (size_t i = 0; i < order.size(); ++i) {
+    try {
+      fits[i] = fit_box(frame, boxes[order[i]], order[i], mc, T0);
+    } catch (const std::exception& e) {
+      errors[i] = e.what();
+    }
+  }
+  for (const std::string& e : errors)
+    if (!e.empty()) throw Error(e);
   uint32_t skipped = 0;
-  for (const uint32_t j : order) {
-    double median = 0;
-    o3g::PointCloud scene;
-    scene.points_ = box_points(frame, boxes[j], params_.depth_window_diameters * mc.diameter, median);
-    auto target = scene.VoxelDownSample(v);
-    if (target->points_.size() < params_.min_points) {
+  for (const BaselineFit& here : fits) {
+    if (!here.found && here.starts == 0) {
       ++skipped;
       continue;
     }
-    target->EstimateNormals(o3g::KDTreeSearchParamHybrid(3.0 * v, 30));
-    target->OrientNormalsTowardsCameraLocation(Eigen::Vector3d::Zero());
-    // ICP of the model's points that face the camera at the current pose (the back of the model
-    // has no observed counterpart and drags point-to-plane ICP off), chosen again at each distance.
-    const auto facing_points = [&](const Eigen::Matrix4d& T) {
-      const Eigen::Matrix3d R = T.block<3, 3>(0, 0);
-      const Eigen::Vector3d t = T.block<3, 1>(0, 3);
-      o3g::PointCloud facing;
-      for (size_t i = 0; i < mc.cloud->points_.size(); ++i)
-        if ((R * mc.cloud->normals_[i]).dot(R * mc.cloud->points_[i] + t) < 0) {
-          facing.points_.push_back(mc.cloud->points_[i]);
-          facing.normals_.push_back(mc.cloud->normals_[i]);
-        }
-      return facing;
-    };
-    const auto icp = [&](Eigen::Matrix4d T) {
-      for (double d : params_.icp_distances_m) {
-        const o3g::PointCloud facing = facing_points(T);
-        if (facing.points_.empty()) break;
-        // Tukey's loss at half the distance: plain least squares point-to-plane ICP diverged here
-        // from 2 cm off the true pose (tests/test_baseline.cpp), the robust loss does not.
-        const reg::TransformationEstimationPointToPlane point_to_plane(std::make_shared<reg::TukeyLoss>(0.5 * d));
-        const reg::RegistrationResult r = reg::RegistrationICP(
-            facing, *target, d, T, point_to_plane, reg::ICPConvergenceCriteria(1e-6, 1e-6, params_.icp_iterations));
-        // A step that leaves no model point within the distance has diverged (a near-degenerate
-        // system: a flat patch, a wrong orientation): the stage is undone and ICP stops there.
-        if (r.correspondence_set_.empty()) break;
-        T = r.transformation_;
-      }
-      return reg::EvaluateRegistration(facing_points(T), *target, params_.icp_distances_m.back(), T);
-    };
-    BaselineFit here;  // this box's best fit
-    const auto consider = [&](const reg::RegistrationResult& r) {
-      ++best.starts;
-      ++here.starts;
-      // Over all the model's points (not only those facing the camera at this pose): poses are
-      // ranked by how much of the model's surface meets observed points.
-      const double fitness = static_cast<double>(r.correspondence_set_.size()) / static_cast<double>(mc.cloud->points_.size());
-      if (!here.found || fitness > here.fitness) {
-        here.found = true;
-        here.T_cam_obj = to_glm(r.transformation_);
-        here.fitness = fitness;
-        here.rmse = r.inlier_rmse_;
-        here.box_index = j;
-      }
-    };
     // This box's fit joins the list (fit_each) and competes for the best.
-    const auto done_box = [&] {
-      if (each) each->push_back(here);
-      if (here.found && (!best.found || here.fitness > best.fitness)) {
-        const uint32_t starts = best.starts;
-        best = here;
-        best.starts = starts;
-      }
-    };
-    if (T0) {
-      consider(icp(to_eigen(*T0)));
-      done_box();
-      continue;
+    if (each) each->push_back(here);
+    best.starts += here.starts;
+    if (here.found && (!best.found || here.fitness > best.fitness)) {
+      const uint32_t starts = best.starts;
+      best = here;
+      best.starts = starts;
     }
-    if (params_.method == BaselineMethod::heatmap_fpfh) {
-      auto feat = reg::ComputeFPFHFeature(*target, o3g::KDTreeSearchParamHybrid(5.0 * v, 100));
-      const reg::CorrespondenceCheckerBasedOnEdgeLength edge(0.9);
-      const reg::CorrespondenceCheckerBasedOnDistance dist(1.5 * v);
-      open3d::utility::random::Seed(static_cast<int>((params_.seed + j) & 0x7fffffff));
-      const OneThread one_thread;
-      const reg::RegistrationResult g = reg::RegistrationRANSACBasedOnFeatureMatching(
-          *mc.cloud, *target, *mc.fpfh, *feat, false, 1.5 * v, reg::TransformationEstimationPointToPoint(false), 3,
-          {edge, dist}, reg::RANSACConvergenceCriteria(params_.ransac_iterations, 0.999));
-      consider(icp(g.transformation_));
-      done_box();
-      continue;
-    }
-    // ICP from the box centre back-projected at the median depth plus the model's radius (the
-    // visible surface is in front of the centre), each start rotation about the model's centre.
-    const auto& c = frame.K.cam;
-    const double cx = 0.5 * (boxes[j].xmin + boxes[j].xmax - 1.0), cy = 0.5 * (boxes[j].ymin + boxes[j].ymax - 1.0);
-    const double z = median + mc.radius;
-    const Eigen::Vector3d at((cx - c.cx) / c.fx * z, (cy - c.cy) / c.fy * z, z);
-    for (const glm::vec4& q : rotations_) {
-      const Eigen::Matrix3d R = Eigen::Quaterniond(q.w, q.x, q.y, q.z).normalized().toRotationMatrix();
-      Eigen::Matrix4d T = Eigen::Matrix4d::Identity();
-      T.block<3, 3>(0, 0) = R;
-      T.block<3, 1>(0, 3) = at - R * mc.centre;
-      consider(icp(T));
-    }
-    done_box();
   }
   if (!best.found)
     best.reason = "fewer than " + std::to_string(params_.min_points) + " observed points in each of its " +

@@ -12,7 +12,8 @@
 //                 points, then the same ICP refinement, the best fit by fitness.
 //
 // Units: metres; poses map model to camera coordinates (ObjectEstimate::T_cam_obj). Every fit is
-// deterministic given BaselineParams::seed.
+// deterministic given BaselineParams::seed, whatever the number of threads: an object's boxes are
+// fitted in parallel (OpenMP, one box per thread), each with its own generator for RANSAC.
 #include <cstdint>
 #include <map>
 #include <memory>
@@ -45,7 +46,10 @@ struct BaselineParams {
   // for up to icp_iterations iterations; the fitness that ranks fits is that of the last.
   std::vector<double> icp_distances_m{0.04, 0.02, 0.01};
   int icp_iterations = 30;
-  int ransac_iterations = 100000;  // heatmap-fpfh: RANSAC's iteration cap (confidence 0.999)
+  // heatmap-fpfh: RANSAC's iteration cap (confidence 0.999). RANSAC is Open3D 0.16's over FPFH
+  // correspondences with a generator per box (baseline.cpp says what differs), since Open3D's
+  // shared generator makes parallel fits irreproducible.
+  int ransac_iterations = 100000;
   uint32_t model_points = 4000;    // points sampled uniformly on the model's surface, before downsampling
   uint32_t min_points = 30;        // a box with fewer observed points (after downsampling) is skipped
   uint64_t seed = 1;
@@ -100,6 +104,7 @@ class Baseline {
  private:
   struct ModelCloud;
   const ModelCloud& model_cloud(const Mesh& model);
+  BaselineFit fit_box(const Frame& frame, const Box& box, uint32_t index, const ModelCloud& mc, const glm::mat4* T0) const;
   BaselineFit fit_from(const Frame& frame, const std::vector<Box>& boxes, const Mesh& model, const glm::mat4* T0,
                        std::vector<BaselineFit>* each);
   BaselineParams params_;
