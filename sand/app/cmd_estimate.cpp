@@ -192,7 +192,7 @@ void register_estimate(CLI::App& app) {
   static const std::map<std::string, SearchKind> searches{{"paper", SearchKind::paper}, {"sand", SearchKind::sand}};
   cmd->add_option("--search", flags->search, "sand (default): each object's 256 particles start from the best of 4096 candidate poses (rotations at its 8 most confident boxes, two depths each) as two populations seeded 30 degrees apart, each stopping when its best weight stops rising (SPEC 3b). paper: 625 particles of uniformly random rotation, 200 iterations (SPEC 3a)")->transform(CLI::CheckedTransformer(searches, CLI::ignore_case))->group(g);
   cmd->add_option("--particles", flags->particles, "Particles per object (default: 256 with --search sand, 625 with paper)")->group(g);
-  cmd->add_option("--presence", flags->presence, "An object whose best weight is under this is reported absent (default: 1.2 with --weight sand; 0.6 with paper, 2 with paper and --boxes detector)")->group(g);
+  cmd->add_option("--presence", flags->presence, "An object whose best weight is under this is reported absent (default: 1.6 with --weight sand; 0.6 with paper, 2 with paper and --boxes detector)")->group(g);
   cmd->add_option("--config", flags->config, "JSON file of parameters: {\"filter\": {...}, \"detector\": {...}, \"box_noise\": {...}}, the keys --print-config prints (any subset; sand/estimate_config.hpp). Applied over the --weight/--search preset; the flags above win over it")->group(g);
   cmd->add_flag("--print-config", flags->print_config, "Print the configuration this run would use (JSON, every key) and exit")->group(g);
   cmd->add_option("--seed", flags->seed, "Random seed of the filter and of the box noise (default 1)");

@@ -152,7 +152,7 @@ enum class SearchKind { paper, sand };
 void set_search(FilterParams& params, SearchKind kind);
 
 // The presence threshold of the sand weight (sand_defaults), every box source: see docs/benchmarks.md.
-inline constexpr double k_sand_presence = 1.2;
+inline constexpr double k_sand_presence = 1.6;
 
 // What `sand estimate` runs unless told otherwise (SPEC 3b): the sand weight and search, and the
 // parameters chosen for them on the validation scenes (docs/benchmarks.md). FilterParams{} is
