@@ -51,6 +51,8 @@ add_library(sand_synth STATIC
   src/synth/object_set.cpp
   src/synth/rendered_symmetry.cpp
   src/synth/placement.cpp
+  src/synth/distractors.cpp
+  src/synth/hard_layout.cpp
   src/synth/sensor_model.cpp
   src/synth/tabletop.cpp
   src/synth/scene_writer.cpp)

@@ -22,7 +22,7 @@ using Clock = std::chrono::steady_clock;
 
 struct MakeScenesArgs {
   DeviceFlags device;
-  std::string out, objects, models, renderer = "auto";
+  std::string out, objects, models, renderer = "auto", preset = "default";
   synth::GeneratorOptions gen;
   bool no_noise = false, quiet = false;
 };
@@ -65,6 +65,7 @@ void print_summary(const std::vector<synth::SceneResult>& scenes, double seconds
 
 void run_make_scenes(MakeScenesArgs& a) {
   if (a.no_noise) a.gen.sensor.noise = false;
+  a.gen.preset = synth::parse_preset(a.preset);
   if (a.renderer != "auto" && a.renderer != "gpu" && a.renderer != "cpu")
     throw Error("--renderer must be auto, gpu or cpu, got " + a.renderer);
   // An unwritable output folder should fail before seconds of model loading.
@@ -101,8 +102,8 @@ void run_make_scenes(MakeScenesArgs& a) {
   }
   if (!renderer) renderer = synth::cpu_scene_renderer();
   if (!a.quiet)
-    std::fprintf(stderr, "sand make-scenes: %d scene(s) x %d view(s) into %s (renderer: %s)\n", a.gen.scenes, a.gen.views,
-                 a.out.c_str(), used.c_str());
+    std::fprintf(stderr, "sand make-scenes: %d scene(s) x %d view(s) into %s (preset: %s, renderer: %s)\n", a.gen.scenes,
+                 a.gen.views, a.out.c_str(), a.preset.c_str(), used.c_str());
   const bool tty = isatty(fileno(stderr)) != 0;
   const auto t1 = Clock::now();
   std::vector<synth::SceneResult> results;
@@ -121,6 +122,27 @@ void run_make_scenes(MakeScenesArgs& a) {
 
 }  // namespace
 
+// --help's description of the presets, with the hard preset's defaults (hard_layout.hpp).
+std::string preset_help() {
+  const synth::HardOptions h;
+  char buf[1400];
+  std::snprintf(buf, sizeof buf,
+                "Scene arrangement. default: the objects rest on the table with footprints apart (the benchmark's "
+                "scenes, unchanged by this option). hard: a cluttered capture: each object is stacked (probability "
+                "%.2f) on a flat-topped object or a box, leans against a box (%.2f), or stands on the table; %d-%d "
+                "textured distractor props (boxes, cylinders, small clutter; rendered into rgb and depth and "
+                "occluding in masks and visib_fract, never in scene_gt) stand among them, and %d-%d occluders "
+                "(poles or boards %.2f-%.2f m tall, %.2f-%.2f m wide, %.2f-%.2f m beyond the objects) stand between "
+                "the camera and the objects, each view looking from within %.0f degrees of an occluder's azimuth. "
+                "Nothing interpenetrates; stacked objects rest in stable poses on flat supports, leaning ones are in "
+                "equilibrium with foot friction %.1f. Each scene's props: test/<scene>/scene_props.json; the preset "
+                "and its parameters: generator.json",
+                h.stack_probability, h.lean_probability, h.min_distractors, h.max_distractors, h.min_occluders,
+                h.max_occluders, h.occluder_min_height, h.occluder_max_height, h.occluder_min_width,
+                h.occluder_max_width, h.occluder_min_gap, h.occluder_max_gap, h.view_spread_deg, h.friction);
+  return buf;
+}
+
 void register_make_scenes(CLI::App& app) {
   auto* cmd = app.add_subcommand(
       "make-scenes",
@@ -129,6 +151,7 @@ void register_make_scenes(CLI::App& app) {
       "on (seed, k). The default benchmark is --seed 1 --scenes 30. Units: metres, degrees; BOP files in mm");
   auto a = std::make_shared<MakeScenesArgs>();
   cmd->add_option("--out", a->out, "Output folder (created; existing files are overwritten)")->required();
+  cmd->add_option("--preset", a->preset, preset_help())->capture_default_str()->check(CLI::IsMember({"default", "hard"}));
   cmd->add_option("--seed", a->gen.seed, "Random seed")->capture_default_str();
   cmd->add_option("--scenes", a->gen.scenes, "Number of scenes (ids 0..N-1)")->capture_default_str()->check(CLI::NonNegativeNumber);
   cmd->add_option("--views", a->gen.views, "Images per scene, each from its own camera (ids 0..V-1)")->capture_default_str()->check(CLI::PositiveNumber);

@@ -22,7 +22,7 @@ using nlohmann::json;
 namespace {
 
 // Stream tags of derive_seed: one independent stream per purpose.
-enum Stream : uint64_t { kObjects = 1, kRoom, kLights, kViewBase = 1000 };
+enum Stream : uint64_t { kObjects = 1, kRoom, kLights, kProps, kViewBase = 1000 };
 enum ViewStream : uint64_t { kCamera = 1, kSensor, kRgb };
 
 void make_dir(const fs::path& p) {
@@ -83,6 +83,20 @@ void check_options(const GeneratorOptions& o, size_t set_size) {
        o.camera.max_elevation_deg <= 90, "need 0 < min elevation <= max elevation <= 90 degrees");
   need(o.rgb_noise >= 0 && o.rgb_blur_px >= 0, "RGB noise and blur must be >= 0");
   need(o.depth_scale > 0, "depth scale must be > 0");
+  const HardOptions& h = o.hard;
+  need(h.min_distractors >= 0 && h.min_distractors <= h.max_distractors, "need 0 <= min distractors <= max distractors");
+  need(h.min_occluders >= 0 && h.min_occluders <= h.max_occluders, "need 0 <= min occluders <= max occluders");
+  need(h.stack_probability >= 0 && h.lean_probability >= 0 && h.stack_probability + h.lean_probability <= 1,
+       "need stack and lean probabilities >= 0 with a sum <= 1");
+  need(h.occluder_min_height > 0 && h.occluder_min_height <= h.occluder_max_height, "need 0 < occluder min height <= max height");
+  need(h.occluder_min_width > 0 && h.occluder_min_width <= h.occluder_max_width, "need 0 < occluder min width <= max width");
+  need(h.occluder_min_gap >= 0 && h.occluder_min_gap <= h.occluder_max_gap, "need 0 <= occluder min gap <= max gap");
+  need(h.view_spread_deg >= 0 && h.view_spread_deg <= 180, "need 0 <= view spread <= 180 degrees");
+}
+
+json primitive_json(const Primitive& p) {
+  return {{"shape", to_string(p.shape)}, {"role", to_string(p.role)}, {"size_m", {p.size.x, p.size.y, p.size.z}},
+          {"R_p2w", rotation_json(p.T_table_prim)}, {"t_p2w_m", {p.T_table_prim[3][0], p.T_table_prim[3][1], p.T_table_prim[3][2]}}};
 }
 
 // --- renderers ------------------------------------------------------------------------------------
@@ -193,6 +207,14 @@ SceneGenerator::SceneGenerator(std::vector<ObjectSpec> set, GeneratorOptions opt
   }
 }
 
+const char* preset_name(Preset p) { return p == Preset::hard ? "hard" : "default"; }
+
+Preset parse_preset(const std::string& name) {
+  if (name == "default") return Preset::standard;
+  if (name == "hard") return Preset::hard;
+  throw Error("--preset must be default or hard, got \"" + name + "\"");
+}
+
 SceneGenerator::Layout SceneGenerator::layout(int scene) const {
   Rng rng(derive_seed(derive_seed(options_.seed, static_cast<uint64_t>(scene)), kObjects));
   const int n = rng.uniform_int(options_.min_objects, std::min<int>(options_.max_objects, static_cast<int>(set_.size())));
@@ -202,7 +224,18 @@ SceneGenerator::Layout SceneGenerator::layout(int scene) const {
     std::swap(order[i], order[i + static_cast<size_t>(rng.uniform_int(0, static_cast<int>(order.size() - i) - 1))]);
   Layout l;
   l.models.assign(order.begin(), order.begin() + n);
+  if (options_.preset == Preset::hard) {
+    HardLayout h = place_hard(meshes(), poses_, l.models, rng, options_.placement, options_.hard);
+    l.placements = std::move(h.placements);
+    l.rests = std::move(h.rests);
+    l.props = std::move(h.primitives);
+    l.occluder_azimuths = std::move(h.occluder_azimuths);
+    l.centre = h.centre;
+    l.radius = h.radius;
+    return l;
+  }
   l.placements = place_objects(meshes(), poses_, l.models, rng, options_.placement);
+  l.rests.assign(l.placements.size(), Rest{});
   glm::dvec2 sum(0.0);
   size_t count = 0;
   for (const Placement& p : l.placements)
@@ -229,8 +262,18 @@ void SceneGenerator::begin(const fs::path& out) const {
                        {"stable_poses", poses}});
   }
   const CameraOptions& c = options_.camera;
-  write_json(out / "generator.json",
+  const HardOptions& h = options_.hard;
+  const json hard_json = {
+      {"distractors", {h.min_distractors, h.max_distractors}}, {"stack_probability", h.stack_probability},
+      {"lean_probability", h.lean_probability}, {"occluders", {h.min_occluders, h.max_occluders}},
+      {"occluder_height_m", {h.occluder_min_height, h.occluder_max_height}},
+      {"occluder_width_m", {h.occluder_min_width, h.occluder_max_width}},
+      {"occluder_gap_m", {h.occluder_min_gap, h.occluder_max_gap}}, {"view_spread_deg", h.view_spread_deg},
+      {"camera_clearance_m", h.camera_clearance}, {"friction", h.friction},
+      {"contact_tolerance_m", h.contact_tolerance}, {"support_margin_m", h.support_margin}};
+  json generator =
              {{"generator", "sand make-scenes"},
+              {"preset", preset_name(options_.preset)},
               {"seed", options_.seed}, {"scenes", options_.scenes}, {"views", options_.views},
               {"objects_per_scene", {options_.min_objects, options_.max_objects}},
               {"image", {options_.width, options_.height}},
@@ -245,7 +288,9 @@ void SceneGenerator::begin(const fs::path& out) const {
                           {"dropout_blobs_per_mpx", s.dropout_blobs_per_mpx}, {"noise", s.noise}}},
               {"rgb", {{"noise_8bit", options_.rgb_noise}, {"blur_px", options_.rgb_blur_px}}},
               {"placement_min_gap_m", options_.placement.min_gap},
-              {"object_set", objects}});
+              {"object_set", objects}};
+  if (options_.preset == Preset::hard) generator["hard"] = hard_json;
+  write_json(out / "generator.json", generator);
 }
 
 SceneResult SceneGenerator::write_scene(int scene, const fs::path& out, SceneRenderer& renderer) {
@@ -256,6 +301,13 @@ SceneResult SceneGenerator::write_scene(int scene, const fs::path& out, SceneRen
   Room room = make_room(room_rng, lay.centre, lay.radius, o.texture_size);
   for (size_t i = 0; i < kRoomMeshes; ++i) scene_meshes_[i] = std::move(room.meshes[i]);
   const WorldLighting lights = sample_lighting(light_rng);
+  // The props (hard preset) follow the objects' meshes, rendered in the world frame.
+  const size_t props0 = kRoomMeshes + set_.size();
+  scene_meshes_.resize(props0);
+  if (!lay.props.empty()) {
+    Rng prop_rng(derive_seed(scene_seed, kProps));
+    for (const Primitive& p : lay.props) scene_meshes_.push_back(primitive_mesh(p, prop_rng, std::min(256, o.texture_size)));
+  }
   renderer.set_meshes(scene_meshes_);
 
   const fs::path dir = out / "test" / bop_id6(scene);
@@ -268,7 +320,10 @@ SceneResult SceneGenerator::write_scene(int scene, const fs::path& out, SceneRen
     const uint64_t view_seed = derive_seed(scene_seed, kViewBase + static_cast<uint64_t>(view));
     Rng cam_rng(derive_seed(view_seed, kCamera)), sensor_rng(derive_seed(view_seed, kSensor)),
         rgb_rng(derive_seed(view_seed, kRgb));
-    const glm::dmat4 T_cam_world = sample_camera(cam_rng, glm::dvec3(lay.centre, 0.03), o.camera);
+    const glm::dvec3 target(lay.centre, 0.03);
+    const glm::dmat4 T_cam_world = o.preset == Preset::hard
+                                       ? sample_hard_camera(cam_rng, lay.props, lay.occluder_azimuths, target, o.camera, o.hard)
+                                       : sample_camera(cam_rng, target, o.camera);
     std::vector<SceneObject> objects;
     for (uint32_t i = 0; i < kRoomMeshes; ++i) objects.push_back({i, glm::mat4(T_cam_world)});
     ViewResult v;
@@ -278,6 +333,10 @@ SceneResult SceneGenerator::write_scene(int scene, const fs::path& out, SceneRen
       objects.push_back({static_cast<uint32_t>(kRoomMeshes + p.model), glm::mat4(T)});
       v.gt.push_back(ObjectGt{set_[p.model].obj_id, T, {}, {}, 0, 0, 0, 0});
     }
+    // After the objects, so that object k keeps label kRoomMeshes + k + 1; a prop's pixels carry
+    // its own label, so it occludes in mask_visib like any other surface.
+    for (size_t i = 0; i < lay.props.size(); ++i)
+      objects.push_back({static_cast<uint32_t>(props0 + i), glm::mat4(T_cam_world)});
     const ColorImage img = renderer.render(K, objects, to_camera(lights, T_cam_world), ColorRenderOptions{});
     const DepthImage ideal{img.width, img.height, img.depth};
     const DepthImage depth = apply_sensor_model(ideal, K.cam, o.sensor, sensor_rng);
@@ -324,6 +383,19 @@ SceneResult SceneGenerator::write_scene(int scene, const fs::path& out, SceneRen
   write_json(dir / "scene_camera.json", cams);
   write_json(dir / "scene_gt.json", gts);
   write_json(dir / "scene_gt_info.json", infos);
+  if (o.preset == Preset::hard) {
+    json props = json::array(), rests = json::array();
+    for (const Primitive& p : lay.props) props.push_back(primitive_json(p));
+    for (const Rest& r : lay.rests) {
+      json j = {{"rest", to_string(r.kind)}, {"height_m", r.height}};
+      if (r.kind == Rest::Kind::on_primitive || r.kind == Rest::Kind::leaning) j["prop"] = r.support;
+      if (r.kind == Rest::Kind::on_object) j["gt"] = r.support;
+      rests.push_back(j);
+    }
+    write_json(dir / "scene_props.json", {{"frame", "world (table): z up, metres; R_p2w: prop -> world rotation, "
+                                                    "row-major; t_p2w_m: its base centre"},
+                                          {"props", props}, {"rests", rests}});
+  }
   return result;
 }
 

@@ -29,10 +29,22 @@
 // labels rendered together (color_renderer.hpp), the depth passed through the structured-light
 // sensor model (sensor_model.hpp), the colour through a Gaussian blur (rgb_blur_px) and additive
 // Gaussian noise (rgb_noise, 8-bit units).
+//
+// Presets (GeneratorOptions::preset, recorded in generator.json as "preset"):
+//   default  the scenes above; its output is byte-identical to the generator before presets
+//            existed (generator.json aside, which gains the "preset" key), so old figures stay
+//            comparable.
+//   hard     the same objects arranged as hard_layout.hpp does it: stacked on objects and boxes,
+//            leaning against boxes, among free distractor props, behind occluders that the cameras
+//            look past (sample_hard_camera). Props (distractors.hpp) are rendered into rgb, depth
+//            and the label image, so they occlude in mask_visib and visib_fract, but they are not
+//            in scene_gt.json / scene_gt_info.json / test_targets; each scene's props and how
+//            every ground-truth object rests are in test/<scene>/scene_props.json (not BOP).
 #include <filesystem>
 #include <functional>
 #include <memory>
 #include <span>
+#include <string>
 #include <vector>
 
 #include <glm/glm.hpp>
@@ -40,6 +52,8 @@
 #include "sand/engine/color_renderer.hpp"
 #include "sand/engine/context.hpp"
 #include "sand/engine/mesh.hpp"
+#include "sand/synth/distractors.hpp"
+#include "sand/synth/hard_layout.hpp"
 #include "sand/synth/object_set.hpp"
 #include "sand/synth/placement.hpp"
 #include "sand/synth/sensor_model.hpp"
@@ -47,7 +61,14 @@
 
 namespace sand::synth {
 
+enum class Preset { standard, hard };  // "default", "hard"
+const char* preset_name(Preset p);
+// "default" or "hard"; throws sand::Error naming the choices otherwise.
+Preset parse_preset(const std::string& name);
+
 struct GeneratorOptions {
+  Preset preset = Preset::standard;
+  HardOptions hard;                   // used by the hard preset only
   uint64_t seed = 1;
   int scenes = 30, views = 1;
   int min_objects = 3, max_objects = 8;
@@ -109,7 +130,7 @@ class SceneGenerator {
   const std::vector<ObjectSpec>& objects() const { return set_; }
   const std::vector<std::vector<StablePose>>& stable_poses() const { return poses_; }
   // The object meshes, per object of the set.
-  std::span<const Mesh> meshes() const { return std::span(scene_meshes_).subspan(kRoomMeshes); }
+  std::span<const Mesh> meshes() const { return std::span(scene_meshes_).subspan(kRoomMeshes, set_.size()); }
 
   // The scene's placements in the table frame (for tests: the same draw as write_scene).
   struct Layout {
@@ -117,6 +138,11 @@ class SceneGenerator {
     std::vector<Placement> placements;
     glm::dvec2 centre{0.0};
     double radius = 0;
+    // The hard preset's (empty / all on the table for the default one): per placement how it
+    // rests, the props and the occluders' azimuths (hard_layout.hpp).
+    std::vector<Rest> rests;
+    std::vector<Primitive> props;
+    std::vector<double> occluder_azimuths;
   };
   Layout layout(int scene) const;
 
@@ -125,7 +151,7 @@ class SceneGenerator {
   GeneratorOptions options_;
   static constexpr size_t kRoomMeshes = 3;     // table, floor, walls (tabletop.hpp)
   std::vector<std::vector<StablePose>> poses_;  // per object of the set
-  std::vector<Mesh> scene_meshes_;              // the room's meshes, then every object's
+  std::vector<Mesh> scene_meshes_;              // the room's meshes, every object's, the scene's props
 };
 
 }  // namespace sand::synth

@@ -1,0 +1,103 @@
+#pragma once
+// The hard preset's arrangement (`sand make-scenes --preset hard`): objects stacked on flat-topped
+// objects and on boxes, objects leaning against boxes, free distractor props (boxes, cylinders,
+// small clutter) among them, and tall occluders between the cameras and the objects. Props are
+// distractors.hpp primitives: rendered, never ground truth.
+//
+// Frames and units as placement.hpp: table frame z up, table top z = 0, metres, T_table_obj.
+//
+// What "physically resting" means here (quasi-static rigid bodies, gravity along -z; every test
+// below is exact on the vertices, so it is conservative for the true surfaces):
+//  * on the table: a stable pose of placement.hpp (centre of mass above the contact polygon),
+//    lowest vertex at z = 0.
+//  * on a box (Rest::on_primitive): the same stable pose with its lowest vertex at the box's top
+//    height h and its whole footprint inside the top face shrunk by a margin (>= 5 mm), so it is
+//    supported exactly as on the table. No interpenetration: the plane z = h separates them.
+//  * on an object (Rest::on_object): the upper object in a stable pose with its lowest vertex at
+//    H = the lower object's highest vertex. The plane z = H separates them (no interpenetration).
+//    Contacts are taken as the lower's vertices within contact_tolerance of H that lie under the
+//    upper's near-plane vertices' hull, and the upper's vertices within contact_tolerance of H over
+//    the lower's near-plane hull; the upper's centre of mass must project inside the hull of those
+//    contacts by support_margin (static equilibrium on a flat patch). Simplification: a scanned
+//    surface within contact_tolerance (1 mm) of the plane counts as touching it.
+//  * leaning (Rest::leaning): a stable pose turned so that one edge of its contact polygon faces a
+//    wall-like box, tilted about that edge towards the box by an angle past its tipping angle,
+//    then moved until its lowest vertex is at z = 0 and its most box-ward vertex touches the box's
+//    face plane (every vertex on the object's side of it, so no interpenetration). Equilibrium of
+//    the planar problem with a frictionless wall and friction `friction` at the foot: the foot is
+//    the band of vertices within contact_tolerance of the table (a line contact, < 1 cm across as
+//    scanned edges are rounded, >= 1 cm along the face); the centre of mass lies beyond every foot
+//    point towards the wall by > 3 mm (gravity turns it into the wall), and its distance d from the
+//    farthest foot point satisfies d <= friction x (height of the lowest wall contact) (the foot
+//    does not slide); the foot spans the centre of mass
+//    and the wall contacts' mean position along the face, and the wall contact is on the face, >= 1 cm
+//    below the box's top edge.
+//  * props stand upright on the table (boxes on a face, cylinders on a cap).
+// Between separate groups (an object or stack with its supports) footprints are apart by min_gap,
+// as in placement.hpp; so are occluders from everything.
+#include <span>
+#include <vector>
+
+#include <glm/glm.hpp>
+
+#include "sand/engine/mesh.hpp"
+#include "sand/synth/distractors.hpp"
+#include "sand/synth/placement.hpp"
+#include "sand/synth/random.hpp"
+#include "sand/synth/tabletop.hpp"
+
+namespace sand::synth {
+
+struct HardOptions {
+  // Free props among the objects, uniform in [min, max]: 45% boxes (4-14 cm wide, 3-18 cm tall),
+  // 35% cylinders (4-10 cm across, 5-20 cm tall), 20% small clutter (2-5 cm).
+  int min_distractors = 2, max_distractors = 5;
+  double stack_probability = 0.3;  // an object rests on another object (if one fits) or on a box
+  double lean_probability = 0.2;   // an object leans against a box (if its shape allows)
+  // Occluders: upright poles (cylinders), boards (thin boxes) or bottle-like cylinders standing
+  // on the table between min_gap and max_gap (metres) beyond the objects' footprints, at azimuths
+  // the cameras look from. Sizes in metres: height, and width (pole diameter, board width).
+  int min_occluders = 1, max_occluders = 2;
+  double occluder_min_height = 0.15, occluder_max_height = 0.40;
+  double occluder_min_width = 0.02, occluder_max_width = 0.08;
+  double occluder_min_gap = 0.02, occluder_max_gap = 0.12;
+  // Cameras (CameraOptions for distance and elevation) look from an azimuth within this many
+  // degrees of one occluder's azimuth, so that it stands between the camera and the objects.
+  double view_spread_deg = 30;
+  double camera_clearance = 0.1;   // metres from the eye to any prop (else the view is redrawn)
+  double friction = 0.5;           // foot friction coefficient of the leaning test
+  double contact_tolerance = 0.001;  // metres: a surface this close to a contact plane touches it
+  double support_margin = 0.002;   // metres the centre of mass lies inside a support polygon
+};
+
+struct Rest {
+  enum class Kind { table, on_primitive, on_object, leaning };
+  Kind kind = Kind::table;
+  size_t support = 0;  // on_primitive, leaning: index into primitives; on_object: into placements
+  double height = 0;   // z of the plane it rests on (0 for the table and leaning)
+};
+const char* to_string(Rest::Kind k);
+
+struct HardLayout {
+  std::vector<Placement> placements;  // one per model, in the models' order
+  std::vector<Rest> rests;            // per placement
+  std::vector<Primitive> primitives;  // supports, walls, distractors and occluders
+  std::vector<double> occluder_azimuths;  // radians, of each occluder about `centre`
+  glm::dvec2 centre{0.0};             // centroid of the objects' footprints
+  double radius = 0;                  // of every footprint (objects and props) about centre
+};
+
+// Places one object per entry of `models` (indices into `meshes`, in that order) and the props.
+// Deterministic in `rng`. Throws std::invalid_argument for a model index out of range.
+HardLayout place_hard(std::span<const Mesh> meshes, std::span<const std::vector<StablePose>> poses,
+                      std::span<const size_t> models, Rng& rng, const PlacementOptions& placement,
+                      const HardOptions& options);
+
+// T_cam_world of a camera as sample_camera (distance, elevation, roll, target jitter from
+// `camera`) but from an azimuth within view_spread_deg of one of `occluder_azimuths` (uniform
+// azimuth when there are none), redrawn (up to 100 times) while the eye is closer than
+// camera_clearance to one of `props`.
+glm::dmat4 sample_hard_camera(Rng& rng, std::span<const Primitive> props, std::span<const double> occluder_azimuths,
+                              glm::dvec3 target, const CameraOptions& camera, const HardOptions& options);
+
+}  // namespace sand::synth

@@ -1,0 +1,403 @@
+#include "sand/synth/hard_layout.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <optional>
+#include <stdexcept>
+
+namespace sand::synth {
+
+namespace {
+
+constexpr double kPi = 3.14159265358979323846;
+
+std::vector<glm::dvec3> transformed(const Mesh& m, const glm::dmat4& T) {
+  std::vector<glm::dvec3> out;
+  out.reserve(m.positions.size());
+  for (const glm::vec3& p : m.positions) out.emplace_back(T * glm::dvec4(glm::dvec3(p), 1.0));
+  return out;
+}
+
+glm::dmat4 translate(glm::dvec3 t) {
+  glm::dmat4 T(1.0);
+  T[3] = glm::dvec4(t, 1.0);
+  return T;
+}
+
+glm::dmat4 rotate_z(double yaw) {
+  glm::dmat4 T(1.0);
+  T[0] = glm::dvec4(std::cos(yaw), std::sin(yaw), 0, 0);
+  T[1] = glm::dvec4(-std::sin(yaw), std::cos(yaw), 0, 0);
+  return T;
+}
+
+// Rotation about the y axis that moves +z towards +x by `theta`.
+glm::dmat4 tilt_y(double theta) {
+  glm::dmat4 T(1.0);
+  T[0] = glm::dvec4(std::cos(theta), 0, -std::sin(theta), 0);
+  T[2] = glm::dvec4(std::sin(theta), 0, std::cos(theta), 0);
+  return T;
+}
+
+glm::dvec2 centroid(const Polygon& p) {
+  glm::dvec2 s(0.0);
+  for (const glm::dvec2& q : p) s += q;
+  return p.empty() ? s : s / static_cast<double>(p.size());
+}
+
+// How far the point lies inside the convex polygon (> 0 inside, metres to the nearest edge).
+double depth_inside(const Polygon& hull, glm::dvec2 q) {
+  if (hull.size() < 3) return -std::numeric_limits<double>::max();
+  return -polygon_separation(hull, Polygon{q});
+}
+
+const StablePose& draw_pose(const std::vector<StablePose>& poses, Rng& rng) {
+  double u = rng.uniform(), acc = 0;
+  for (const StablePose& p : poses)
+    if ((acc += p.probability) > u) return p;
+  return poses.back();
+}
+
+// Props and objects that move together, in a local frame (yaw 0, near the origin).
+struct Group {
+  struct Object {
+    size_t slot;  // position in `models`
+    glm::dmat4 T;
+    Rest rest;    // support: index into prims (on_primitive, leaning) or a slot (on_object)
+  };
+  std::vector<Object> objects;
+  std::vector<Primitive> prims;
+  std::vector<glm::dvec2> points;  // every part's footprint points
+};
+
+struct ObjectDraw {
+  const Mesh* mesh;
+  glm::dvec3 com;
+  const StablePose* pose;
+  glm::dmat4 T0;  // resting on the table at yaw 0, model origin at xy 0
+};
+
+// The upper object's contacts on the lower's top plane at H (see the header); true when its
+// centre of mass lies inside their hull by `margin`.
+bool supported_on(const std::vector<glm::dvec3>& lower, const std::vector<glm::dvec3>& upper, glm::dvec2 com, double H,
+                  double tol, double margin) {
+  std::vector<glm::dvec2> low, up;
+  for (const glm::dvec3& v : lower)
+    if (v.z >= H - tol) low.emplace_back(v.x, v.y);
+  for (const glm::dvec3& v : upper)
+    if (v.z <= H + tol) up.emplace_back(v.x, v.y);
+  const Polygon hl = convex_hull_2d(low), hu = convex_hull_2d(up);
+  std::vector<glm::dvec2> contacts;
+  for (const glm::dvec2& q : low)
+    if (depth_inside(hu, q) >= 0) contacts.push_back(q);
+  for (const glm::dvec2& q : up)
+    if (depth_inside(hl, q) >= 0) contacts.push_back(q);
+  return depth_inside(convex_hull_2d(contacts), com) >= margin;
+}
+
+// An object on another: the upper's centre of mass over a random point of the lower's top; up to
+// 30 draws. The lower rests at `lower.T0`.
+std::optional<glm::dmat4> stack_on_object(const ObjectDraw& lower, const ObjectDraw& upper, Rng& rng,
+                                          const HardOptions& o, double& H) {
+  const std::vector<glm::dvec3> lv = transformed(*lower.mesh, lower.T0);
+  H = -std::numeric_limits<double>::max();
+  for (const glm::dvec3& v : lv) H = std::max(H, v.z);
+  std::vector<glm::dvec2> top;
+  for (const glm::dvec3& v : lv)
+    if (v.z >= H - o.contact_tolerance) top.emplace_back(v.x, v.y);
+  const Polygon hull = convex_hull_2d(top);
+  if (hull.size() < 3 || polygon_area(hull) < 4e-4) return std::nullopt;  // under 2 x 2 cm
+  glm::dvec2 lo(std::numeric_limits<double>::max()), hi(-std::numeric_limits<double>::max());
+  for (const glm::dvec2& q : hull) lo = glm::min(lo, q), hi = glm::max(hi, q);
+  for (int attempt = 0; attempt < 30; ++attempt) {
+    const glm::dvec2 target(rng.uniform(lo.x, hi.x), rng.uniform(lo.y, hi.y));
+    const double yaw = rng.uniform(0, 2 * kPi);
+    if (depth_inside(hull, target) < o.support_margin) continue;
+    const glm::dmat4 Tr = resting_pose(*upper.mesh, *upper.pose, yaw, {0, 0});
+    const glm::dvec4 c = Tr * glm::dvec4(upper.com, 1.0);
+    const glm::dmat4 T = translate({target.x - c.x, target.y - c.y, H}) * Tr;
+    if (supported_on(lv, transformed(*upper.mesh, T), target, H, o.contact_tolerance, o.support_margin)) return T;
+  }
+  return std::nullopt;
+}
+
+// An object leaning against a box on its +x side (see the header). Returns the object's pose and
+// the box; up to 40 draws of edge and tilt.
+std::optional<std::pair<glm::dmat4, Primitive>> lean_on_box(const ObjectDraw& d, Rng& rng, const HardOptions& o) {
+  const double tol = o.contact_tolerance;
+  std::vector<glm::dvec2> base;
+  for (const glm::dvec3& v : transformed(*d.mesh, d.T0))
+    if (v.z < tol) base.emplace_back(v.x, v.y);
+  const Polygon contact = convex_hull_2d(base);
+  if (contact.size() < 3) return std::nullopt;
+  for (int attempt = 0; attempt < 40; ++attempt) {
+    const size_t k = static_cast<size_t>(rng.uniform_int(0, static_cast<int>(contact.size()) - 1));
+    const glm::dvec2 e = contact[(k + 1) % contact.size()] - contact[k];
+    const double theta = rng.uniform(5, 75) * kPi / 180;
+    if (glm::length(e) < 0.01) continue;
+    const glm::dvec2 n(e.y, -e.x);  // outward (counter-clockwise polygon)
+    const glm::dmat4 R = tilt_y(theta) * rotate_z(-std::atan2(n.y, n.x)) * d.T0;
+    std::vector<glm::dvec3> v = transformed(*d.mesh, R);
+    double zmin = std::numeric_limits<double>::max(), xmax = -zmin;
+    for (const glm::dvec3& p : v) zmin = std::min(zmin, p.z), xmax = std::max(xmax, p.x);
+    const glm::dmat4 T = translate({-xmax, 0, -zmin}) * R;
+    for (glm::dvec3& p : v) p -= glm::dvec3(xmax, 0, zmin);
+    double fx0 = 1e9, fx1 = -1e9, fy0 = 1e9, fy1 = -1e9, wy = 0, wz = 0, ylo = 1e9, yhi = -1e9;
+    int wall_n = 0;
+    for (const glm::dvec3& p : v) {
+      ylo = std::min(ylo, p.y), yhi = std::max(yhi, p.y);
+      if (p.z < tol) fx0 = std::min(fx0, p.x), fx1 = std::max(fx1, p.x), fy0 = std::min(fy0, p.y), fy1 = std::max(fy1, p.y);
+      if (p.x > -tol) wy += p.y, wz = std::max(wz, p.z), ++wall_n;
+    }
+    wy /= std::max(wall_n, 1);  // where along the face the wall pushes
+    const glm::dvec4 c = T * glm::dvec4(d.com, 1.0);
+    // The foot band (vertices within tol of the table; a scanned edge is rounded over a few mm):
+    // gravity must turn the object into the wall about every foot point, and the friction bound
+    // holds for the farthest one.
+    const double dist = c.x - fx1, lever = c.x - fx0;
+    double wall_low = std::numeric_limits<double>::max();  // the lowest wall contact: the lever arm
+    for (const glm::dvec3& p : v)
+      if (p.x > -tol) wall_low = std::min(wall_low, p.z);
+    const bool line_foot = fx1 - fx0 < 0.01 && fy1 - fy0 >= 0.01;
+    const bool spans = c.y > fy0 + o.support_margin && c.y < fy1 - o.support_margin && wy > fy0 && wy < fy1;
+    if (!line_foot || !spans || wall_low < 0.01 || dist < 0.003 || lever > o.friction * wall_low) continue;
+    Primitive box;
+    box.role = Primitive::Role::wall;
+    box.size = {rng.uniform(0.03, 0.12), (yhi - ylo) + rng.uniform(0.02, 0.08), wz + rng.uniform(0.01, 0.06)};
+    box.T_table_prim = translate({0.5 * box.size.x, 0.5 * (ylo + yhi), 0.0});
+    return std::make_pair(T, box);
+  }
+  return std::nullopt;
+}
+
+Primitive free_prop(Rng& rng) {
+  Primitive p;
+  p.role = Primitive::Role::distractor;
+  const double u = rng.uniform();
+  if (u < 0.45) {
+    p.shape = Primitive::Shape::box;
+    p.size = {rng.uniform(0.04, 0.14), rng.uniform(0.04, 0.14), rng.uniform(0.03, 0.18)};
+  } else if (u < 0.8) {
+    p.shape = Primitive::Shape::cylinder;
+    const double dia = rng.uniform(0.04, 0.10);
+    p.size = {dia, dia, rng.uniform(0.05, 0.20)};
+  } else {  // small clutter
+    p.shape = rng.uniform() < 0.5 ? Primitive::Shape::box : Primitive::Shape::cylinder;
+    const double a = rng.uniform(0.02, 0.05), b = p.shape == Primitive::Shape::box ? rng.uniform(0.02, 0.05) : a;
+    p.size = {a, b, rng.uniform(0.02, 0.05)};
+  }
+  return p;
+}
+
+void add_points(std::vector<glm::dvec2>& pts, const Polygon& p) { pts.insert(pts.end(), p.begin(), p.end()); }
+
+}  // namespace
+
+const char* to_string(Rest::Kind k) {
+  switch (k) {
+    case Rest::Kind::on_primitive: return "on_box";
+    case Rest::Kind::on_object: return "on_object";
+    case Rest::Kind::leaning: return "leaning";
+    default: return "table";
+  }
+}
+
+HardLayout place_hard(std::span<const Mesh> meshes, std::span<const std::vector<StablePose>> poses,
+                      std::span<const size_t> models, Rng& rng, const PlacementOptions& placement,
+                      const HardOptions& o) {
+  std::vector<ObjectDraw> draws;
+  for (size_t m : models) {
+    if (m >= meshes.size() || m >= poses.size() || poses[m].empty())
+      throw std::invalid_argument("place_hard: model index out of range or without stable poses");
+    const StablePose& pose = draw_pose(poses[m], rng);
+    draws.push_back({&meshes[m], centre_of_mass(meshes[m]), &pose, resting_pose(meshes[m], pose, 0.0, {0, 0})});
+  }
+  // Each object's role; stacked ones look for a lower object among the table-standing ones.
+  enum class Role { table, stack, lean };
+  std::vector<Role> roles;
+  for (size_t i = 0; i < models.size(); ++i) {
+    const double u = rng.uniform();
+    roles.push_back(u < o.stack_probability ? Role::stack : u < o.stack_probability + o.lean_probability ? Role::lean : Role::table);
+  }
+  std::vector<Group> groups;
+  std::vector<std::optional<size_t>> group_of(models.size());  // a table-standing object's group
+  std::vector<bool> carries(models.size(), false);
+  const auto object_group = [&](size_t i, glm::dmat4 T) {
+    Group g;
+    g.objects.push_back({i, T, Rest{}});
+    add_points(g.points, footprint(*draws[i].mesh, T));
+    group_of[i] = groups.size();
+    groups.push_back(std::move(g));
+  };
+  std::vector<size_t> stacked;
+  for (size_t i = 0; i < models.size(); ++i) {
+    if (roles[i] == Role::lean) {
+      if (auto lean = lean_on_box(draws[i], rng, o)) {
+        Group g;
+        g.prims.push_back(lean->second);
+        g.objects.push_back({i, lean->first, Rest{Rest::Kind::leaning, 0, 0.0}});
+        add_points(g.points, footprint(*draws[i].mesh, lean->first));
+        add_points(g.points, primitive_footprint(lean->second));
+        groups.push_back(std::move(g));
+        continue;
+      }
+      roles[i] = Role::table;
+    }
+    if (roles[i] == Role::stack) {
+      stacked.push_back(i);
+      continue;
+    }
+    object_group(i, draws[i].T0);
+  }
+  for (size_t i : stacked) {
+    // First on a table-standing object that carries nothing yet (in random order), else on a box.
+    std::vector<size_t> lowers;
+    for (size_t j = 0; j < models.size(); ++j)
+      if (group_of[j] && !carries[j] && groups[*group_of[j]].objects.size() == 1) lowers.push_back(j);
+    for (size_t k = 0; k + 1 < lowers.size(); ++k)
+      std::swap(lowers[k], lowers[k + static_cast<size_t>(rng.uniform_int(0, static_cast<int>(lowers.size() - k) - 1))]);
+    bool done = false;
+    for (size_t j : lowers) {
+      double H = 0;
+      if (auto T = stack_on_object(draws[j], draws[i], rng, o, H)) {
+        Group& g = groups[*group_of[j]];
+        g.objects.push_back({i, *T, Rest{Rest::Kind::on_object, j, H}});
+        add_points(g.points, footprint(*draws[i].mesh, *T));
+        carries[j] = true;
+        done = true;
+        break;
+      }
+    }
+    if (done) continue;
+    const Polygon f = footprint(*draws[i].mesh, draws[i].T0);
+    glm::dvec2 lo(std::numeric_limits<double>::max()), hi(-std::numeric_limits<double>::max());
+    for (const glm::dvec2& q : f) lo = glm::min(lo, q), hi = glm::max(hi, q);
+    Primitive box;
+    box.role = Primitive::Role::support;
+    box.size = {hi.x - lo.x + 2 * rng.uniform(0.005, 0.04), hi.y - lo.y + 2 * rng.uniform(0.005, 0.04), rng.uniform(0.03, 0.15)};
+    box.T_table_prim = translate({0.5 * (lo.x + hi.x), 0.5 * (lo.y + hi.y), 0.0});
+    Group g;
+    g.prims.push_back(box);
+    const glm::dmat4 T = translate({0, 0, box.size.z}) * draws[i].T0;
+    g.objects.push_back({i, T, Rest{Rest::Kind::on_primitive, 0, box.size.z}});
+    add_points(g.points, primitive_footprint(box));
+    groups.push_back(std::move(g));
+  }
+  const int distractors = rng.uniform_int(o.min_distractors, std::max(o.min_distractors, o.max_distractors));
+  for (int k = 0; k < distractors; ++k) {
+    Group g;
+    g.prims.push_back(free_prop(rng));
+    add_points(g.points, primitive_footprint(g.prims.back()));
+    groups.push_back(std::move(g));
+  }
+
+  // Scatter the groups in a disc as place_objects does (footprints min_gap apart).
+  std::vector<Polygon> local;
+  double area = 0;
+  for (const Group& g : groups) {
+    local.push_back(convex_hull_2d(g.points));
+    area += polygon_area(local.back());
+  }
+  double radius = std::sqrt(placement.spread * area / kPi);
+  HardLayout out;
+  out.placements.resize(models.size());
+  out.rests.resize(models.size());
+  std::vector<Polygon> placed;
+  for (size_t gi = 0; gi < groups.size(); ++gi) {
+    for (int attempt = 0;; ++attempt) {
+      if (attempt > 0 && attempt % placement.attempts == 0) radius *= 1.1;
+      const double yaw = rng.uniform(0, 2 * kPi);
+      const double r = radius * std::sqrt(rng.uniform()), phi = rng.uniform(0, 2 * kPi);
+      const glm::dmat4 R = rotate_z(yaw);
+      Polygon poly;
+      for (const glm::dvec2& q : local[gi]) poly.emplace_back(glm::dvec2(R * glm::dvec4(q, 0, 1)));
+      const glm::dvec2 xy = glm::dvec2(r * std::cos(phi), r * std::sin(phi)) - centroid(poly);
+      for (glm::dvec2& q : poly) q += xy;
+      bool free = true;
+      for (const Polygon& q : placed) free = free && polygon_separation(poly, q) >= placement.min_gap;
+      if (!free) continue;
+      const glm::dmat4 G = translate({xy, 0}) * R;
+      const size_t prim0 = out.primitives.size();
+      for (Primitive p : groups[gi].prims) {
+        p.T_table_prim = G * p.T_table_prim;
+        out.primitives.push_back(p);
+      }
+      for (const Group::Object& ob : groups[gi].objects) {
+        const glm::dmat4 T = G * ob.T;
+        out.placements[ob.slot] = Placement{models[ob.slot], T, footprint(*draws[ob.slot].mesh, T)};
+        Rest rest = ob.rest;
+        if (rest.kind == Rest::Kind::on_primitive || rest.kind == Rest::Kind::leaning) rest.support += prim0;
+        out.rests[ob.slot] = rest;
+      }
+      placed.push_back(std::move(poly));
+      break;
+    }
+  }
+
+  glm::dvec2 sum(0.0);
+  size_t count = 0;
+  for (const Placement& p : out.placements)
+    for (const glm::dvec2& q : p.footprint) sum += q, ++count;
+  out.centre = sum / static_cast<double>(std::max<size_t>(count, 1));
+
+  // Occluders just outside the clutter, each on its own azimuth.
+  const int occluders = rng.uniform_int(o.min_occluders, std::max(o.min_occluders, o.max_occluders));
+  for (int k = 0; k < occluders; ++k) {
+    Primitive p;
+    p.role = Primitive::Role::occluder;
+    const double width = rng.uniform(o.occluder_min_width, o.occluder_max_width);
+    const double height = rng.uniform(o.occluder_min_height, o.occluder_max_height);
+    const double gap = rng.uniform(o.occluder_min_gap, o.occluder_max_gap);
+    const double az = rng.uniform(0, 2 * kPi);
+    if (rng.uniform() < 0.5) {
+      p.shape = Primitive::Shape::cylinder;
+      p.size = {width, width, height};
+    } else {  // a board facing the clutter's centre: thin along the radius
+      p.shape = Primitive::Shape::box;
+      p.size = {rng.uniform(0.015, 0.03), width, height};
+    }
+    const glm::dvec2 dir(std::cos(az), std::sin(az));
+    for (double r = 0.0;; r += 0.005) {
+      p.T_table_prim = translate({out.centre + r * dir, 0.0}) * rotate_z(az);
+      const Polygon f = primitive_footprint(p);
+      bool free = true;
+      for (const Polygon& q : placed) free = free && polygon_separation(f, q) >= gap;
+      if (free) {
+        placed.push_back(f);
+        break;
+      }
+    }
+    out.primitives.push_back(p);
+    out.occluder_azimuths.push_back(az);
+  }
+  for (const Polygon& q : placed)
+    for (const glm::dvec2& v : q) out.radius = std::max(out.radius, glm::length(v - out.centre));
+  return out;
+}
+
+glm::dmat4 sample_hard_camera(Rng& rng, std::span<const Primitive> props, std::span<const double> occluder_azimuths,
+                              glm::dvec3 target, const CameraOptions& c, const HardOptions& o) {
+  glm::dmat4 T(1.0);
+  for (int attempt = 0; attempt < 100; ++attempt) {
+    glm::dvec3 t = target;
+    t.x += c.target_jitter * rng.gaussian();
+    t.y += c.target_jitter * rng.gaussian();
+    const double d = rng.uniform(c.min_distance, c.max_distance);
+    const double el = rng.uniform(c.min_elevation_deg, c.max_elevation_deg) * kPi / 180;
+    double az = rng.uniform(0, 2 * kPi);
+    if (!occluder_azimuths.empty()) {
+      const size_t k = static_cast<size_t>(rng.uniform_int(0, static_cast<int>(occluder_azimuths.size()) - 1));
+      az = occluder_azimuths[k] + rng.uniform(-o.view_spread_deg, o.view_spread_deg) * kPi / 180;
+    }
+    const double roll = rng.uniform(-c.max_roll_deg, c.max_roll_deg) * kPi / 180;
+    const glm::dvec3 eye = t + d * glm::dvec3(std::cos(el) * std::cos(az), std::cos(el) * std::sin(az), std::sin(el));
+    T = look_at(eye, t, roll);
+    bool clear = true;
+    for (const Primitive& p : props) clear = clear && primitive_signed_distance(p, eye) >= o.camera_clearance;
+    if (clear) break;
+  }
+  return T;
+}
+
+}  // namespace sand::synth
