@@ -125,21 +125,22 @@ void run_make_scenes(MakeScenesArgs& a) {
 // --help's description of the presets, with the hard preset's defaults (hard_layout.hpp).
 std::string preset_help() {
   const synth::HardOptions h;
-  char buf[1400];
+  char buf[1600];
   std::snprintf(buf, sizeof buf,
                 "Scene arrangement. default: the objects rest on the table with footprints apart (the benchmark's "
-                "scenes, unchanged by this option). hard: a cluttered capture: each object is stacked (probability "
-                "%.2f) on a flat-topped object or a box, leans against a box (%.2f), or stands on the table; %d-%d "
-                "textured distractor props (boxes, cylinders, small clutter; rendered into rgb and depth and "
-                "occluding in masks and visib_fract, never in scene_gt) stand among them, and %d-%d occluders "
-                "(poles or boards %.2f-%.2f m tall, %.2f-%.2f m wide, %.2f-%.2f m beyond the objects) stand between "
-                "the camera and the objects, each view looking from within %.0f degrees of an occluder's azimuth. "
-                "Nothing interpenetrates; stacked objects rest in stable poses on flat supports, leaning ones are in "
-                "equilibrium with foot friction %.1f. Each scene's props: test/<scene>/scene_props.json; the preset "
-                "and its parameters: generator.json",
+                "scenes, byte-identical to before presets existed). hard: a cluttered capture: each object is "
+                "stacked (probability %.2f) on a flat-topped object or a box, leans against a box (%.2f; when its "
+                "shape allows) or stands on the table; %d-%d textured distractor props (boxes, cylinders, small "
+                "clutter) stand among them; %d-%d occluders (poles, boards, hanging bars; %.2f-%.2f m wide, "
+                "%.2f-%.2f m in front of the clutter, their tops %.2f to %.2f m above the central line of sight) "
+                "stand across the scene's view direction, and every view looks from within %.0f degrees azimuth "
+                "and %.0f elevation of it. Props are rendered into rgb and depth and occlude in masks and "
+                "visib_fract, but are not in scene_gt. Nothing interpenetrates; stacked objects rest in stable "
+                "poses on flat supports, leaning ones are in equilibrium with foot friction %.1f. Each scene's "
+                "props and rests: test/<scene>/scene_props.json; the preset and its parameters: generator.json",
                 h.stack_probability, h.lean_probability, h.min_distractors, h.max_distractors, h.min_occluders,
-                h.max_occluders, h.occluder_min_height, h.occluder_max_height, h.occluder_min_width,
-                h.occluder_max_width, h.occluder_min_gap, h.occluder_max_gap, h.view_spread_deg, h.friction);
+                h.max_occluders, h.occluder_min_width, h.occluder_max_width, h.occluder_min_gap, h.occluder_max_gap,
+                h.occluder_min_reach, h.occluder_max_reach, h.view_spread_deg, h.view_elevation_spread_deg, h.friction);
   return buf;
 }
 
@@ -151,7 +152,7 @@ void register_make_scenes(CLI::App& app) {
       "on (seed, k). The default benchmark is --seed 1 --scenes 30. Units: metres, degrees; BOP files in mm");
   auto a = std::make_shared<MakeScenesArgs>();
   cmd->add_option("--out", a->out, "Output folder (created; existing files are overwritten)")->required();
-  cmd->add_option("--preset", a->preset, preset_help())->capture_default_str()->check(CLI::IsMember({"default", "hard"}));
+  cmd->add_option("--preset", a->preset, preset_help())->capture_default_str();
   cmd->add_option("--seed", a->gen.seed, "Random seed")->capture_default_str();
   cmd->add_option("--scenes", a->gen.scenes, "Number of scenes (ids 0..N-1)")->capture_default_str()->check(CLI::NonNegativeNumber);
   cmd->add_option("--views", a->gen.views, "Images per scene, each from its own camera (ids 0..V-1)")->capture_default_str()->check(CLI::PositiveNumber);
@@ -169,6 +170,22 @@ void register_make_scenes(CLI::App& app) {
   cmd->add_option("--rgb-noise", a->gen.rgb_noise, "Additive Gaussian noise on the colour image (std-dev, 8-bit units)")->capture_default_str()->group(g);
   cmd->add_option("--rgb-blur", a->gen.rgb_blur_px, "Gaussian blur of the colour image (std-dev, pixels)")->capture_default_str()->group(g);
   cmd->add_flag("--no-depth-noise", a->no_noise, "Sensor model without lateral/axial noise and dropouts (holes and quantisation stay)")->group(g);
+  const char* hg = "Hard preset (--preset hard only)";
+  synth::HardOptions& h = a->gen.hard;
+  cmd->add_option("--min-distractors", h.min_distractors, "Fewest free distractor props per scene")->capture_default_str()->group(hg);
+  cmd->add_option("--max-distractors", h.max_distractors, "Most free distractor props per scene")->capture_default_str()->group(hg);
+  cmd->add_option("--min-occluders", h.min_occluders, "Fewest occluders per scene")->capture_default_str()->group(hg);
+  cmd->add_option("--max-occluders", h.max_occluders, "Most occluders per scene")->capture_default_str()->group(hg);
+  cmd->add_option("--stack-probability", h.stack_probability, "Probability that an object is stacked on an object or a box")->capture_default_str()->group(hg);
+  cmd->add_option("--lean-probability", h.lean_probability, "Probability that an object leans against a box (when its shape allows)")->capture_default_str()->group(hg);
+  cmd->add_option("--occluder-min-reach", h.occluder_min_reach, "Occluder top (a bar's middle) above the central line of sight where it stands, least (metres; negative: below)")->capture_default_str()->group(hg);
+  cmd->add_option("--occluder-max-reach", h.occluder_max_reach, "Occluder top above the central line of sight, most (metres)")->capture_default_str()->group(hg);
+  cmd->add_option("--occluder-max-height", h.occluder_max_height, "Tallest occluder (metres; a bar's middle at most this high)")->capture_default_str()->group(hg);
+  cmd->add_option("--occluder-max-width", h.occluder_max_width, "Widest occluder (metres: pole diameter or board width)")->capture_default_str()->group(hg);
+  cmd->add_option("--occluder-min-width", h.occluder_min_width, "Narrowest occluder (metres)")->capture_default_str()->group(hg);
+  cmd->add_option("--bar-probability", h.bar_probability, "Share of occluders that are horizontal bars hanging across the view")->capture_default_str()->group(hg);
+  cmd->add_option("--view-spread", h.view_spread_deg, "Camera azimuth within this of the scene's view direction (degrees)")->capture_default_str()->group(hg);
+  cmd->add_option("--hard-spread", h.spread, "Scatter disc area / the footprints' area sum of the hard preset's groups (smaller: tighter)")->capture_default_str()->group(hg);
   cmd->add_option("--renderer", a->renderer, "auto: the Vulkan colour renderer on a GPU, the CPU reference when the device is a CPU (faster there); gpu: the Vulkan renderer on --device whatever it is; cpu: the CPU reference (no Vulkan)")->capture_default_str();
   cmd->add_flag("--quiet", a->quiet, "No progress on stderr");
   add_device_flags(*cmd, a->device);

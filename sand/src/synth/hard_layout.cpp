@@ -11,6 +11,7 @@ namespace sand::synth {
 namespace {
 
 constexpr double kPi = 3.14159265358979323846;
+constexpr double kTargetHeight = 0.03;  // the cameras' target above the table (scene_writer.cpp)
 
 std::vector<glm::dvec3> transformed(const Mesh& m, const glm::dmat4& T) {
   std::vector<glm::dvec3> out;
@@ -177,11 +178,11 @@ Primitive free_prop(Rng& rng) {
   const double u = rng.uniform();
   if (u < 0.45) {
     p.shape = Primitive::Shape::box;
-    p.size = {rng.uniform(0.04, 0.14), rng.uniform(0.04, 0.14), rng.uniform(0.03, 0.18)};
+    p.size = {rng.uniform(0.04, 0.14), rng.uniform(0.04, 0.14), rng.uniform(0.03, 0.14)};
   } else if (u < 0.8) {
     p.shape = Primitive::Shape::cylinder;
     const double dia = rng.uniform(0.04, 0.10);
-    p.size = {dia, dia, rng.uniform(0.05, 0.20)};
+    p.size = {dia, dia, rng.uniform(0.05, 0.15)};
   } else {  // small clutter
     p.shape = rng.uniform() < 0.5 ? Primitive::Shape::box : Primitive::Shape::cylinder;
     const double a = rng.uniform(0.02, 0.05), b = p.shape == Primitive::Shape::box ? rng.uniform(0.02, 0.05) : a;
@@ -205,7 +206,7 @@ const char* to_string(Rest::Kind k) {
 
 HardLayout place_hard(std::span<const Mesh> meshes, std::span<const std::vector<StablePose>> poses,
                       std::span<const size_t> models, Rng& rng, const PlacementOptions& placement,
-                      const HardOptions& o) {
+                      const CameraOptions& camera, const HardOptions& o) {
   std::vector<ObjectDraw> draws;
   for (size_t m : models) {
     if (m >= meshes.size() || m >= poses.size() || poses[m].empty())
@@ -275,7 +276,7 @@ HardLayout place_hard(std::span<const Mesh> meshes, std::span<const std::vector<
     for (const glm::dvec2& q : f) lo = glm::min(lo, q), hi = glm::max(hi, q);
     Primitive box;
     box.role = Primitive::Role::support;
-    box.size = {hi.x - lo.x + 2 * rng.uniform(0.005, 0.04), hi.y - lo.y + 2 * rng.uniform(0.005, 0.04), rng.uniform(0.03, 0.15)};
+    box.size = {hi.x - lo.x + 2 * rng.uniform(0.005, 0.04), hi.y - lo.y + 2 * rng.uniform(0.005, 0.04), rng.uniform(0.02, 0.08)};
     box.T_table_prim = translate({0.5 * (lo.x + hi.x), 0.5 * (lo.y + hi.y), 0.0});
     Group g;
     g.prims.push_back(box);
@@ -299,7 +300,7 @@ HardLayout place_hard(std::span<const Mesh> meshes, std::span<const std::vector<
     local.push_back(convex_hull_2d(g.points));
     area += polygon_area(local.back());
   }
-  double radius = std::sqrt(placement.spread * area / kPi);
+  double radius = std::sqrt(o.spread * area / kPi);
   HardLayout out;
   out.placements.resize(models.size());
   out.rests.resize(models.size());
@@ -341,25 +342,46 @@ HardLayout place_hard(std::span<const Mesh> meshes, std::span<const std::vector<
     for (const glm::dvec2& q : p.footprint) sum += q, ++count;
   out.centre = sum / static_cast<double>(std::max<size_t>(count, 1));
 
-  // Occluders just outside the clutter, each on its own azimuth.
+  // The scene's view direction, then occluders across its line of sight just outside the clutter.
+  out.view_azimuth = rng.uniform(0, 2 * kPi);
+  out.view_elevation = rng.uniform(camera.min_elevation_deg, camera.max_elevation_deg) * kPi / 180;
+  double extent = 0;  // of the groups about the centre
+  for (const Polygon& q : placed)
+    for (const glm::dvec2& v : q) extent = std::max(extent, glm::length(v - out.centre));
   const int occluders = rng.uniform_int(o.min_occluders, std::max(o.min_occluders, o.max_occluders));
   for (int k = 0; k < occluders; ++k) {
     Primitive p;
     p.role = Primitive::Role::occluder;
     const double width = rng.uniform(o.occluder_min_width, o.occluder_max_width);
-    const double height = rng.uniform(o.occluder_min_height, o.occluder_max_height);
+    const double reach = rng.uniform(o.occluder_min_reach, o.occluder_max_reach);
     const double gap = rng.uniform(o.occluder_min_gap, o.occluder_max_gap);
-    const double az = rng.uniform(0, 2 * kPi);
-    if (rng.uniform() < 0.5) {
-      p.shape = Primitive::Shape::cylinder;
-      p.size = {width, width, height};
-    } else {  // a board facing the clutter's centre: thin along the radius
+    // Sideways across the view by up to 0.6 x the clutter's extent.
+    const double side = rng.uniform(-0.6, 0.6) * extent;
+    const double kind = rng.uniform();
+    const bool bar = kind < o.bar_probability;
+    if (bar) {  // a bar hanging across the view: long sideways, `width` thick
       p.shape = Primitive::Shape::box;
-      p.size = {rng.uniform(0.015, 0.03), width, height};
+      p.size = {width, rng.uniform(o.bar_min_length, o.bar_max_length), rng.uniform(0.5, 1.0) * width};
+    } else if (kind < 0.5 * (1 + o.bar_probability)) {  // a pole
+      p.shape = Primitive::Shape::cylinder;
+      p.size = {width, width, 0.0};
+    } else {  // a board facing the view: thin along it
+      p.shape = Primitive::Shape::box;
+      p.size = {rng.uniform(0.015, 0.03), width, 0.0};
     }
-    const glm::dvec2 dir(std::cos(az), std::sin(az));
+    const glm::dvec2 dir(std::cos(out.view_azimuth), std::sin(out.view_azimuth)), across(-dir.y, dir.x);
     for (double r = 0.0;; r += 0.005) {
-      p.T_table_prim = translate({out.centre + r * dir, 0.0}) * rotate_z(az);
+      // The central line of sight (to the clutter's centre, 3 cm up) passes r from the centre at
+      // this height; the occluder's top (a bar's middle) is `reach` above it.
+      const double sight = kTargetHeight + r * std::tan(out.view_elevation);
+      const double top = std::clamp(sight + reach, 0.02, o.occluder_max_height);
+      double z0 = 0;
+      if (bar) {
+        z0 = std::max(0.0, top - 0.5 * p.size.z);
+      } else {
+        p.size.z = top;
+      }
+      p.T_table_prim = translate({out.centre + r * dir + side * across, z0}) * rotate_z(out.view_azimuth);
       const Polygon f = primitive_footprint(p);
       bool free = true;
       for (const Polygon& q : placed) free = free && polygon_separation(f, q) >= gap;
@@ -369,28 +391,31 @@ HardLayout place_hard(std::span<const Mesh> meshes, std::span<const std::vector<
       }
     }
     out.primitives.push_back(p);
-    out.occluder_azimuths.push_back(az);
   }
   for (const Polygon& q : placed)
     for (const glm::dvec2& v : q) out.radius = std::max(out.radius, glm::length(v - out.centre));
   return out;
 }
 
-glm::dmat4 sample_hard_camera(Rng& rng, std::span<const Primitive> props, std::span<const double> occluder_azimuths,
+glm::dmat4 sample_hard_camera(Rng& rng, std::span<const Primitive> props, double view_azimuth, double view_elevation,
                               glm::dvec3 target, const CameraOptions& c, const HardOptions& o) {
   glm::dmat4 T(1.0);
+  const double deg = kPi / 180;
   for (int attempt = 0; attempt < 100; ++attempt) {
     glm::dvec3 t = target;
     t.x += c.target_jitter * rng.gaussian();
     t.y += c.target_jitter * rng.gaussian();
-    const double d = rng.uniform(c.min_distance, c.max_distance);
-    const double el = rng.uniform(c.min_elevation_deg, c.max_elevation_deg) * kPi / 180;
-    double az = rng.uniform(0, 2 * kPi);
-    if (!occluder_azimuths.empty()) {
-      const size_t k = static_cast<size_t>(rng.uniform_int(0, static_cast<int>(occluder_azimuths.size()) - 1));
-      az = occluder_azimuths[k] + rng.uniform(-o.view_spread_deg, o.view_spread_deg) * kPi / 180;
-    }
-    const double roll = rng.uniform(-c.max_roll_deg, c.max_roll_deg) * kPi / 180;
+    const double el = std::clamp(view_elevation + rng.uniform(-o.view_elevation_spread_deg, o.view_elevation_spread_deg) * deg,
+                                 c.min_elevation_deg * deg, c.max_elevation_deg * deg);
+    // The eye stands back beyond every occluder (horizontally, by camera_clearance).
+    double behind = 0;
+    for (const Primitive& p : props)
+      if (p.role == Primitive::Role::occluder)
+        for (const glm::dvec2& q : primitive_footprint(p)) behind = std::max(behind, glm::length(q - glm::dvec2(t)));
+    const double d_min = std::min(c.max_distance, std::max(c.min_distance, (behind + o.camera_clearance) / std::cos(el)));
+    const double d = rng.uniform(d_min, c.max_distance);
+    const double az = view_azimuth + rng.uniform(-o.view_spread_deg, o.view_spread_deg) * deg;
+    const double roll = rng.uniform(-c.max_roll_deg, c.max_roll_deg) * deg;
     const glm::dvec3 eye = t + d * glm::dvec3(std::cos(el) * std::cos(az), std::cos(el) * std::sin(az), std::sin(el));
     T = look_at(eye, t, roll);
     bool clear = true;

@@ -88,10 +88,15 @@ void check_options(const GeneratorOptions& o, size_t set_size) {
   need(h.min_occluders >= 0 && h.min_occluders <= h.max_occluders, "need 0 <= min occluders <= max occluders");
   need(h.stack_probability >= 0 && h.lean_probability >= 0 && h.stack_probability + h.lean_probability <= 1,
        "need stack and lean probabilities >= 0 with a sum <= 1");
-  need(h.occluder_min_height > 0 && h.occluder_min_height <= h.occluder_max_height, "need 0 < occluder min height <= max height");
+  need(h.occluder_min_reach <= h.occluder_max_reach, "need occluder min reach <= max reach");
+  need(h.occluder_max_height > 0.02, "the occluders' max height must be > 0.02 m");
   need(h.occluder_min_width > 0 && h.occluder_min_width <= h.occluder_max_width, "need 0 < occluder min width <= max width");
   need(h.occluder_min_gap >= 0 && h.occluder_min_gap <= h.occluder_max_gap, "need 0 <= occluder min gap <= max gap");
-  need(h.view_spread_deg >= 0 && h.view_spread_deg <= 180, "need 0 <= view spread <= 180 degrees");
+  need(h.spread > 0, "the hard preset's spread must be > 0");
+  need(h.bar_probability >= 0 && h.bar_probability <= 1, "need 0 <= bar probability <= 1");
+  need(h.bar_min_length > 0 && h.bar_min_length <= h.bar_max_length, "need 0 < bar min length <= max length");
+  need(h.view_spread_deg >= 0 && h.view_spread_deg <= 180 && h.view_elevation_spread_deg >= 0,
+       "need 0 <= view spread <= 180 degrees and elevation spread >= 0");
 }
 
 json primitive_json(const Primitive& p) {
@@ -225,11 +230,12 @@ SceneGenerator::Layout SceneGenerator::layout(int scene) const {
   Layout l;
   l.models.assign(order.begin(), order.begin() + n);
   if (options_.preset == Preset::hard) {
-    HardLayout h = place_hard(meshes(), poses_, l.models, rng, options_.placement, options_.hard);
+    HardLayout h = place_hard(meshes(), poses_, l.models, rng, options_.placement, options_.camera, options_.hard);
     l.placements = std::move(h.placements);
     l.rests = std::move(h.rests);
     l.props = std::move(h.primitives);
-    l.occluder_azimuths = std::move(h.occluder_azimuths);
+    l.view_azimuth = h.view_azimuth;
+    l.view_elevation = h.view_elevation;
     l.centre = h.centre;
     l.radius = h.radius;
     return l;
@@ -266,9 +272,11 @@ void SceneGenerator::begin(const fs::path& out) const {
   const json hard_json = {
       {"distractors", {h.min_distractors, h.max_distractors}}, {"stack_probability", h.stack_probability},
       {"lean_probability", h.lean_probability}, {"occluders", {h.min_occluders, h.max_occluders}},
-      {"occluder_height_m", {h.occluder_min_height, h.occluder_max_height}},
+      {"occluder_reach_m", {h.occluder_min_reach, h.occluder_max_reach}}, {"occluder_max_height_m", h.occluder_max_height},
       {"occluder_width_m", {h.occluder_min_width, h.occluder_max_width}},
-      {"occluder_gap_m", {h.occluder_min_gap, h.occluder_max_gap}}, {"view_spread_deg", h.view_spread_deg},
+      {"occluder_gap_m", {h.occluder_min_gap, h.occluder_max_gap}},
+      {"bar_probability", h.bar_probability}, {"bar_length_m", {h.bar_min_length, h.bar_max_length}},
+      {"view_spread_deg", h.view_spread_deg}, {"view_elevation_spread_deg", h.view_elevation_spread_deg}, {"spread", h.spread},
       {"camera_clearance_m", h.camera_clearance}, {"friction", h.friction},
       {"contact_tolerance_m", h.contact_tolerance}, {"support_margin_m", h.support_margin}};
   json generator =
@@ -322,7 +330,7 @@ SceneResult SceneGenerator::write_scene(int scene, const fs::path& out, SceneRen
         rgb_rng(derive_seed(view_seed, kRgb));
     const glm::dvec3 target(lay.centre, 0.03);
     const glm::dmat4 T_cam_world = o.preset == Preset::hard
-                                       ? sample_hard_camera(cam_rng, lay.props, lay.occluder_azimuths, target, o.camera, o.hard)
+                                       ? sample_hard_camera(cam_rng, lay.props, lay.view_azimuth, lay.view_elevation, target, o.camera, o.hard)
                                        : sample_camera(cam_rng, target, o.camera);
     std::vector<SceneObject> objects;
     for (uint32_t i = 0; i < kRoomMeshes; ++i) objects.push_back({i, glm::mat4(T_cam_world)});
@@ -394,6 +402,8 @@ SceneResult SceneGenerator::write_scene(int scene, const fs::path& out, SceneRen
     }
     write_json(dir / "scene_props.json", {{"frame", "world (table): z up, metres; R_p2w: prop -> world rotation, "
                                                     "row-major; t_p2w_m: its base centre"},
+                                          {"view_direction_deg", {lay.view_azimuth * 180 / 3.14159265358979323846,
+                                                                  lay.view_elevation * 180 / 3.14159265358979323846}},
                                           {"props", props}, {"rests", rests}});
   }
   return result;

@@ -32,7 +32,11 @@
 //    does not slide); the foot spans the centre of mass
 //    and the wall contacts' mean position along the face, and the wall contact is on the face, >= 1 cm
 //    below the box's top edge.
-//  * props stand upright on the table (boxes on a face, cylinders on a cap).
+//  * props stand upright on the table (boxes on a face, cylinders on a cap), except the occluder
+//    bars, which hang (their mount is outside the scene).
+// The layout also draws the scene's view direction (uniform azimuth, elevation uniform in the
+// camera's limits); every view of the scene looks from near it (sample_hard_camera), so the
+// occluders placed across it stay between the cameras and the objects in a static scene.
 // Between separate groups (an object or stack with its supports) footprints are apart by min_gap,
 // as in placement.hpp; so are occluders from everything.
 #include <span>
@@ -49,21 +53,34 @@
 namespace sand::synth {
 
 struct HardOptions {
-  // Free props among the objects, uniform in [min, max]: 45% boxes (4-14 cm wide, 3-18 cm tall),
-  // 35% cylinders (4-10 cm across, 5-20 cm tall), 20% small clutter (2-5 cm).
-  int min_distractors = 2, max_distractors = 5;
-  double stack_probability = 0.3;  // an object rests on another object (if one fits) or on a box
+  // Free props among the objects, uniform in [min, max]: 45% boxes (4-14 cm wide, 3-14 cm tall),
+  // 35% cylinders (4-10 cm across, 5-15 cm tall), 20% small clutter (2-5 cm). A box that carries
+  // an object is 2-8 cm tall, 0.5-4 cm wider than the object's footprint on every side.
+  int min_distractors = 4, max_distractors = 8;
+  double stack_probability = 0.2;  // an object rests on another object (if one fits) or on a box
   double lean_probability = 0.2;   // an object leans against a box (if its shape allows)
-  // Occluders: upright poles (cylinders), boards (thin boxes) or bottle-like cylinders standing
-  // on the table between min_gap and max_gap (metres) beyond the objects' footprints, at azimuths
-  // the cameras look from. Sizes in metres: height, and width (pole diameter, board width).
-  int min_occluders = 1, max_occluders = 2;
-  double occluder_min_height = 0.15, occluder_max_height = 0.40;
-  double occluder_min_width = 0.02, occluder_max_width = 0.08;
+  // Occluders across the scene's line of sight (HardLayout::view_azimuth, view_elevation): upright
+  // poles (cylinders) and boards (thin boxes) standing on the table, or horizontal bars hanging
+  // across the view (a shelf edge, a rail: their mount is not modelled), between min_gap and
+  // max_gap (metres) in front of the objects' and props' footprints, shifted sideways by up to
+  // 0.6 x the clutter's extent. Their top (a bar's middle) is `reach` (metres, uniform in
+  // [min, max]; negative: below) above the central line of sight to the clutter's centre where
+  // they stand, so they cover the near part of the clutter in the image, but no higher than
+  // occluder_max_height. Width: pole diameter, board width, bar thickness (metres). Bars are
+  // bar_probability of them, poles and boards share the rest equally.
+  // The defaults give --seed 1 --scenes 30 a median visib_fract of about 0.7 with about a quarter
+  // under 0.5 (docs/synthetic.md).
+  int min_occluders = 3, max_occluders = 4;
+  double occluder_min_reach = -0.10, occluder_max_reach = 0.10, occluder_max_height = 0.5;
+  double occluder_min_width = 0.01, occluder_max_width = 0.03;
   double occluder_min_gap = 0.02, occluder_max_gap = 0.12;
-  // Cameras (CameraOptions for distance and elevation) look from an azimuth within this many
-  // degrees of one occluder's azimuth, so that it stands between the camera and the objects.
-  double view_spread_deg = 30;
+  double bar_probability = 0.5;
+  double bar_min_length = 0.25, bar_max_length = 0.6;
+  // Cameras (CameraOptions for distance, elevation limits, roll) look from within these of the
+  // scene's view direction (degrees in azimuth and elevation).
+  double view_spread_deg = 20, view_elevation_spread_deg = 8;
+  // Scatter disc area / the groups' footprint area sum (PlacementOptions::spread for this preset).
+  double spread = 0.8;
   double camera_clearance = 0.1;   // metres from the eye to any prop (else the view is redrawn)
   double friction = 0.5;           // foot friction coefficient of the leaning test
   double contact_tolerance = 0.001;  // metres: a surface this close to a contact plane touches it
@@ -82,7 +99,7 @@ struct HardLayout {
   std::vector<Placement> placements;  // one per model, in the models' order
   std::vector<Rest> rests;            // per placement
   std::vector<Primitive> primitives;  // supports, walls, distractors and occluders
-  std::vector<double> occluder_azimuths;  // radians, of each occluder about `centre`
+  double view_azimuth = 0, view_elevation = 0;  // radians: the scene's view direction, from centre
   glm::dvec2 centre{0.0};             // centroid of the objects' footprints
   double radius = 0;                  // of every footprint (objects and props) about centre
 };
@@ -91,13 +108,15 @@ struct HardLayout {
 // Deterministic in `rng`. Throws std::invalid_argument for a model index out of range.
 HardLayout place_hard(std::span<const Mesh> meshes, std::span<const std::vector<StablePose>> poses,
                       std::span<const size_t> models, Rng& rng, const PlacementOptions& placement,
-                      const HardOptions& options);
+                      const CameraOptions& camera, const HardOptions& options);
 
-// T_cam_world of a camera as sample_camera (distance, elevation, roll, target jitter from
-// `camera`) but from an azimuth within view_spread_deg of one of `occluder_azimuths` (uniform
-// azimuth when there are none), redrawn (up to 100 times) while the eye is closer than
+// T_cam_world of a camera as sample_camera (roll, target jitter from `camera`) but from within
+// view_spread_deg in azimuth and view_elevation_spread_deg in elevation (clamped to the camera's
+// limits) of the scene's view direction, its distance uniform from the least that puts the eye
+// horizontally camera_clearance beyond every occluder (at least min_distance, at most
+// max_distance) to max_distance; redrawn (up to 100 times) while the eye is closer than
 // camera_clearance to one of `props`.
-glm::dmat4 sample_hard_camera(Rng& rng, std::span<const Primitive> props, std::span<const double> occluder_azimuths,
+glm::dmat4 sample_hard_camera(Rng& rng, std::span<const Primitive> props, double view_azimuth, double view_elevation,
                               glm::dvec3 target, const CameraOptions& camera, const HardOptions& options);
 
 }  // namespace sand::synth

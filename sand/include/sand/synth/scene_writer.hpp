@@ -139,10 +139,10 @@ class SceneGenerator {
     glm::dvec2 centre{0.0};
     double radius = 0;
     // The hard preset's (empty / all on the table for the default one): per placement how it
-    // rests, the props and the occluders' azimuths (hard_layout.hpp).
+    // rests, the props and the view direction (hard_layout.hpp).
     std::vector<Rest> rests;
     std::vector<Primitive> props;
-    std::vector<double> occluder_azimuths;
+    double view_azimuth = 0, view_elevation = 0;
   };
   Layout layout(int scene) const;
 
