@@ -24,6 +24,7 @@ add_executable(sand_tests
   test_filter_gpu.cpp
   test_filter_e2e.cpp
   test_synth.cpp
+  test_hard_preset.cpp
   test_color_render.cpp
   test_near_symmetry.cpp
   test_rendered_symmetry.cpp
