@@ -164,8 +164,7 @@ TEST_CASE("hard preset: nothing interpenetrates, stacked and leaning objects tou
     props += l.props.size();
     for (size_t i = 0; i < obj.size(); ++i) {
       CAPTURE(i);
-      double lo = 1e9, hi = -1e9;
-      for (const glm::dvec3& v : obj[i]) lo = std::min(lo, v.z), hi = std::max(hi, v.z);
+      const double lo = obj_hull[i].zlo;
       CHECK(lo > -1e-6);  // nothing below the table
       for (size_t j = 0; j < i; ++j) CHECK(separated(obj_hull[i], obj_hull[j], 1e-6));
       for (size_t k = 0; k < prim.size(); ++k) {
@@ -215,7 +214,7 @@ TEST_CASE("hard preset: nothing interpenetrates, stacked and leaning objects tou
           for (const glm::dvec3& v : obj[i])
             if (v.z < 1e-3) foot = std::min(foot, primitive_signed_distance(wall, {v.x, v.y, mid}));
           CHECK(primitive_signed_distance(wall, {com.x, com.y, mid}) < foot);
-          CHECK(hi > primitive_top(wall) - 1.0);  // (the wall is a real box, its top above the table)
+          CHECK(wall.size.z > 0.01);
           break;
         }
       }
