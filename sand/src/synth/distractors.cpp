@@ -3,35 +3,14 @@
 #include <algorithm>
 #include <cmath>
 
+#include "noise.hpp"
+
 namespace sand::synth {
 
 namespace {
 
 constexpr double kPi = 3.14159265358979323846;
 constexpr int kSegments = 32;
-
-// Periodic value noise on a `period` x `period` lattice over [0, 1)^2 (tiles under repeat).
-struct Noise {
-  uint64_t salt;
-  double lattice(int ix, int iy, int period) const {
-    ix = ((ix % period) + period) % period;
-    iy = ((iy % period) + period) % period;
-    const uint64_t h = mix64(salt ^ (static_cast<uint64_t>(ix) << 32) ^ static_cast<uint64_t>(iy) ^ (uint64_t(period) << 48));
-    return static_cast<double>(h >> 11) * 0x1.0p-53;
-  }
-  double value(double s, double t, int period) const {
-    const double x = s * period, y = t * period;
-    const int ix = static_cast<int>(std::floor(x)), iy = static_cast<int>(std::floor(y));
-    const double fx = x - ix, fy = y - iy, ux = fx * fx * (3 - 2 * fx), uy = fy * fy * (3 - 2 * fy);
-    const auto L = [&](int i, int j) { return lattice(i, j, period); };
-    return (L(ix, iy) * (1 - ux) + L(ix + 1, iy) * ux) * (1 - uy) + (L(ix, iy + 1) * (1 - ux) + L(ix + 1, iy + 1) * ux) * uy;
-  }
-  double fbm(double s, double t, int period, int octaves) const {
-    double sum = 0, amp = 0.5, norm = 0;
-    for (int o = 0; o < octaves; ++o, period *= 2, amp *= 0.5) sum += amp * value(s, t, period), norm += amp;
-    return sum / norm;
-  }
-};
 
 // A saturated or muted colour (sRGB, [0, 1]) from a random hue.
 glm::dvec3 random_colour(Rng& rng) {
