@@ -367,16 +367,7 @@ TEST_CASE("hard preset: deterministic by seed, scene k independent of --scenes")
     const SceneResult r = gen.write_scene(1, out, *renderer);
     gen.finish(out, std::span(&r, 1));
   }
-  size_t files = 0;
-  for (const auto& e : fs::recursive_directory_iterator(a)) {
-    if (!e.is_regular_file()) continue;
-    const fs::path rel = fs::relative(e.path(), a);
-    CAPTURE(rel.string());
-    REQUIRE(fs::exists(b / rel));
-    CHECK(bytes(e.path()) == bytes(b / rel));
-    ++files;
-  }
-  CHECK(files > 15);
+  CHECK(sand::test::check_same_files(a, b) > 15);
   CHECK(fs::exists(a / "test/000001/scene_props.json"));
   const json g = json::parse(bytes(a / "generator.json"));
   CHECK(g.at("preset") == "hard");

@@ -9,6 +9,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <fstream>
+#include <iterator>
 #include <sstream>
 #include <memory>
 #include <stdexcept>
@@ -77,6 +78,23 @@ std::string read_file(const std::filesystem::path& file) {
   std::stringstream ss;
   ss << std::ifstream(file).rdbuf();
   return ss.str();
+}
+
+size_t check_same_files(const std::filesystem::path& a, const std::filesystem::path& b) {
+  const auto bytes = [](const std::filesystem::path& p) {
+    std::ifstream f(p, std::ios::binary);
+    return std::string(std::istreambuf_iterator<char>(f), {});
+  };
+  size_t files = 0;
+  for (const auto& e : std::filesystem::recursive_directory_iterator(a)) {
+    if (!e.is_regular_file()) continue;
+    const std::filesystem::path rel = std::filesystem::relative(e.path(), a);
+    CAPTURE(rel.string());
+    REQUIRE(std::filesystem::exists(b / rel));
+    CHECK(bytes(e.path()) == bytes(b / rel));
+    ++files;
+  }
+  return files;
 }
 
 void expect_sand_error(const std::string& args, const std::string& needle, const std::string& env) {

@@ -35,6 +35,10 @@ std::filesystem::path dataset_copy(const std::string& tag);
 void write_file(const std::filesystem::path& file, const std::string& text);
 std::string read_file(const std::filesystem::path& file);
 
+// Checks (doctest CHECKs) that folder b holds every regular file under folder a, byte for byte;
+// returns the number of files under a.
+size_t check_same_files(const std::filesystem::path& a, const std::filesystem::path& b);
+
 // The message of the sand::Error f throws ("" when it throws none).
 std::string error_of(const std::function<void()>& f);
 

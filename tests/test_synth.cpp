@@ -42,11 +42,6 @@ DepthImage plane(int w, int h, const PinholeCamera& cam, double z0, double tilt 
   return d;
 }
 
-std::string file_bytes(const fs::path& p) {
-  std::ifstream f(p, std::ios::binary);
-  return {std::istreambuf_iterator<char>(f), {}};
-}
-
 std::vector<ObjectSpec> small_set() { return select_objects(default_object_set(test::assets()), {101, 108, 8, 14}); }
 
 GeneratorOptions small_options() {
@@ -239,16 +234,7 @@ TEST_CASE("synth scenes: same seed gives a byte-identical dataset, BopDataset re
     const SceneResult r = gen.write_scene(0, out, *renderer);
     gen.finish(out, std::span(&r, 1));
   }
-  size_t files = 0;
-  for (const auto& e : fs::recursive_directory_iterator(a)) {
-    if (!e.is_regular_file()) continue;
-    const fs::path rel = fs::relative(e.path(), a);
-    CAPTURE(rel.string());
-    REQUIRE(fs::exists(b / rel));
-    CHECK(file_bytes(e.path()) == file_bytes(b / rel));
-    ++files;
-  }
-  CHECK(files > 15);
+  CHECK(sand::test::check_same_files(a, b) > 15);
 
   const BopDataset ds(a);
   CHECK(ds.models().size() == 4);
