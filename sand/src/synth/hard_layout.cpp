@@ -41,23 +41,10 @@ glm::dmat4 tilt_y(double theta) {
   return T;
 }
 
-glm::dvec2 centroid(const Polygon& p) {
-  glm::dvec2 s(0.0);
-  for (const glm::dvec2& q : p) s += q;
-  return p.empty() ? s : s / static_cast<double>(p.size());
-}
-
 // How far the point lies inside the convex polygon (> 0 inside, metres to the nearest edge).
 double depth_inside(const Polygon& hull, glm::dvec2 q) {
   if (hull.size() < 3) return -std::numeric_limits<double>::max();
   return -polygon_separation(hull, Polygon{q});
-}
-
-const StablePose& draw_pose(const std::vector<StablePose>& poses, Rng& rng) {
-  double u = rng.uniform(), acc = 0;
-  for (const StablePose& p : poses)
-    if ((acc += p.probability) > u) return p;
-  return poses.back();
 }
 
 // Props and objects that move together, in a local frame (yaw 0, near the origin).
@@ -211,7 +198,7 @@ HardLayout place_hard(std::span<const Mesh> meshes, std::span<const std::vector<
   for (size_t m : models) {
     if (m >= meshes.size() || m >= poses.size() || poses[m].empty())
       throw std::invalid_argument("place_hard: model index out of range or without stable poses");
-    const StablePose& pose = draw_pose(poses[m], rng);
+    const StablePose& pose = draw_stable_pose(poses[m], rng);
     draws.push_back({&meshes[m], centre_of_mass(meshes[m]), &pose, resting_pose(meshes[m], pose, 0.0, {0, 0})});
   }
   // Each object's role; stacked ones look for a lower object among the table-standing ones.
@@ -313,7 +300,7 @@ HardLayout place_hard(std::span<const Mesh> meshes, std::span<const std::vector<
       const glm::dmat4 R = rotate_z(yaw);
       Polygon poly;
       for (const glm::dvec2& q : local[gi]) poly.emplace_back(glm::dvec2(R * glm::dvec4(q, 0, 1)));
-      const glm::dvec2 xy = glm::dvec2(r * std::cos(phi), r * std::sin(phi)) - centroid(poly);
+      const glm::dvec2 xy = glm::dvec2(r * std::cos(phi), r * std::sin(phi)) - polygon_centroid(poly);
       for (glm::dvec2& q : poly) q += xy;
       bool free = true;
       for (const Polygon& q : placed) free = free && polygon_separation(poly, q) >= placement.min_gap;

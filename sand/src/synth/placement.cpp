@@ -118,13 +118,20 @@ double cross2(const glm::dvec2& o, const glm::dvec2& a, const glm::dvec2& b) {
   return (a.x - o.x) * (b.y - o.y) - (a.y - o.y) * (b.x - o.x);
 }
 
+}  // namespace
+
 glm::dvec2 polygon_centroid(const Polygon& p) {
   glm::dvec2 s(0.0);
   for (const glm::dvec2& q : p) s += q;
   return p.empty() ? s : s / static_cast<double>(p.size());
 }
 
-}  // namespace
+const StablePose& draw_stable_pose(std::span<const StablePose> poses, Rng& rng) {
+  double u = rng.uniform(), acc = 0;
+  for (const StablePose& p : poses)
+    if ((acc += p.probability) > u) return p;
+  return poses.back();
+}
 
 glm::dvec3 centre_of_mass(const Mesh& mesh) {
   // Signed tetrahedra against the origin: exact for a closed mesh.
@@ -301,13 +308,7 @@ std::vector<Placement> place_objects(std::span<const Mesh> meshes, std::span<con
   for (size_t m : models) {
     if (m >= meshes.size() || m >= poses.size() || poses[m].empty())
       throw std::invalid_argument("place_objects: model index out of range or without stable poses");
-    double u = rng.uniform(), acc = 0;
-    const StablePose* pick = &poses[m].back();
-    for (const StablePose& p : poses[m])
-      if ((acc += p.probability) > u) {
-        pick = &p;
-        break;
-      }
+    const StablePose* pick = &draw_stable_pose(poses[m], rng);
     chosen.push_back(pick);
     base.push_back(footprint(meshes[m], resting_pose(meshes[m], *pick, 0.0, {0, 0})));
     area += polygon_area(base.back());

@@ -39,6 +39,9 @@ struct StablePoseOptions {
 
 glm::dvec3 centre_of_mass(const Mesh& mesh);
 
+// One of `poses` (non-empty) drawn by probability: one uniform draw of `rng`.
+const StablePose& draw_stable_pose(std::span<const StablePose> poses, Rng& rng);
+
 // Sorted by decreasing probability. Throws std::invalid_argument for an empty mesh.
 std::vector<StablePose> stable_poses(const Mesh& mesh, const StablePoseOptions& options = {});
 
@@ -50,6 +53,8 @@ Polygon convex_hull_2d(std::vector<glm::dvec2> points);
 // between them along the best axis, <= 0 means they overlap.
 double polygon_separation(const Polygon& a, const Polygon& b);
 double polygon_area(const Polygon& p);
+// The mean of the polygon's vertices (the origin for an empty one).
+glm::dvec2 polygon_centroid(const Polygon& p);
 
 // The pose on the table of `mesh` resting on `pose`, turned by `yaw` (radians, about table z) and
 // moved to (x, y): the lowest vertex is exactly at z = 0.
