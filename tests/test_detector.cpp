@@ -11,6 +11,7 @@
 #include <cstdio>
 #include <fstream>
 #include <functional>
+#include <map>
 #include <set>
 #include <sstream>
 
@@ -555,4 +556,145 @@ TEST_CASE("make-train-data --scenes: crops around a synthetic scene's instances,
   CHECK(backgrounds_from_scenes > 0);  // 20 tries per background: most find a clear window
   o.scenes = dir / "nothing";
   CHECK_THROWS_AS(make_train_data(o, dir / "c"), sand::Error);
+}
+
+// The shipped model comes from the committed script: its JSON records the recipe the script ran
+// with, and the script's recipe lines today hold the same values; the figures the training and
+// calibration recorded agree with that recipe (seeds, counts, sizes, epochs), the data folders
+// are named relative to the run folder (not a path of one machine), the data's SHA-256 and the
+// commit are recorded, and each class names its model file and that file's SHA-256.
+TEST_CASE("detector: the shipped configuration records tools/train_detector.sh's recipe, data checksums and commit") {
+  const std::string script = slurp(fs::path(SAND_ASSETS_DIR) / ".." / "tools" / "train_detector.sh");
+  const size_t a = script.find("# --- recipe"), b = script.find("# --- end recipe ---");
+  REQUIRE(a != std::string::npos);
+  REQUIRE(b != std::string::npos);
+  std::map<std::string, std::string> recipe;
+  std::istringstream block(script.substr(a, b - a));
+  for (std::string line; std::getline(block, line);) {
+    if (line.empty() || line[0] == '#') continue;
+    std::istringstream words(line);
+    for (std::string w; words >> w;) {
+      const size_t eq = w.find('=');
+      REQUIRE(eq != std::string::npos);
+      recipe[w.substr(0, eq)] = w.substr(eq + 1);
+    }
+  }
+  REQUIRE(recipe.size() >= 10u);
+  const nlohmann::json cfg = nlohmann::json::parse(slurp(sand::test::assets() / "detector" / "sand_fcn.json"));
+  const nlohmann::json& recorded = cfg.at("provenance").at("recipe");
+  for (const auto& [k, v] : recipe) {
+    CAPTURE(k);
+    REQUIRE(recorded.contains(k));
+    CHECK(recorded[k].get<std::string>() == v);
+  }
+  CHECK(recorded.size() == recipe.size());
+  const auto num = [&](const std::string& k) { return std::stod(recipe.at(k)); };
+  const nlohmann::json& gen = cfg.at("data").at("generator");
+  CHECK(gen.at("seed").get<double>() == num("seed"));
+  CHECK(gen.at("per_class").get<double>() == num("per_class"));
+  CHECK(gen.at("background").get<double>() == num("background"));
+  CHECK(gen.at("size").get<double>() == num("size"));
+  CHECK(cfg.at("input_size").get<double>() == num("size"));
+  CHECK(gen.at("scene_fraction").get<double>() == doctest::Approx(num("scene_fraction")));
+  CHECK(gen.at("photo_fraction").get<double>() == doctest::Approx(num("photo_fraction")));
+  CHECK(gen.at("patch_fraction").get<double>() == doctest::Approx(num("patch_fraction")));
+  CHECK(cfg.at("width").get<double>() == doctest::Approx(num("width")));
+  CHECK(cfg.at("training").at("epochs").get<double>() == num("epochs"));
+  CHECK(cfg.at("seed").get<double>() == num("seed"));
+  CHECK(cfg.at("data").at("folder") == "train_data");
+  CHECK(gen.at("scenes") == "scenes");
+  const nlohmann::json& cal = cfg.at("calibration");
+  CHECK(cal.at("folder") == "calib_data");
+  CHECK(cal.at("generator").at("seed").get<double>() == num("calib_seed"));
+  CHECK(cal.at("generator").at("per_class").get<double>() == num("calib_per_class"));
+  CHECK(cal.at("generator").at("background").get<double>() == num("calib_background"));
+  CHECK(cal.at("temperature").get<double>() > 0);
+  // The calibration photographs are not the training ones.
+  std::set<std::string> train_photos;
+  for (const auto& p : gen.at("photos")) train_photos.insert(p.get<std::string>());
+  CHECK_FALSE(train_photos.empty());
+  for (const auto& p : cal.at("generator").at("photos")) CHECK_FALSE(train_photos.count(p.get<std::string>()));
+  const auto is_sha256 = [](const nlohmann::json& j) {
+    const std::string s = j.get<std::string>();
+    return s.size() == 64 && s.find_first_not_of("0123456789abcdef") == std::string::npos;
+  };
+  CHECK(is_sha256(cfg.at("data").at("sha256")));
+  CHECK(is_sha256(cal.at("sha256")));
+  const std::string commit = cfg.at("provenance").at("commit").get<std::string>();
+  CHECK(commit.size() >= 40u);
+  CHECK(commit.substr(0, 40).find_first_not_of("0123456789abcdef") == std::string::npos);
+  for (const auto& c : cfg.at("classes")) {
+    CAPTURE(c.dump());
+    CHECK(is_sha256(c.at("sha256")));
+    const int id = c.at("obj_id").get<int>();
+    const fs::path model = id > 100 ? sand::test::assets() / "lmo-models" / "models" / c.at("model").get<std::string>()
+                                    : sand::test::assets() / "ycbv-real" / "models" / c.at("model").get<std::string>();
+    CHECK(fs::exists(model));
+    CHECK(c.at("model").get<std::string>() == "obj_" + bop_id6(id > 100 ? id - 100 : id) + model.extension().string());
+  }
+}
+
+// Photograph backgrounds: a folder holding one PNG and one GIMP pattern, both of a colour no
+// procedural background favours (magenta: red and blue high, green low); with photo_fraction 1
+// the background images take it (through white balance, exposure and the response curve, the
+// hue survives), with no photographs they do not; the pattern reader reads the pixels the test
+// wrote; bad places are clear errors.
+TEST_CASE("make-train-data --photos: backgrounds from photographs and GIMP patterns, deterministic, clear errors") {
+  const fs::path dir = sand::test::temp_dir("det_photos");
+  fs::create_directories(dir / "photos" / "sub");
+  cv::Mat png(300, 400, CV_8UC3, cv::Scalar(200, 40, 210));  // BGR
+  cv::randu(png(cv::Rect(0, 0, 200, 150)), cv::Scalar(170, 20, 180), cv::Scalar(230, 60, 240));
+  REQUIRE(cv::imwrite((dir / "photos" / "a.png").string(), png));
+  {  // GIMP pattern, 3 bytes per pixel, 40 x 30 RGB (220, 30, 190), name "m"
+    std::ofstream pat(dir / "photos" / "sub" / "b.pat", std::ios::binary);
+    const auto word = [&](uint32_t v) { for (int s = 24; s >= 0; s -= 8) pat.put(static_cast<char>((v >> s) & 0xff)); };
+    word(26), word(1), word(40), word(30), word(3);
+    pat << "GPAT" << "m" << '\0';
+    for (int i = 0; i < 40 * 30; ++i) pat.put(static_cast<char>(220)), pat.put(static_cast<char>(30)), pat.put(static_cast<char>(190));
+  }
+  std::ofstream(dir / "photos" / "notes.txt") << "not an image\n";
+  const std::vector<fs::path> photos = find_photos({dir / "photos"});
+  REQUIRE(photos.size() == 2u);
+  CHECK(photos[0].filename() == "a.png");
+  CHECK(photos[1].filename() == "b.pat");
+  CHECK(find_photos({dir / "photos" / "sub" / "b.pat"}).size() == 1u);
+  CHECK_THROWS_WITH_AS(find_photos({dir / "nowhere"}), doctest::Contains("no such folder or image"), sand::Error);
+  fs::create_directories(dir / "empty");
+  CHECK_THROWS_WITH_AS(find_photos({dir / "empty"}), doctest::Contains("no .jpg"), sand::Error);
+  CHECK_THROWS_WITH_AS(find_photos({dir / "photos" / "notes.txt"}), doctest::Contains("not a .jpg"), sand::Error);
+
+  TrainDataOptions o;
+  o.objects = find_train_objects({sand::test::assets() / "ycbv-real" / "models"}, {});
+  o.objects.resize(1);
+  o.per_class = 0;
+  o.background = 24;
+  o.size = 64;
+  o.patch_fraction = 0;
+  const auto magenta_share = [&](const fs::path& data) {
+    int n = 0, magenta = 0;
+    for (const auto& f : label_rows(slurp(data / "labels.csv"))) {
+      const cv::Scalar m = cv::mean(cv::imread((data / f[0]).string(), cv::IMREAD_COLOR));
+      magenta += m[0] > m[1] + 60 && m[2] > m[1] + 60;
+      ++n;
+    }
+    REQUIRE(n == 24);
+    return double(magenta) / n;
+  };
+  make_train_data(o, dir / "none");
+  o.photos = photos;
+  o.photo_fraction = 1.0;
+  make_train_data(o, dir / "a");
+  make_train_data(o, dir / "b");
+  CHECK(slurp(dir / "a" / "labels.csv") == slurp(dir / "b" / "labels.csv"));
+  for (const char* im : {"000000.png", "000007.png", "000023.png"})
+    CHECK(slurp(dir / "a" / "images" / im) == slurp(dir / "b" / "images" / im));
+  const double with = magenta_share(dir / "a"), without = magenta_share(dir / "none");
+  MESSAGE("magenta backgrounds: " << with << " with the photographs, " << without << " without");
+  CHECK(with >= 0.75);  // half of them hold 1-3 small or off-centre objects
+  CHECK(without <= 0.25);
+  const nlohmann::json meta = nlohmann::json::parse(slurp(dir / "a" / "dataset.json"));
+  CHECK(meta.at("photos").size() == 2u);
+  CHECK(meta.at("photo_fraction").get<double>() == 1.0);
+  o.photos = {dir / "photos" / "notes.png"};
+  CHECK_THROWS_WITH_AS(make_train_data(o, dir / "c"), doctest::Contains("cannot read the photograph"), sand::Error);
 }

@@ -1,6 +1,10 @@
 #!/usr/bin/env bash
 # Installs the Debian 12 packages sand needs to build, test and run. Idempotent, quiet when all
 # is present. Needs root (or sudo) only when something is missing.
+#
+#   tools/deps.sh            what building, testing and running need
+#   tools/deps.sh --train    and the photographs tools/train_detector.sh renders training crops
+#                            on (backgrounds and textures; see assets/ATTRIBUTION.md)
 set -euo pipefail
 packages=(
   build-essential cmake ninja-build pkg-config
@@ -10,6 +14,12 @@ packages=(
   python3 python3-dev python3-numpy python3-scipy python3-torch python3-torchvision
   pybind11-dev python3-pytest
 )
+if [ "${1:-}" = "--train" ]; then
+  packages+=(mate-backgrounds gimp-data ukui-wallpapers lomiri-wallpapers-20.04)
+elif [ -n "${1:-}" ]; then
+  echo "tools/deps.sh: unknown option $1 (only --train)" >&2
+  exit 2
+fi
 missing=()
 for p in "${packages[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

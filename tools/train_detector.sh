@@ -1,49 +1,68 @@
 #!/usr/bin/env bash
 # Reproduces the shipped stage-1 model, assets/detector/sand_fcn.{onnx,json}, for the default
 # object set (the 14 real models: YCB-V ids 5 8 9 10 14 21, LM-O ids 101..112): renders the
-# training crops with `sand make-train-data` (half of the positives cropped from 300 synthetic
-# scenes of `sand make-scenes --seed 2`, a seed the benchmark (seed 1) and the tests do not use),
-# then trains with detector/train/train.py on the CPU
-# (Debian's /usr/bin/python3 with python3-torch). Deterministic given the seed and the same torch
-# build; measured on the 2-core development machine: about 40 minutes in all (see the model's
-# JSON, "training" and "total_seconds", and the README).
+# training crops with `sand make-train-data` (35 % of the positives cropped from 300 synthetic
+# scenes of `sand make-scenes --seed 2`, a seed the benchmark (seed 1) and the tests do not use;
+# backgrounds and occluding patches from photographs), a held-out calibration set (another seed,
+# other photographs), then trains and calibrates with detector/train/train.py on the CPU
+# (Debian's /usr/bin/python3 with python3-torch). Deterministic given the seeds and the same torch
+# build. The JSON records the recipe below, the commit, the data folders (relative to the run
+# folder) and their SHA-256; time in its "training" and "total_seconds" (and the README).
 #
 #   tools/train_detector.sh [OUT.onnx]       default: assets/detector/sand_fcn.onnx
 #
 # Environment: SAND_BUILD_DIR (default build/; built by tools/build.sh if sand is missing),
-# SAND_TRAIN_DATA (crop folder, default a fresh temporary folder, deleted afterwards),
+# SAND_TRAIN_RUN (run folder for scenes/, train_data/, calib_data/; default a fresh temporary
+# folder, deleted afterwards),
 # SAND_TRAIN_THREADS (torch threads, default the number of cores).
 set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
 build=${SAND_BUILD_DIR:-$root/build}
 out=${1:-$root/assets/detector/sand_fcn.onnx}
 [ -x "$build/sand/sand" ] || "$root/tools/build.sh"
-if ! /usr/bin/python3 -c "import torch, torchvision" 2>/dev/null; then
-  echo "train_detector.sh: /usr/bin/python3 lacks torch/torchvision; run tools/deps.sh (python3-torch, python3-torchvision)" >&2
-  exit 2
-fi
-# The shipped configuration. Input 128 px at width 0.125: 225 training images/s on 2 cores, where
-# 224 px at width 0.0625 gave 11 and 128 px at width 0.25 gave 95 (measured, see the README).
-seed=1 size=128 per_class=2000 background=4000 width=0.125 epochs=14
-scene_seed=2 scenes=300 scene_fraction=0.5
-data=${SAND_TRAIN_DATA:-}
+"$root/tools/deps.sh" --train  # torch, torchvision and the photograph packages (needs root when missing)
+# --- recipe: the shipped model's settings (tests/test_detector.cpp checks the shipped JSON's
+# "provenance" -> "recipe" against these lines; change both together by retraining) ---
+seed=1 size=128 per_class=2000 background=6000 width=0.125 epochs=10
+scene_seed=2 scenes=300 scene_fraction=0.35 photo_fraction=0.7 patch_fraction=0.3
+calib_seed=7 calib_per_class=150 calib_background=1500
+# --- end recipe ---
+# Photographs (Debian packages, installed by tools/deps.sh --train; assets/ATTRIBUTION.md): the
+# training crops take their backgrounds and occluder textures from MATE's backgrounds and GIMP's
+# patterns, the calibration crops from another set (UKUI's and Lomiri's wallpapers).
+train_photos=(/usr/share/backgrounds/mate /usr/share/gimp/2.0/patterns)
+mapfile -t calib_photos < <(dpkg -L ukui-wallpapers lomiri-wallpapers-20.04 | grep -E '\.(jpg|png)$' | sort)
+[ ${#calib_photos[@]} -gt 0 ] || { echo "train_detector.sh: no calibration photographs (run tools/deps.sh --train)" >&2; exit 2; }
+run=${SAND_TRAIN_RUN:-}
 cleanup=
-if [ -z "$data" ]; then
-  data=$(mktemp -d /tmp/sand_train_data.XXXXXX)
-  rmdir "$data"
-  cleanup=$data
+if [ -z "$run" ]; then
+  run=$(mktemp -d /tmp/sand_train_run.XXXXXX)
+  cleanup=$run
 fi
-scene_dir=$(mktemp -d /tmp/sand_train_scenes.XXXXXX)
-rmdir "$scene_dir"
-trap 'rm -rf "$scene_dir"; [ -n "$cleanup" ] && rm -rf "$cleanup"' EXIT
+mkdir -p "$run"
+trap '[ -n "$cleanup" ] && rm -rf "$cleanup"' EXIT
+for d in scenes train_data calib_data; do
+  [ ! -e "$run/$d" ] || { echo "train_detector.sh: $run/$d exists; give a fresh SAND_TRAIN_RUN" >&2; exit 2; }
+done
 mkdir -p "$(dirname "$out")"
+out=$(cd "$(dirname "$out")" && pwd)/$(basename "$out")
+cd "$run"  # the configuration records the data folders relative to the run folder
 start=$(date +%s)
-echo "== sand make-scenes: $scenes scenes, seed $scene_seed -> $scene_dir"
-"$build/sand/sand" make-scenes --out "$scene_dir" --seed "$scene_seed" --scenes "$scenes"
-echo "== sand make-train-data: $per_class crops per class ($scene_fraction of them from the scenes) + $background backgrounds, ${size}x${size}, seed $seed -> $data"
-"$build/sand/sand" make-train-data --out "$data" --per-class "$per_class" --background "$background" \
-  --size "$size" --seed "$seed" --scenes "$scene_dir" --scene-fraction "$scene_fraction"
-echo "== train.py: width $width, $epochs epochs, AdamW -> $out"
-/usr/bin/python3 "$root/detector/train/train.py" --data "$data" --out "$out" --width "$width" \
-  --epochs "$epochs" --optimizer adam --dropout 0.1 --seed "$seed" --threads "${SAND_TRAIN_THREADS:-$(nproc)}"
+echo "== sand make-scenes: $scenes scenes, seed $scene_seed -> $run/scenes"
+"$build/sand/sand" make-scenes --out scenes --seed "$scene_seed" --scenes "$scenes"
+echo "== sand make-train-data: $per_class crops per class ($scene_fraction of them from the scenes) + $background backgrounds, ${size}x${size}, seed $seed -> $run/train_data"
+"$build/sand/sand" make-train-data --out train_data --per-class "$per_class" --background "$background" \
+  --size "$size" --seed "$seed" --scenes scenes --scene-fraction "$scene_fraction" \
+  --photos "${train_photos[@]}" --photo-fraction "$photo_fraction" --patch-fraction "$patch_fraction"
+echo "== sand make-train-data (calibration, held out): $calib_per_class per class + $calib_background backgrounds, seed $calib_seed, other photographs -> $run/calib_data"
+"$build/sand/sand" make-train-data --out calib_data --per-class "$calib_per_class" --background "$calib_background" \
+  --size "$size" --seed "$calib_seed" --photos "${calib_photos[@]}" --photo-fraction "$photo_fraction" \
+  --patch-fraction "$patch_fraction" --quiet
+recipe=$(printf '{"seed": "%s", "size": "%s", "per_class": "%s", "background": "%s", "width": "%s", "epochs": "%s", "scene_seed": "%s", "scenes": "%s", "scene_fraction": "%s", "photo_fraction": "%s", "patch_fraction": "%s", "calib_seed": "%s", "calib_per_class": "%s", "calib_background": "%s"}' \
+  "$seed" "$size" "$per_class" "$background" "$width" "$epochs" "$scene_seed" "$scenes" "$scene_fraction" \
+  "$photo_fraction" "$patch_fraction" "$calib_seed" "$calib_per_class" "$calib_background")
+echo "== train.py: width $width, $epochs epochs, AdamW, calibrated on calib_data -> $out"
+/usr/bin/python3 "$root/detector/train/train.py" --data train_data --calib calib_data --out "$out" --width "$width" \
+  --epochs "$epochs" --optimizer adam --dropout 0.1 --seed "$seed" --threads "${SAND_TRAIN_THREADS:-$(nproc)}" \
+  --recipe "$recipe"
 echo "== done in $(( $(date +%s) - start )) s: $out and ${out%.onnx}.json"

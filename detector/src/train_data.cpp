@@ -6,6 +6,7 @@
 #include <fstream>
 #include <map>
 #include <memory>
+#include <optional>
 #include <random>
 #include <regex>
 #include <set>
@@ -169,14 +170,52 @@ Lighting random_lighting(Rng& rng) {
   return l;
 }
 
-// Brightness, contrast, blur and sensor noise of every crop (float BGR 0..255 in, 8-bit out).
+// What a camera does to every crop (float BGR 0..255 in, 8-bit out), in the order a camera does
+// it: exposure, white balance, optics (defocus, motion or a slight Gaussian blur), the response
+// curve (gamma and contrast), signal-dependent sensor noise, 8-bit quantisation, JPEG.
 void photometric(Rng& rng, cv::RNG& cvrng, cv::Mat f, cv::Mat& bgr) {
-  f = f * rng.uniform(0.75, 1.25) + cv::Scalar::all(rng.uniform(-25, 25));
-  if (rng.chance(0.6)) cv::GaussianBlur(f, f, cv::Size(0, 0), rng.uniform(0.3, 1.2));
+  f = f * std::exp(rng.uniform(std::log(0.6), std::log(1.5)));
+  const cv::Scalar wb(rng.uniform(0.8, 1.2), rng.uniform(0.92, 1.08), rng.uniform(0.8, 1.2));
+  cv::multiply(f, wb, f);
+  const double optics = rng.uniform();
+  if (optics < 0.2) {  // defocus: a disc of radius r
+    const double r = rng.uniform(1.0, 2.5);
+    const int k = 2 * static_cast<int>(std::ceil(r)) + 1;
+    cv::Mat disc(k, k, CV_32F, cv::Scalar(0));
+    cv::circle(disc, {k / 2, k / 2}, static_cast<int>(std::lround(r)), cv::Scalar(1), cv::FILLED, cv::LINE_AA);
+    cv::filter2D(f, f, -1, disc / cv::sum(disc)[0], {-1, -1}, 0, cv::BORDER_REFLECT_101);
+  } else if (optics < 0.4) {  // motion: a line of length L at a random angle
+    const double L = rng.uniform(3, 9), th = rng.uniform(0, 3.14159);
+    const int k = 2 * static_cast<int>(std::ceil(L / 2)) + 1;
+    cv::Mat line(k, k, CV_32F, cv::Scalar(0));
+    const cv::Point2d d(0.5 * L * std::cos(th), 0.5 * L * std::sin(th)), c(k / 2, k / 2);
+    cv::line(line, c - d, c + d, cv::Scalar(1), 1, cv::LINE_AA);
+    cv::filter2D(f, f, -1, line / cv::sum(line)[0], {-1, -1}, 0, cv::BORDER_REFLECT_101);
+  } else if (optics < 0.8) {
+    cv::GaussianBlur(f, f, cv::Size(0, 0), rng.uniform(0.3, 1.2));
+  }
+  // Response curve on the normalised signal: gamma, then contrast about mid-grey, then an offset.
+  const double gamma = rng.uniform(0.75, 1.35), contrast = rng.uniform(0.8, 1.25), offset = rng.uniform(-15, 15);
+  cv::Mat x;
+  cv::max(f * (1.0 / 255.0), 0.0, x);
+  cv::min(x, 1.0, x);
+  cv::pow(x, gamma, x);
+  f = (x - cv::Scalar::all(0.5)) * (255.0 * contrast) + cv::Scalar::all(127.5 + offset);
+  // Shot noise (variance proportional to the signal) and read noise.
+  const double shot = rng.uniform(0.0, 0.6), read = rng.uniform(1.0, 6.0);
+  cv::Mat var;
+  cv::max(f, 0.0, var);
+  var = var * shot + cv::Scalar::all(read * read);
+  cv::sqrt(var, var);
   cv::Mat noise(f.rows, f.cols, CV_32FC3);
-  cvrng.fill(noise, cv::RNG::NORMAL, 0.0, rng.uniform(1.0, 8.0));
-  f += noise;
+  cvrng.fill(noise, cv::RNG::NORMAL, 0.0, 1.0);
+  f += noise.mul(var);
   f.convertTo(bgr, CV_8UC3);  // saturating
+  if (rng.chance(0.5)) {
+    std::vector<uchar> jpg;
+    cv::imencode(".jpg", bgr, jpg, {cv::IMWRITE_JPEG_QUALITY, rng.uniform_int(30, 95)});
+    bgr = cv::imdecode(jpg, cv::IMREAD_COLOR);
+  }
 }
 
 // --- crops of synthetic scenes --------------------------------------------------------------------
@@ -245,12 +284,86 @@ cv::Mat crop_square(const cv::Mat& img, double x0, double y0, double side, int S
   return f;
 }
 
+// --- photographs -------------------------------------------------------------------------------
+
+// A GIMP pattern (.pat, as gimp-data ships them): a big-endian header of 32-bit words (header
+// size, version 1, width, height, bytes per pixel 1-4, "GPAT") and a name, then the pixels,
+// row-major, grey / grey+alpha / RGB / RGBA.
+cv::Mat read_gimp_pattern(const fs::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  const std::string b((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  const auto word = [&](size_t k) {
+    const auto* u = reinterpret_cast<const unsigned char*>(b.data()) + 4 * k;
+    return (uint32_t{u[0]} << 24) | (uint32_t{u[1]} << 16) | (uint32_t{u[2]} << 8) | uint32_t{u[3]};
+  };
+  if (b.size() < 24 || b.compare(20, 4, "GPAT") != 0) throw Error(path.string() + ": not a GIMP pattern (no GPAT header)");
+  const uint32_t header = word(0), w = word(2), h = word(3), bpp = word(4);
+  if (bpp < 1 || bpp > 4 || w == 0 || h == 0 || w > 16384 || h > 16384 || b.size() < header + size_t{w} * h * bpp)
+    throw Error(path.string() + ": truncated or malformed GIMP pattern");
+  cv::Mat px(static_cast<int>(h), static_cast<int>(w), CV_8UC(static_cast<int>(bpp)), const_cast<char*>(b.data() + header));
+  cv::Mat bgr;
+  static const int code[] = {cv::COLOR_GRAY2BGR, cv::COLOR_GRAY2BGR, cv::COLOR_RGB2BGR, cv::COLOR_RGBA2BGR};
+  if (bpp == 2) {
+    std::vector<cv::Mat> ch;
+    cv::split(px, ch);
+    cv::cvtColor(ch[0], bgr, cv::COLOR_GRAY2BGR);
+  } else {
+    cv::cvtColor(px, bgr, code[bpp - 1]);
+  }
+  return bgr.clone();
+}
+
+// A photograph as 8-bit BGR, its long side at most 1024 px (area-filtered).
+cv::Mat read_photo(const fs::path& path) {
+  std::string ext = path.extension().string();
+  std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
+  cv::Mat m = ext == ".pat" ? read_gimp_pattern(path) : cv::imread(path.string(), cv::IMREAD_COLOR);
+  if (m.empty()) throw Error(path.string() + ": cannot read the photograph");
+  const int L = std::max(m.cols, m.rows);
+  if (L > 1024) cv::resize(m, m, cv::Size(), 1024.0 / L, 1024.0 / L, cv::INTER_AREA);
+  return m;
+}
+
+// A S x S float BGR crop of a photograph: a random square of side 15-100 % of its short side
+// (log-uniform), or for a small photo (a texture, short side < 2 S) the photo tiled at a scale of
+// 0.5-2; then a random mirror and quarter turn, colour gains of 0.85-1.15 per channel and a
+// saturation scale of 0.5-1.3.
+cv::Mat photo_crop(const cv::Mat& photo, int S, Rng& rng) {
+  const int short_side = std::min(photo.cols, photo.rows);
+  cv::Mat src = photo;
+  double side = 0;
+  if (short_side >= 2 * S) {
+    side = short_side * std::exp(rng.uniform(std::log(0.15), 0.0));
+  } else {
+    side = S / rng.uniform(0.5, 2.0);
+    const int n = static_cast<int>(std::ceil(side / short_side)) + 1;
+    cv::repeat(photo, n, n, src);
+  }
+  const double x0 = rng.uniform(0, std::max(0.0, src.cols - side)), y0 = rng.uniform(0, std::max(0.0, src.rows - side));
+  cv::Mat f = crop_square(src, x0, y0, side, S);
+  if (rng.chance(0.5)) cv::flip(f, f, 1);
+  const int turn = rng.uniform_int(0, 3);
+  if (turn > 0) cv::rotate(f, f, turn - 1);  // ROTATE_90_CLOCKWISE, ROTATE_180, ROTATE_90_COUNTERCLOCKWISE
+  std::vector<cv::Mat> ch;
+  cv::split(f, ch);
+  const cv::Mat grey = (ch[0] + ch[1] + ch[2]) / 3.0;
+  const double sat = rng.uniform(0.5, 1.3);
+  for (cv::Mat& c : ch) c = (grey + sat * (c - grey)) * rng.uniform(0.85, 1.15);
+  cv::merge(ch, f);
+  return f;
+}
+
 // --- one image --------------------------------------------------------------------------------
 
 struct Placed {
   uint32_t model = 0;
   glm::mat4 T{1.0f};
   bool front = false;
+};
+
+struct Patch {
+  cv::Mat mask;     // 8-bit, 255 inside
+  cv::Mat texture;  // float BGR
 };
 
 struct Label {
@@ -263,7 +376,8 @@ struct Label {
 
 class Generator {
  public:
-  Generator(const TrainDataOptions& o, std::vector<Model> models) : o_(o), models_(std::move(models)) {
+  Generator(const TrainDataOptions& o, std::vector<Model> models, std::vector<cv::Mat> photos)
+      : o_(o), models_(std::move(models)), photos_(std::move(photos)) {
     for (const Model& m : models_) meshes_.push_back(m.mesh);
   }
 
@@ -274,6 +388,7 @@ class Generator {
   const TrainDataOptions& o_;
   std::vector<Model> models_;
   std::vector<Mesh> meshes_;  // colour factors jittered per image
+  std::vector<cv::Mat> photos_;
 
   ColorImage render(const Intrinsics& K, const std::vector<Placed>& objs, const Lighting& light) {
     std::vector<SceneObject> so;
@@ -283,7 +398,10 @@ class Generator {
   void clutter(Rng& rng, const Intrinsics& K, double z0, double r0, glm::dvec2 centre_px, double long_px,
                int exclude, std::vector<Placed>& objs);
   void near_misses(Rng& rng, const Intrinsics& K, std::vector<Placed>& objs);
-  void finish(Rng& rng, cv::RNG& cvrng, const ColorImage& img, cv::Mat& bgr);
+  cv::Mat backdrop(Rng& rng, cv::RNG& cvrng);
+  Patch patch(Rng& rng, cv::RNG& cvrng, glm::dvec4 box);
+  void finish(Rng& rng, cv::RNG& cvrng, const ColorImage& img, const Intrinsics& K, const Lighting& light,
+              const Patch* occluder, cv::Mat& bgr);
   bool from_scene(Rng& rng, cv::RNG& cvrng, int cls, cv::Mat& bgr, Label& lab);
 
  public:
@@ -336,18 +454,86 @@ void Generator::near_misses(Rng& rng, const Intrinsics& K, std::vector<Placed>& 
   }
 }
 
-void Generator::finish(Rng& rng, cv::RNG& cvrng, const ColorImage& img, cv::Mat& bgr) {
+cv::Mat Generator::backdrop(Rng& rng, cv::RNG& cvrng) {
+  if (!photos_.empty() && rng.chance(o_.photo_fraction))
+    return photo_crop(photos_[static_cast<size_t>(rng.uniform_int(0, static_cast<int>(photos_.size()) - 1))], o_.size, rng);
+  return background(o_.size, rng, cvrng);
+}
+
+// An occluding patch: an ellipse of texture (a photograph when there are any) centred near the
+// boundary of the main object's box, radii 10-40 % of S, at a random angle.
+Patch Generator::patch(Rng& rng, cv::RNG& cvrng, glm::dvec4 box) {
   const int S = o_.size;
-  cv::Mat bg = background(S, rng, cvrng);
+  Patch p;
+  p.mask = cv::Mat(S, S, CV_8U, cv::Scalar(0));
+  const double th = rng.uniform(0, 6.2832);
+  const glm::dvec2 c(0.5 * (box.x + box.z), 0.5 * (box.y + box.w)), half(0.5 * (box.z - box.x), 0.5 * (box.w - box.y));
+  const glm::dvec2 at = c + rng.uniform(0.7, 1.3) * half * glm::dvec2(std::cos(th), std::sin(th));
+  const cv::Size axes(static_cast<int>(rng.uniform(0.1, 0.4) * S), static_cast<int>(rng.uniform(0.1, 0.4) * S));
+  cv::ellipse(p.mask, cv::Point(static_cast<int>(at.x), static_cast<int>(at.y)), axes, rng.uniform(0, 180), 0, 360, cv::Scalar(255), cv::FILLED);
+  p.texture = backdrop(rng, cvrng);
+  return p;
+}
+
+void Generator::finish(Rng& rng, cv::RNG& cvrng, const ColorImage& img, const Intrinsics& K, const Lighting& light,
+                       const Patch* occluder, cv::Mat& bgr) {
+  const int S = o_.size;
+  cv::Mat bg = backdrop(rng, cvrng);
+  cv::Mat obj(S, S, CV_32F, cv::Scalar(0));
+  for (int y = 0; y < S; ++y)
+    for (int x = 0; x < S; ++x) obj.at<float>(y, x) = img.label[static_cast<size_t>(y) * S + x] ? 1.0f : 0.0f;
+  // A cast shadow on the support: the objects' silhouette, offset away from the light and
+  // blurred, darkening the background by 20-65 %.
+  if (cv::countNonZero(obj) > 0 && rng.chance(0.6)) {
+    const double th = rng.uniform(0, 6.2832), d = rng.uniform(0.02, 0.12) * S;
+    const cv::Mat A = (cv::Mat_<double>(2, 3) << 1, 0, d * std::cos(th), 0, 1, d * std::sin(th));
+    cv::Mat sh;
+    cv::warpAffine(obj, sh, A, obj.size(), cv::INTER_LINEAR, cv::BORDER_CONSTANT, cv::Scalar(0));
+    cv::GaussianBlur(sh, sh, cv::Size(0, 0), rng.uniform(1.5, 6.0));
+    const double a = rng.uniform(0.2, 0.65);
+    cv::Mat keep = 1.0 - a * sh, keep3;
+    cv::merge(std::vector<cv::Mat>{keep, keep, keep}, keep3);
+    bg = bg.mul(keep3);
+  }
+  // Specular highlights (the renderer is Lambertian): Blinn-Phong on normals from the rendered
+  // depth, strength 0.1-0.8 of full scale, shininess 8-64, for half of the images.
+  const bool specular = rng.chance(0.5);
+  const double ks = rng.uniform(0.1, 0.8) * 255.0, shininess = rng.uniform(8, 64);
+  const auto point = [&](int x, int y) {
+    const double z = img.depth[static_cast<size_t>(y) * S + x];
+    return glm::dvec3((x - K.cam.cx) * z / K.cam.fx, (y - K.cam.cy) * z / K.cam.fy, z);
+  };
   cv::Mat f(S, S, CV_32FC3);
   for (int y = 0; y < S; ++y)
     for (int x = 0; x < S; ++x) {
       const size_t p = static_cast<size_t>(y) * S + x;
-      f.at<cv::Vec3f>(y, x) = img.label[p] ? cv::Vec3f(img.rgb[3 * p + 2], img.rgb[3 * p + 1], img.rgb[3 * p]) : bg.at<cv::Vec3f>(y, x);
+      const uint16_t l = img.label[p];
+      if (!l) {
+        f.at<cv::Vec3f>(y, x) = bg.at<cv::Vec3f>(y, x);
+        continue;
+      }
+      cv::Vec3f c(img.rgb[3 * p + 2], img.rgb[3 * p + 1], img.rgb[3 * p]);
+      if (specular && x > 0 && y > 0 && x + 1 < S && y + 1 < S && img.label[p - 1] == l && img.label[p + 1] == l &&
+          img.label[p - S] == l && img.label[p + S] == l) {
+        const glm::dvec3 P = point(x, y);
+        glm::dvec3 n = glm::cross(point(x + 1, y) - point(x - 1, y), point(x, y + 1) - point(x, y - 1));
+        if (glm::length(n) > 0) {
+          n = glm::normalize(n);
+          if (glm::dot(n, P) > 0) n = -n;
+          const glm::dvec3 v = -glm::normalize(P);
+          glm::dvec3 add(0);
+          for (const Light& L : light.lights) {
+            const glm::dvec3 h = glm::normalize(-glm::dvec3(L.vector) + v);
+            add += ks * std::pow(std::max(0.0, glm::dot(n, h)), shininess) * glm::dvec3(L.color);
+          }
+          c += cv::Vec3f(static_cast<float>(add.z), static_cast<float>(add.y), static_cast<float>(add.x));
+        }
+      }
+      f.at<cv::Vec3f>(y, x) = c;
     }
+  if (occluder) occluder->texture.copyTo(f, occluder->mask);
   photometric(rng, cvrng, f, bgr);
 }
-
 
 bool Generator::from_scene(Rng& rng, cv::RNG& cvrng, int cls, cv::Mat& bgr, Label& lab) {
   const double S = o_.size;
@@ -414,7 +600,13 @@ Label Generator::make(int i, int cls, cv::Mat& bgr) {
     K.cam = {S * rng.uniform(1.0, 2.5), 0, S / 2 - 0.5, S / 2 - 0.5};
     K.cam.fy = K.cam.fx;
     if (rng.chance(0.5)) near_misses(rng, K, objs);
-    finish(rng, cvrng, render(K, objs, light), bgr);
+    const ColorImage img = render(K, objs, light);
+    std::optional<Patch> p;
+    if (rng.chance(o_.patch_fraction)) {
+      const glm::dvec2 c(rng.uniform(0, S), rng.uniform(0, S));
+      p = patch(rng, cvrng, {c.x, c.y, c.x, c.y});
+    }
+    finish(rng, cvrng, img, K, light, p ? &*p : nullptr, bgr);
     return lab;
   }
   const int m = cls - 1;
@@ -440,20 +632,38 @@ Label Generator::make(int i, int cls, cv::Mat& bgr) {
     objs.erase(std::next(it).base());
     img = render(K, objs, light);
   }
+  // The main object's pixels, without those an occluding patch covers.
+  const auto box_of = [&](const cv::Mat* cover, double* visible) {
+    int x0 = o_.size, y0 = o_.size, x1 = -1, y1 = -1, n = 0;
+    for (int y = 0; y < o_.size; ++y)
+      for (int x = 0; x < o_.size; ++x)
+        if (img.label[static_cast<size_t>(y) * o_.size + x] == 1 && !(cover && cover->at<uchar>(y, x))) {
+          x0 = std::min(x0, x), y0 = std::min(y0, y), x1 = std::max(x1, x), y1 = std::max(y1, y), ++n;
+        }
+    if (visible) *visible = n;
+    return glm::ivec4(x0, y0, x1, y1);
+  };
+  double visible = 0;
+  glm::ivec4 b = box_of(nullptr, &visible);
+  // With probability patch_fraction a textured patch occludes the object, up to 3 tries to keep
+  // min_visib of it visible.
+  std::optional<Patch> occluder;
+  if (b.z >= 0 && rng.chance(o_.patch_fraction)) {
+    for (int attempt = 0; attempt < 3 && !occluder; ++attempt) {
+      Patch p = patch(rng, cvrng, glm::dvec4(b.x, b.y, b.z + 1, b.w + 1));
+      double v = 0;
+      const glm::ivec4 pb = box_of(&p.mask, &v);
+      if (pb.z >= 0 && v >= o_.min_visib * full) occluder = std::move(p), b = pb, visible = v;
+    }
+  }
   lab.obj_id = 0;
-  int x0 = o_.size, y0 = o_.size, x1 = -1, y1 = -1;
-  for (int y = 0; y < o_.size; ++y)
-    for (int x = 0; x < o_.size; ++x)
-      if (img.label[static_cast<size_t>(y) * o_.size + x] == 1) {
-        x0 = std::min(x0, x), y0 = std::min(y0, y), x1 = std::max(x1, x), y1 = std::max(y1, y);
-      }
-  if (x1 >= 0) {
-    lab.xmin = x0, lab.ymin = y0, lab.xmax = x1 + 1, lab.ymax = y1 + 1;
+  if (b.z >= 0) {
+    lab.xmin = b.x, lab.ymin = b.y, lab.xmax = b.z + 1, lab.ymax = b.w + 1;
     lab.bin = aspect_bin(lab.xmax - lab.xmin, lab.ymax - lab.ymin, {kAspectLog2Centres.begin(), kAspectLog2Centres.end()});
-    lab.visib = full > 0 ? count(img) / full : 0;
+    lab.visib = full > 0 ? visible / full : 0;
     lab.fill = std::max(lab.xmax - lab.xmin, lab.ymax - lab.ymin) / S;
   }
-  finish(rng, cvrng, img, bgr);
+  finish(rng, cvrng, img, K, light, occluder ? &*occluder : nullptr, bgr);
   return lab;
 }
 
@@ -490,6 +700,30 @@ std::vector<TrainObject> find_train_objects(const std::vector<fs::path>& folders
   return out;
 }
 
+std::vector<fs::path> find_photos(const std::vector<fs::path>& places) {
+  const auto is_image = [](const fs::path& p) {
+    std::string ext = p.extension().string();
+    std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
+    return ext == ".jpg" || ext == ".jpeg" || ext == ".png" || ext == ".pat";
+  };
+  std::vector<fs::path> out;
+  for (const fs::path& place : places) {
+    if (fs::is_regular_file(place)) {
+      if (!is_image(place)) throw Error(place.string() + ": not a .jpg, .jpeg, .png or .pat image");
+      out.push_back(place);
+      continue;
+    }
+    if (!fs::is_directory(place)) throw Error(place.string() + ": no such folder or image (photographs for the training backgrounds)");
+    std::vector<fs::path> found;
+    for (const auto& e : fs::recursive_directory_iterator(place))
+      if (e.is_regular_file() && is_image(e.path())) found.push_back(e.path());
+    if (found.empty()) throw Error(place.string() + ": no .jpg, .jpeg, .png or .pat images");
+    std::sort(found.begin(), found.end());
+    out.insert(out.end(), found.begin(), found.end());
+  }
+  return out;
+}
+
 void make_train_data(const TrainDataOptions& o, const fs::path& out,
                      const std::function<void(const TrainDataProgress&)>& progress) {
   if (o.objects.empty()) throw Error("training data: no objects");
@@ -509,7 +743,11 @@ void make_train_data(const TrainDataOptions& o, const fs::path& out,
     m.sphere = bounding_sphere(m.mesh);
     models.push_back(std::move(m));
   }
-  Generator gen(o, std::move(models));
+  if (!(o.photo_fraction >= 0 && o.photo_fraction <= 1) || !(o.patch_fraction >= 0 && o.patch_fraction <= 1))
+    throw Error("training data: photo_fraction and patch_fraction must be in [0, 1]");
+  std::vector<cv::Mat> photos;
+  for (const fs::path& f : o.photos) photos.push_back(read_photo(f));
+  Generator gen(o, std::move(models), std::move(photos));
   if (!o.scenes.empty()) {
     if (!(o.scene_fraction >= 0 && o.scene_fraction <= 1)) throw Error("training data: scene_fraction must be in [0, 1]");
     gen.scenes = std::make_unique<SceneSource>(o.scenes);
@@ -546,8 +784,11 @@ void make_train_data(const TrainDataOptions& o, const fs::path& out,
   j["min_visib"] = o.min_visib;
   j["aspect_log2_centres"] = std::vector<double>(kAspectLog2Centres.begin(), kAspectLog2Centres.end());
   j["renderer"] = "cpu_render_color";
+  j["photo_fraction"] = o.photos.empty() ? 0.0 : o.photo_fraction;
+  j["patch_fraction"] = o.patch_fraction;
+  for (const fs::path& f : o.photos) j["photos"].push_back(f.string());
   if (!o.scenes.empty()) {
-    j["scenes"] = fs::absolute(o.scenes).string();
+    j["scenes"] = o.scenes.string();  // as given (train_detector.sh gives a path relative to its run folder)
     j["scene_fraction"] = o.scene_fraction;
   }
   for (int k = 0; k < K; ++k)

@@ -87,8 +87,14 @@ class SandFCN(nn.Module):
         feat = self.features[self.block2_end:](c2)
         return self.classifier(feat), self.aspect(c2)
 
+    # Temperature of the class softmax (calibration, train.py --calib): the exported class_prob is
+    # softmax(logits / temperature). 1 = uncalibrated; the division is left out of the graph then.
+    temperature = 1.0
+
     def forward(self, x):
         cls, asp = self.logits(x)
+        if self.temperature != 1.0:
+            cls = cls / self.temperature
         return torch.softmax(cls, dim=1), torch.softmax(asp, dim=1)
 
 

@@ -26,7 +26,26 @@ background and lighting, and a per-crop split would put near-copies on both side
 trained that way scored 0.94 on its validation crops and 0.80 on crops of fresh scenes). Its class
 accuracy, aspect accuracy (objects only), the chance levels and the scenes on each side are in the
 JSON.
+
+Calibration (--calib DIR, a make-train-data folder made with another seed and other photographs):
+its images are split in two halves by a seeded permutation; a temperature T of the class softmax
+is fitted on the first half (minimum negative log-likelihood, a log-spaced search over 0.25..8
+refined to 0.1 %), and the second half measures calibration before and after: the expected
+calibration error of the top class (15 equal-width confidence bins, the gap between accuracy and
+mean confidence weighted by the bin's share), the same over every class probability (how well
+c_k reads as "the window holds class k", what `--min-peak` thresholds), the log-likelihood and the
+reliability diagram's bins. T is baked into the exported graph (class_prob = softmax(logits / T))
+and everything is recorded in the JSON under "calibration".
+
+Provenance: the JSON records the data folders as given (tools/train_detector.sh runs in its run
+folder and gives relative paths), a SHA-256 over the training and calibration folders' files
+(sorted relative paths and bytes), the git commit of this file's checkout (with "-dirty" when
+tracked files differ), the command line, and --recipe (the script's settings, which
+tests/test_detector.cpp compares with the script). Each class records its model's file name and
+the SHA-256 of its bytes, so that `sand` can bind classes to a dataset's models by content.
 """
+import hashlib
+import subprocess
 import argparse
 import csv
 import json
@@ -170,6 +189,86 @@ def reexec_with_malloc_settings():
     os.execve(sys.executable, [sys.executable] + sys.argv, env)
 
 
+def folder_sha256(folder):
+    """SHA-256 over every file under folder: for each in sorted relative-path order, the path,
+    a NUL, the bytes."""
+    h = hashlib.sha256()
+    files = []
+    for root, _, names in os.walk(folder):
+        files += [os.path.relpath(os.path.join(root, n), folder) for n in names]
+    for rel in sorted(files):
+        h.update(rel.encode() + b"\0")
+        with open(os.path.join(folder, rel), "rb") as f:
+            h.update(f.read())
+    return h.hexdigest()
+
+
+def file_sha256(path):
+    with open(path, "rb") as f:
+        return hashlib.sha256(f.read()).hexdigest()
+
+
+def git_commit():
+    here = os.path.dirname(os.path.abspath(__file__))
+    try:
+        rev = subprocess.run(["git", "-C", here, "rev-parse", "HEAD"], capture_output=True, text=True, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "-C", here, "status", "--porcelain", "--untracked-files=no"],
+                               capture_output=True, text=True, check=True).stdout.strip()
+        return rev + ("-dirty" if dirty else "")
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown (not a git checkout)"
+
+
+def class_logits(model, images, batch=128):
+    model.eval()
+    out = []
+    with torch.no_grad():
+        for s in range(0, len(images), batch):
+            out.append(model.logits(images[s:s + batch].float())[0].flatten(1))
+    return torch.cat(out)
+
+
+def calibration_figures(logits, y, T, bins=15):
+    """ECE of the top class and over all class probabilities, NLL, accuracy and the top-class
+    reliability diagram, at temperature T."""
+    p = torch.softmax(logits / T, dim=1)
+    conf, pred = p.max(1)
+    correct = (pred == y).float()
+    edges = torch.linspace(0, 1, bins + 1)
+
+    def ece(c, hit):
+        total, diagram = 0.0, []
+        for b in range(bins):
+            m = (c > edges[b]) & (c <= edges[b + 1]) if b else (c >= edges[0]) & (c <= edges[1])
+            n = int(m.sum())
+            if n:
+                acc, mc = float(hit[m].mean()), float(c[m].mean())
+                total += n / len(c) * abs(acc - mc)
+                diagram.append({"lo": float(edges[b]), "hi": float(edges[b + 1]), "n": n, "accuracy": acc, "confidence": mc})
+        return total, diagram
+
+    top, diagram = ece(conf, correct)
+    onehot = F.one_hot(y, p.shape[1]).float()
+    every, _ = ece(p.flatten(), onehot.flatten())
+    nll = float(F.cross_entropy(logits / T, y))
+    return {"temperature": T, "ece_top": top, "ece_classwise": every, "nll": nll, "accuracy": float(correct.mean()),
+            "reliability": diagram}
+
+
+def fit_temperature(logits, y):
+    nll = lambda T: float(F.cross_entropy(logits / T, y))
+    grid = [0.25 * (32 ** (k / 200)) for k in range(201)]  # 0.25 .. 8, log-spaced
+    best = min(grid, key=nll)
+    lo, hi = best / 1.018, best * 1.018
+    while hi / lo > 1.001:  # golden-section refinement
+        a, b = lo + 0.382 * (hi - lo), lo + 0.618 * (hi - lo)
+        if nll(a) < nll(b):
+            hi = b
+        else:
+            lo = a
+    return 0.5 * (lo + hi)
+
+
 def main():
     reexec_with_malloc_settings()
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -187,6 +286,10 @@ def main():
     ap.add_argument("--optimizer", choices=["sgd", "adam"], default="sgd",
                     help="sgd: momentum 0.9, Nesterov, weight decay 5e-4; adam: AdamW, weight decay 0.01 (default: sgd)")
     ap.add_argument("--dropout", type=float, default=0.5, help="dropout after fc6 and fc7 (VGG-16: 0.5)")
+    ap.add_argument("--calib", default=None,
+                    help="held-out make-train-data folder (another seed and other photographs) to fit and "
+                         "measure the softmax temperature on; without it the model is left uncalibrated")
+    ap.add_argument("--recipe", default=None, help="JSON object of the calling script's settings, recorded as is")
     args = ap.parse_args()
     if args.lr is None:
         args.lr = 0.05 if args.optimizer == "sgd" else 0.002
@@ -273,7 +376,32 @@ def main():
     va_obj = asp[va][cls[va] > 0] if len(va) else torch.tensor([], dtype=torch.long)
     chance_aspect = (torch.bincount(va_obj, minlength=A).max().item() / len(va_obj)) if len(va_obj) else float("nan")
 
+    calibration = None
+    if args.calib:
+        cmeta, cimages, ccls, _, _ = load_dataset(args.calib)
+        if [c["obj_id"] for c in cmeta["classes"]] != [c["obj_id"] for c in meta["classes"]]:
+            fail(f"{args.calib}: its classes differ from {args.data}'s")
+        perm = torch.randperm(len(cimages), generator=torch.Generator().manual_seed(args.seed + 1))
+        fit, test = perm[: len(perm) // 2], perm[len(perm) // 2:]
+        logits = class_logits(model, cimages)
+        T = fit_temperature(logits[fit], ccls[fit])
+        before, after = calibration_figures(logits[test], ccls[test], 1.0), calibration_figures(logits[test], ccls[test], T)
+        calibration = {"folder": args.calib, "sha256": folder_sha256(args.calib), "images": len(cimages),
+                       "fit_images": len(fit), "test_images": len(test), "generator": cmeta,
+                       "temperature": T, "before": before, "after": after,
+                       "ece": "15 equal-width bins; top = the top class's confidence against its accuracy; "
+                              "classwise = every class probability against its class's presence"}
+        model.temperature = T
+        print(f"calibration on {len(test)} held-out images: temperature {T:.3f}; ECE top {before['ece_top']:.4f} -> "
+              f"{after['ece_top']:.4f}, classwise {before['ece_classwise']:.4f} -> {after['ece_classwise']:.4f}; "
+              f"NLL {before['nll']:.4f} -> {after['nll']:.4f}", flush=True)
     export_onnx(model, args.out)
+    for c in meta["classes"]:
+        if not os.path.exists(c.get("model", "")):
+            fail(f"{c.get('model')}: the model of class {c['index']} ({c['name']}) is gone; cannot record its SHA-256")
+    classes = [{"index": c["index"], "obj_id": c["obj_id"], "name": c["name"], "model": os.path.basename(c["model"]),
+                "sha256": file_sha256(c["model"])} for c in meta["classes"]]
+    generator = dict(meta, classes=[dict(c, model=os.path.basename(c["model"])) for c in meta["classes"]])
     config = {
         "format": "sand-fcn-1",
         "onnx": os.path.basename(args.out),
@@ -281,14 +409,14 @@ def main():
         "outputs": {"class_prob": "1 x (K+1) x rows x cols, channel 0 = background",
                     "aspect_prob": "1 x A x rows x cols"},
         "input_size": size, "width": args.width, "stride": 32,
-        "classes": [{"index": c["index"], "obj_id": c["obj_id"], "name": c["name"]} for c in meta["classes"]],
+        "classes": classes,
         "aspect_log2_centres": meta["aspect_log2_centres"],
         "aspect_decoding": "argmax bin",
         "box_fill": 0.5 * (meta["fill"][0] + meta["fill"][1]),
         "seed": args.seed,
-        "data": {"folder": os.path.abspath(args.data), "images": len(images), "train": len(tr), "val": len(va),
-                 "split": "rendered crops stratified by class, scene crops by whole scene",
-                 "scenes_train": scenes_train, "scenes_val": scenes_val, "generator": meta},
+        "data": {"folder": args.data, "sha256": folder_sha256(args.data), "images": len(images), "train": len(tr),
+                 "val": len(va), "split": "rendered crops stratified by class, scene crops by whole scene",
+                 "scenes_train": scenes_train, "scenes_val": scenes_val, "generator": generator},
         "training": {"epochs_run": len(history), "epochs": args.epochs, "batch": args.batch, "lr": args.lr,
                      "optimizer": args.optimizer, "dropout": args.dropout,
                      "augment": not args.no_augment, "threads": args.threads, "parameters": params,
@@ -298,6 +426,9 @@ def main():
         "validation": {"class_acc": vc, "aspect_acc": vaa, "chance_class_acc": chance_class,
                        "chance_aspect_acc": chance_aspect,
                        "confusion": conf.tolist() if conf is not None else None},
+        "calibration": calibration,
+        "provenance": {"commit": git_commit(), "command": [os.path.basename(sys.argv[0])] + sys.argv[1:],
+                       "recipe": json.loads(args.recipe) if args.recipe else None},
         "total_seconds": time.time() - t_start,
     }
     cfg_path = args.out[:-len(".onnx")] + ".json"

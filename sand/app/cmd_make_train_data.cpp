@@ -17,6 +17,7 @@ struct MakeTrainDataArgs {
   std::string out;
   std::vector<std::string> models;
   std::vector<int> id_offsets;
+  std::vector<std::string> photos;
   detector::TrainDataOptions options;
   bool quiet = false;
 };
@@ -28,6 +29,10 @@ void run_make_train_data(MakeTrainDataArgs& a) {
   }
   std::vector<std::filesystem::path> folders(a.models.begin(), a.models.end());
   a.options.objects = detector::find_train_objects(folders, a.id_offsets);
+  if (!a.photos.empty()) {
+    a.options.photos = detector::find_photos({a.photos.begin(), a.photos.end()});
+    std::fprintf(stderr, "make-train-data: %zu photographs from %zu folder(s)\n", a.options.photos.size(), a.photos.size());
+  }
   const auto t0 = std::chrono::steady_clock::now();
   const bool tty = isatty(fileno(stderr)) != 0;
   detector::make_train_data(a.options, a.out, [&](const detector::TrainDataProgress& p) {
@@ -71,6 +76,9 @@ void register_make_train_data(CLI::App& app) {
   cmd->add_option("--clutter", a->options.clutter_max, "At most this many other objects per image")->capture_default_str();
   cmd->add_option("--scenes", a->options.scenes, "A `sand make-scenes` dataset: a fraction of the positives are crops around its instances, of the backgrounds crops with no centred object (use another --seed than the benchmark's)");
   cmd->add_option("--scene-fraction", a->options.scene_fraction, "With --scenes: the fraction of each class's positives and of the backgrounds cropped from it (classes without instances stay rendered)")->capture_default_str();
+  cmd->add_option("--photos", a->photos, "Photographs (image files, or folders searched recursively for .jpg .jpeg .png and GIMP .pat textures) for backgrounds and occluding patches, e.g. /usr/share/backgrounds/mate (repeatable; default none: procedural backgrounds only)");
+  cmd->add_option("--photo-fraction", a->options.photo_fraction, "With --photos: the fraction of backgrounds that are photograph crops (the rest procedural)")->capture_default_str();
+  cmd->add_option("--patch-fraction", a->options.patch_fraction, "The fraction of images with an elliptic textured patch occluding the object (or the background image); the object keeps 60 % of its pixels")->capture_default_str();
   cmd->add_flag("--quiet", a->quiet, "No progress line on stderr");
   cmd->callback([a] { run_make_train_data(*a); });
 }

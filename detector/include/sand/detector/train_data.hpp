@@ -17,14 +17,20 @@
 // A positive: the object at a uniform random rotation, 0.5-1.5 m away, the camera's focal length
 // and principal point set so that its projected box has its long side f x S, f ~ U[fill_min,
 // fill_max], centred on the crop centre within +- centre_jitter x S; random ambient and 1-2
-// directional lights of random colour, the object's colours scaled by U[0.8, 1.2] per channel;
-// 0-3 other objects as clutter behind it and, with probability 0.35 each, in front of it partly
-// occluding it (the main object keeps at least min_visib of its pixels); a procedural background
-// (value noise, stripes, tiles, gradients, flat colour) where nothing is drawn; then contrast and
-// brightness jitter, Gaussian blur (sigma up to 1.2 px) and Gaussian sensor noise (sigma 1-8 of
-// 255). A background image: the same backgrounds, and in half of them 1-3 objects that a window
-// must NOT fire on (too small, long side < 0.25 S, or centred more than 0.35 S off the centre).
-// Optionally (TrainDataOptions::scenes) a fraction of both are crops of synthetic scenes instead.
+// directional lights of random colour, the object's colours scaled by U[0.8, 1.2] per channel,
+// Blinn-Phong highlights (from the rendered depth's normals) on half of them; 0-3 other objects as
+// clutter behind it and, with probability 0.35 each, in front of it partly occluding it; with
+// probability patch_fraction an elliptic patch of photograph (or procedural texture) occluding
+// it (the main object keeps at least min_visib of its pixels either way); where nothing is drawn,
+// a crop of a photograph (TrainDataOptions::photos, probability photo_fraction) or a procedural
+// background (value noise, stripes, tiles, gradients, flat colour), darkened by the objects'
+// blurred, offset silhouette (a cast shadow) in 60 % of the images. Then what a camera does:
+// exposure x0.6-1.5, white balance, defocus / motion / Gaussian blur, a gamma 0.75-1.35 and
+// contrast response curve, shot and read noise, 8 bits, and JPEG at quality 30-95 for half of
+// them. A background image: the same backgrounds and patches, and in half of them 1-3 objects
+// that a window must NOT fire on (too small, long side < 0.25 S, or centred more than 0.35 S off
+// the centre). Optionally (TrainDataOptions::scenes) a fraction of both are crops of synthetic
+// scenes instead (with the same camera effects).
 //
 // Deterministic: image i depends only on (seed, i) (std::mt19937_64 with our own uniform draws,
 // cv::RNG for noise images) and the models. Images are numbered class by class: per_class images
@@ -66,7 +72,18 @@ struct TrainDataOptions {
   // before this option existed).
   std::filesystem::path scenes;
   double scene_fraction = 0.5;
+  // Photographs (.jpg, .jpeg, .png, GIMP .pat; find_photos) as backgrounds and occluder textures:
+  // a random square of side 15-100 % of the short side, or a small texture tiled; mirrored,
+  // turned, colour-jittered (photo_crop in train_data.cpp). Read once, long side <= 1024 px.
+  std::vector<std::filesystem::path> photos;
+  double photo_fraction = 0.7;  // of the backgrounds, when there are photos
+  double patch_fraction = 0.3;  // of the images, an occluding textured patch
 };
+
+// The photographs at each place in turn: an image file itself, or every .jpg, .jpeg, .png and
+// .pat file under a folder (recursively, sorted). Throws sand::Error for a missing place, a file
+// of another kind, or a folder without images.
+std::vector<std::filesystem::path> find_photos(const std::vector<std::filesystem::path>& places);
 
 // The object set: every obj_XXXXXX.{glb,gltf,ply} in each folder, the id offset of that folder
 // added to the file's id, names from its models_info.json ("name") or "<folder>/obj_XXXXXX".
