@@ -21,7 +21,8 @@ add_library(sand_io STATIC
   src/io/results.cpp
   src/io/frame_files.cpp
   src/io/model_library.cpp
-  src/io/model_points.cpp)
+  src/io/model_points.cpp
+  src/io/sha256.cpp)
 add_library(sand::io ALIAS sand_io)
 target_link_libraries(sand_io PUBLIC sand::core PRIVATE opencv_imgcodecs opencv_imgproc sand::warnings)
 

@@ -13,6 +13,7 @@ add_executable(sand_tests
   test_real_depth.cpp
   test_cli.cpp
   test_detector.cpp
+  test_sha256.cpp
   test_estimate.cpp
   test_estimate_config.cpp
   test_estimator.cpp
