@@ -3,6 +3,7 @@
 add_library(sand_detector STATIC
   src/geometry.cpp
   src/detector.cpp
+  src/class_binding.cpp
   src/train_data.cpp)
 add_library(sand::detector ALIAS sand_detector)
 target_include_directories(sand_detector PUBLIC include)

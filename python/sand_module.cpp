@@ -423,8 +423,9 @@ PYBIND11_MODULE(sand, m) {
             return d;
           },
           py::arg("frame"), py::arg("models"), py::arg("objects") = std::vector<int>{},
-          "Stage 1: {boxes: {obj_id: N x 5}, classes, levels, seconds}. objects empty: the classes with a model whose "
-          "best confidence reaches detector.min_peak")
+          "Stage 1: {boxes: {obj_id: N x 5}, classes, levels, seconds}, keyed by the ids of `models`: each detector "
+          "class is bound to the model file with the SHA-256 its configuration records (sand/detector/class_binding.hpp). "
+          "objects empty: the classes bound to a model whose best confidence reaches detector.min_peak")
       .def(
           "estimate",
           [](sand::Pipeline& p, const sand::Frame& frame, sand::ModelLibrary& models, const std::vector<int>& objects,

@@ -14,6 +14,7 @@ add_executable(sand_tests
   test_cli.cpp
   test_detector.cpp
   test_sha256.cpp
+  test_class_binding.cpp
   test_estimate.cpp
   test_estimate_config.cpp
   test_estimator.cpp

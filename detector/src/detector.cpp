@@ -43,6 +43,7 @@ int need_whole(const nlohmann::json& j, const char* key, const fs::path& file) {
 DetectorConfig read_detector_config(const fs::path& file) {
   const nlohmann::json j = read_json_file(file);
   DetectorConfig c;
+  c.file = file;
   const int s = need_whole(j, "input_size", file);
   if (s < kStride || s % kStride != 0)
     throw Error(file.string() + ": \"input_size\" must be a positive multiple of 32, got " + std::to_string(s));
@@ -60,6 +61,17 @@ DetectorConfig read_detector_config(const fs::path& file) {
     ci.index = need_whole(classes[i], "index", file);
     ci.obj_id = need_whole(classes[i], "obj_id", file);
     if (classes[i].contains("name") && classes[i]["name"].is_string()) ci.name = classes[i]["name"].get<std::string>();
+    const auto text = [&](const char* key) {
+      if (!classes[i].contains(key)) return std::string();
+      if (!classes[i][key].is_string())
+        throw Error(file.string() + ": classes[" + std::to_string(i) + "] \"" + key + "\" must be a string, got " + classes[i][key].dump());
+      return classes[i][key].get<std::string>();
+    };
+    ci.model = text("model");
+    ci.sha256 = text("sha256");
+    if (!ci.sha256.empty() && (ci.sha256.size() != 64 || ci.sha256.find_first_not_of("0123456789abcdef") != std::string::npos))
+      throw Error(file.string() + ": classes[" + std::to_string(i) + "] \"sha256\" must be 64 lowercase hex digits, got \"" +
+                  ci.sha256 + "\"");
     if (ci.index != static_cast<int>(i) + 1)
       throw Error(file.string() + ": classes[" + std::to_string(i) + "] has index " + std::to_string(ci.index) +
                   ", expected " + std::to_string(i + 1) + " (channel 0 is background)");

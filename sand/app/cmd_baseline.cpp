@@ -53,6 +53,8 @@ void run_baseline(const BaselineArgs& a) {
     EstimateConfig cfg = preset_config(WeightKind::sand, SearchKind::sand, true);
     if (a.min_peak >= 0) cfg.detector.min_peak = a.min_peak;
     pipeline = std::make_unique<Pipeline>(cfg, a.detector_model, context_options(a.device));
+    // The classes bound to the dataset's models by their SHA-256 (sand/detector/class_binding.hpp).
+    for (const std::string& line : pipeline->bind(models).notes()) std::fprintf(stderr, "%s\n", line.c_str());
   }
   std::vector<std::pair<int, int>> todo;
   if (a.all_frames) {

@@ -3,6 +3,7 @@
 // --boxes FILE` reads; optionally a PNG of the heatmap pyramid.
 #include <cstdio>
 #include <filesystem>
+#include <optional>
 #include <set>
 #include <sstream>
 
@@ -10,6 +11,7 @@
 
 #include "common.hpp"
 #include "sand/core/json_file.hpp"
+#include "sand/detector/class_binding.hpp"
 #include "sand/detector/detector.hpp"
 #include "sand/engine/error.hpp"
 #include "sand/eval/eval_boxes.hpp"
@@ -31,6 +33,7 @@ struct DetectArgs {
   double min_box = 40, max_box = 0;
   size_t top_k = 0;
   std::vector<int> objects;
+  std::string class_map;         // --class-map CLASS=OBJ_ID[,...]
   double min_peak = 0;
   bool quiet = false;
   bool eval = false;             // --eval: every frame of --dataset against its ground truth
@@ -39,7 +42,7 @@ struct DetectArgs {
   std::string eval_json;
 };
 
-cv::Mat load_image(const DetectArgs& a, std::set<int>& dataset_ids) {
+cv::Mat load_image(const DetectArgs& a) {
   if (!a.dataset.empty() && !a.rgb.empty()) throw Error("--dataset and --rgb exclude each other");
   if (a.dataset.empty() && a.rgb.empty()) throw Error("give --dataset DIR (with --scene, --frame) or --rgb FILE");
   if (!a.rgb.empty()) {
@@ -52,32 +55,58 @@ cv::Mat load_image(const DetectArgs& a, std::set<int>& dataset_ids) {
     return m;
   }
   const BopDataset ds(a.dataset);
-  for (const auto& [id, info] : ds.models()) dataset_ids.insert(id);
   const Frame f = ds.load_frame(a.scene, a.frame);
   if (f.rgb.empty()) throw Error(a.dataset + " scene " + std::to_string(a.scene) + " frame " + std::to_string(a.frame) + ": no RGB image");
   return f.rgb;
 }
 
+// The detector's classes bound to the dataset's models (class_binding.hpp), with what did not
+// bind told on stderr.
+detector::ClassBinding bind_dataset(const DetectArgs& a, const BopDataset& ds, const detector::DetectorConfig& cfg) {
+  std::set<int> ids;
+  for (const auto& [id, info] : ds.models()) ids.insert(id);
+  const fs::path folder = ds.root() / "models";
+  detector::ClassBinding b = detector::bind_classes(cfg, folder, detector::model_files(folder, ids), detector::parse_class_map(a.class_map));
+  for (const std::string& line : b.notes()) std::fprintf(stderr, "%s\n", line.c_str());
+  return b;
+}
+
+// The configuration ids to decode: those bound to --objects (dataset ids), or to every model of the dataset.
+std::vector<int> classes_to_decode(const DetectArgs& a, const detector::ClassBinding& b) {
+  std::vector<int> out;
+  if (a.objects.empty()) {
+    for (int id : b.obj_ids()) out.push_back(*b.class_id(id));
+    if (out.empty()) throw Error(a.dataset + "/models: no model is bound to a class of the detector (see the lines above; --class-map binds them)");
+    return out;
+  }
+  for (int id : a.objects) {
+    const auto c = b.class_id(id);
+    if (!c) throw Error("object " + std::to_string(id) + " is not a class of the detector: no class is bound to model " +
+                        std::to_string(id) + " of " + a.dataset + " (--class-map CLASS=" + std::to_string(id) + " binds one)");
+    out.push_back(*c);
+  }
+  return out;
+}
+
 void run_detect(const DetectArgs& a) {
   if (a.out.empty() && a.heatmaps.empty()) throw Error("nothing to write: give --out boxes.json and/or --heatmaps out.png");
-  std::set<int> dataset_ids;
-  const cv::Mat image = load_image(a, dataset_ids);
+  if (a.dataset.empty() && !a.class_map.empty()) throw Error("--class-map needs --dataset (the models to bind the classes to)");
+  const cv::Mat image = load_image(a);
   detector::Detector det(a.model, a.config);
   const auto& cfg = det.config();
+  std::optional<detector::ClassBinding> binding;
+  if (!a.dataset.empty()) binding = bind_dataset(a, BopDataset(a.dataset), cfg);
   detector::DetectOptions opt;
   opt.scales = a.scales;
   opt.min_box = a.min_box;
   opt.max_box = a.max_box;
   opt.min_peak = a.min_peak;
   opt.decode.top_k = a.top_k;
-  opt.decode.obj_ids = a.objects;
-  if (opt.decode.obj_ids.empty() && !dataset_ids.empty()) {
-    opt.decode.obj_ids = detector::classes_with_models(cfg, dataset_ids);
-    if (opt.decode.obj_ids.empty()) throw Error(a.dataset + "/models has none of the detector's object ids");
-  }
+  opt.decode.obj_ids = binding ? classes_to_decode(a, *binding) : a.objects;
   detector::Detection d = detector::detect(det, image, opt);
   const detector::Pyramid& pyr = d.pyramid;
-  BoxMap& boxes = d.boxes;
+  const BoxMap& by_class = d.boxes;  // keyed by the configuration's obj_id
+  const BoxMap boxes = binding ? binding->to_dataset_ids(by_class) : by_class;
   const double t_net = d.network_ms, t_decode = d.decode_ms;
 
   if (!a.quiet) {
@@ -88,11 +117,12 @@ void run_detect(const DetectArgs& a) {
     std::printf("), %zu cells; network over the pyramid %.0f ms, decoding %.0f ms\n", cells, t_net, t_decode);
     std::printf("%8s  %-24s %8s %8s  best box\n", "obj_id", "name", "best c", "boxes");
     for (const auto& c : cfg.classes) {
-      const auto it = boxes.find(c.obj_id);
-      if (it == boxes.end() || it->second.empty()) continue;
+      const auto it = by_class.find(c.obj_id);
+      if (it == by_class.end() || it->second.empty()) continue;
       const Box& b = it->second.front();
-      std::printf("%8d  %-24s %8.4f %8zu  [%.0f %.0f %.0f %.0f]\n", c.obj_id, c.name.c_str(), b.c, it->second.size(),
-                  b.xmin, b.ymin, b.xmax, b.ymax);
+      const std::optional<int> id = binding ? binding->classes[static_cast<size_t>(c.index - 1)].obj_id : std::optional<int>(c.obj_id);
+      std::printf("%8d  %-24s %8.4f %8zu  [%.0f %.0f %.0f %.0f]\n", id.value_or(c.obj_id), c.name.c_str(), b.c,
+                  it->second.size(), b.xmin, b.ymin, b.xmax, b.ymax);
     }
   }
   if (!a.out.empty()) {
@@ -100,10 +130,10 @@ void run_detect(const DetectArgs& a) {
     if (!a.quiet) std::printf("wrote %s\n", a.out.c_str());
   }
   if (!a.heatmaps.empty()) {
-    std::vector<int> shown;
-    for (const auto& [id, list] : boxes) shown.push_back(id);
+    std::vector<int> shown;  // configuration ids, as draw_heatmaps() names classes
+    for (const auto& [id, list] : by_class) shown.push_back(id);
     if (shown.size() > 6) {
-      std::sort(shown.begin(), shown.end(), [&](int x, int y) { return boxes[x].front().c > boxes[y].front().c; });
+      std::sort(shown.begin(), shown.end(), [&](int x, int y) { return by_class.at(x).front().c > by_class.at(y).front().c; });
       shown.resize(6);
     }
     write_image(a.heatmaps, detector::draw_heatmaps(image, pyr, cfg, shown));
@@ -121,18 +151,13 @@ void run_detect_eval(const DetectArgs& a) {
   if (a.recall_k == 0) throw Error("--recall-k must be at least 1");
   const BopDataset ds(a.dataset);
   detector::Detector det(a.model, a.config);
+  const detector::ClassBinding binding = bind_dataset(a, ds, det.config());
   detector::DetectOptions opt;
   opt.scales = a.scales;
   opt.min_box = a.min_box;
   opt.max_box = a.max_box;
   opt.decode.top_k = std::max(a.top_k, a.recall_k);
-  opt.decode.obj_ids = a.objects;
-  if (opt.decode.obj_ids.empty()) {
-    std::set<int> ids;
-    for (const auto& [id, info] : ds.models()) ids.insert(id);
-    opt.decode.obj_ids = detector::classes_with_models(det.config(), ids);
-    if (opt.decode.obj_ids.empty()) throw Error(a.dataset + "/models has none of the detector's object ids");
-  }
+  opt.decode.obj_ids = classes_to_decode(a, binding);
   BoxEvalOptions eo;
   eo.presence_threshold = a.presence;
   eo.recall_k = a.recall_k;
@@ -150,7 +175,7 @@ void run_detect_eval(const DetectArgs& a) {
     const detector::Detection d = detector::detect(det, f.rgb, opt);
     net_ms += d.network_ms + d.decode_ms;
     levels = d.pyramid.levels.size();
-    ev.add(gt_boxes(f, info), d.boxes);
+    ev.add(gt_boxes(f, info), binding.to_dataset_ids(d.boxes));
     if (!a.quiet) {
       std::fprintf(stderr, "\r  frame %zu/%zu  %.0f ms", k + 1, todo.size(), d.network_ms + d.decode_ms);
       std::fflush(stderr);
@@ -205,7 +230,7 @@ void register_detect(CLI::App& app) {
   auto a = std::make_shared<DetectArgs>();
   cmd->add_option("--model", a->model, "Detector ONNX file (its configuration NAME.json beside it)")->capture_default_str();
   cmd->add_option("--config", a->config, "Detector configuration JSON. Default: the ONNX path with .json");
-  cmd->add_option("--dataset", a->dataset, "BOP dataset folder; only classes with a model in DIR/models are output");
+  cmd->add_option("--dataset", a->dataset, "BOP dataset folder; only classes bound to a model of DIR/models are output, under the dataset's ids (each class is bound to the model file with the SHA-256 its configuration records; --class-map for the rest)");
   cmd->add_option("--scene", a->scene, "Scene id")->capture_default_str();
   cmd->add_option("--frame", a->frame, "Image id within the scene")->capture_default_str();
   cmd->add_option("--rgb", a->rgb, "Without --dataset: an 8-bit colour image file");
@@ -215,9 +240,10 @@ void register_detect(CLI::App& app) {
   cmd->add_option("--min-box", a->min_box, "Default pyramid: smallest object box to cover, pixels (fills half of the finest window)")->capture_default_str();
   cmd->add_option("--max-box", a->max_box, "Default pyramid: largest object box to cover, pixels (fills 3/4 of the coarsest window). Default: the image height");
   cmd->add_option("--top-k", a->top_k, "Keep the K most confident boxes per class; 0 = every cell of every level")->capture_default_str();
-  cmd->add_option("--objects", a->objects, "Object ids to output, e.g. 8,14,21 (default: every class)")->delimiter(',');
+  cmd->add_option("--objects", a->objects, "Object ids to output, e.g. 8,14,21 (with --dataset its ids; default: every class, with --dataset every class bound to a model)")->delimiter(',');
+  cmd->add_option("--class-map", a->class_map, "With --dataset: bind classes to dataset ids explicitly, over the hashes: CLASS=OBJ_ID[,...], CLASS a class's \"name\" or \"model\" file name in the detector configuration (e.g. 025_mug=3 or obj_000001.ply=1), OBJ_ID a model of the dataset or none (leave the class unbound)");
   cmd->add_option("--min-peak", a->min_peak, "Leave out classes whose best confidence is below this (0 = none left out)")->capture_default_str();
-  cmd->add_flag("--quiet", a->quiet, "Print nothing but errors");
+  cmd->add_flag("--quiet", a->quiet, "Print nothing but errors and the class-binding warnings (stderr)");
   const char* ev = "Evaluation (stage 1 alone)";
   cmd->add_flag("--eval", a->eval, "Run on every frame of --dataset and score the boxes against the ground truth: presence precision/recall, IoU of the best box, recall at K")->group(ev);
   cmd->add_option("--presence", a->presence, "--eval: the detector alone claims an object when its best box has at least this confidence")->capture_default_str()->group(ev);

@@ -13,32 +13,50 @@ Pipeline::Pipeline(EstimateConfig config, const std::filesystem::path& detector_
       detector_(std::make_unique<detector::Detector>(detector_model)),
       model_(detector_model) {}
 
+void Pipeline::set_class_map(std::vector<detector::ClassMapEntry> class_map) {
+  class_map_ = std::move(class_map);
+  binding_.reset();
+}
+
+const detector::ClassBinding& Pipeline::bind(const ModelLibrary& models) {
+  if (!binding_ || bound_folder_ != models.folder() || bound_ids_ != models.ids()) {
+    binding_.reset();
+    binding_ = detector::bind_classes(detector_->config(), models.folder(), detector::model_files(models.folder(), models.ids()),
+                                      class_map_);
+    bound_folder_ = models.folder();
+    bound_ids_ = models.ids();
+  }
+  return *binding_;
+}
+
 Stage1 Pipeline::detect(const Frame& frame, const ModelLibrary& models, const std::vector<int>& objects) {
   if (frame.rgb.empty()) throw Error("stage 1 needs the frame's colour image, and this frame has none");
   const DetectorBoxOptions& cfg = estimator_.config().detector;
+  const detector::ClassBinding& binding = bind(models);
   detector::DetectOptions opt;
   opt.min_box = cfg.min_box;
   opt.decode.top_k = cfg.top_k;
-  std::set<int> classes;
-  for (const auto& c : detector_->config().classes) classes.insert(c.obj_id);
   Stage1 s;
   if (objects.empty()) {
-    opt.decode.obj_ids = detector::classes_with_models(detector_->config(), models.ids());
-    if (opt.decode.obj_ids.empty())
-      throw Error(model_.string() + ": none of the detector's classes has a model in " + models.folder().string());
+    s.classes = binding.obj_ids();
+    if (s.classes.empty())
+      throw Error(model_.string() + ": none of the detector's classes is bound to a model of " + models.folder().string());
+    for (int id : s.classes) opt.decode.obj_ids.push_back(*binding.class_id(id));
     opt.min_peak = cfg.min_peak;
     s.thresholded = true;
   } else {
     for (int id : objects) {
       if (!models.has(id)) throw Error("object " + std::to_string(id) + " has no model in " + models.folder().string());
-      if (!classes.count(id))
-        throw Error("object " + std::to_string(id) + " is not a class of the detector " + model_.string());
+      const std::optional<int> c = binding.class_id(id);
+      if (!c)
+        throw Error("object " + std::to_string(id) + " is not a class of the detector " + model_.string() +
+                    " (no class is bound to its model; --class-map CLASS=" + std::to_string(id) + " binds one)");
+      opt.decode.obj_ids.push_back(*c);
     }
-    opt.decode.obj_ids = objects;
+    s.classes = objects;
   }
   const detector::Detection d = detector::detect(*detector_, frame.rgb, opt);
-  s.boxes = d.boxes;
-  s.classes = opt.decode.obj_ids;
+  s.boxes = binding.to_dataset_ids(d.boxes);
   s.levels = d.pyramid.levels.size();
   s.seconds = (d.network_ms + d.decode_ms) / 1000.0;
   return s;

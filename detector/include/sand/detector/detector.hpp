@@ -7,7 +7,9 @@
 // "class_prob" 1 x (K+1) x rows x cols with channel 0 = background, and "aspect_prob"
 // 1 x A x rows x cols, softmax inside the graph) and NAME.json, its configuration as written by
 // detector/train/train.py: {"input_size", "width", "stride", "classes": [{"index", "obj_id",
-// "name"}], "aspect_log2_centres": [A], "box_fill", ...}. Every failure (missing or corrupt file,
+// "name", "model", "sha256"}], "aspect_log2_centres": [A], "box_fill", ...}; "model" and "sha256"
+// name the model file each class was trained from and its content hash, by which
+// class_binding.hpp finds the class among a dataset's models (older files have neither). Every failure (missing or corrupt file,
 // outputs that do not match the configuration, an image that is not 8-bit colour) throws
 // sand::Error naming the file or value.
 #include <filesystem>
@@ -25,11 +27,14 @@ namespace sand::detector {
 
 struct ClassInfo {
   int index = 0;      // output channel (1..K; 0 is background)
-  int obj_id = 0;     // the object id boxes are written under
+  int obj_id = 0;     // the object id boxes are written under (class_binding.hpp: until bound to a dataset)
   std::string name;
+  std::string model;   // the model file's name, e.g. "obj_000001.ply"; "" when the file has none
+  std::string sha256;  // SHA-256 of that file's bytes, 64 lowercase hex digits; "" when none
 };
 
 struct DetectorConfig {
+  std::filesystem::path file;       // where it was read from (for messages)
   int input_size = 224;
   double width = 0;                 // width multiplier the model was trained with (informative)
   std::vector<ClassInfo> classes;   // K entries, index 1..K in order
