@@ -690,9 +690,13 @@ TEST_CASE("estimate cli: --boxes detector (the default) runs stage 1 on the fram
   CHECK(rc == 0);
   CHECK(out.find("0 of 6 classes reach --min-peak 1.00") != std::string::npos);
   // A class the detector does not know is a clear error, as is a model file that is not there.
+  // (A byte-for-byte copy of obj_000008.glb would be the gelatin box's class under id 77, bound
+  // by its SHA-256; one byte changed, it is a model of no class.)
   const fs::path models = dir / "models";
   fs::create_directories(models);
-  fs::copy_file(fs::path(ycbv()) / "models" / "obj_000008.glb", models / "obj_000077.glb");
+  std::string glb = read_file(fs::path(ycbv()) / "models" / "obj_000008.glb");
+  glb.back() = static_cast<char>(glb.back() ^ 1);
+  write_file(models / "obj_000077.glb", glb);
   expect_sand_error("estimate --rgb " + frame_dir() + "/rgb/000001.png --depth " + frame_dir() + "/depth/000001.png --camera " +
                         camera_file(dir).string() + " --models " + models.string() + " --objects 77",
                     "object 77 is not a class of the detector");

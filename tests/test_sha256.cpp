@@ -17,7 +17,7 @@ TEST_CASE("sha256: the FIPS 180 example messages") {
   CHECK(sand::sha256_hex("abc") == "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad");
   CHECK(sand::sha256_hex("") == "e3b0c44298fc1c149afbf4c8996fb92427ae41e4649b934ca495991b7852b855");
   // The 448-bit message: two blocks after padding.
-  CHECK(sand::sha256_hex("abcdbcdecdefdefgefghfghighijhijkijkljklmklmnlmnomnonopnopq") ==
+  CHECK(sand::sha256_hex("abcdbcdecdefdefgefghfghighijhijkijkljklmklmnlmnomnopnopq") ==
         "248d6a61d20638b8e5c026930c3e6039a33ce45964ff2167f6ecedd419db06c1");
   // One million 'a', in one call and in 1000 calls.
   const std::string a1000(1000, 'a');
@@ -64,5 +64,5 @@ TEST_CASE("sha256: a file's digest is hashlib's, and a missing file is a clear e
   const fs::path dir = sand::test::temp_dir("sha256");
   sand::test::write_file(dir / "abc.txt", "abc");
   CHECK(sand::sha256_file_hex(dir / "abc.txt") == "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad");
-  CHECK(sand::test::error_of([&] { (void)sand::sha256_file_hex(dir / "none.ply"); }).find("none.ply: cannot open") == 0);
+  CHECK(sand::test::error_of([&] { (void)sand::sha256_file_hex(dir / "none.ply"); }) == (dir / "none.ply").string() + ": cannot open to hash");
 }
