@@ -147,7 +147,7 @@ TEST_CASE("class binding: the map's syntax") {
   CHECK(m[2].obj_id == 12);
   for (const char* bad : {"025_mug", "=3", "025_mug=", "025_mug=x", "025_mug=-1", "a=1,,b=2", "a=99999999999"}) {
     CAPTURE(bad);
-    CHECK(error_of([&] { (void)parse_class_map(bad); }).find("--class-map: ") == 0);
+    CHECK(error_of([&] { (void)parse_class_map(bad); }).find("class map: ") == 0);
   }
 }
 
@@ -261,7 +261,16 @@ TEST_CASE("class binding cli: --class-map, its errors, and an edited model that 
   sand::test::expect_sand_error("detect --rgb " + (ds / "test" / "000000" / "rgb" / "000001.png").string() + " --out " +
                                     (dir / "x.json").string() + " --class-map 025_mug=1",
                                 "--class-map needs --dataset");
-  sand::test::expect_sand_error("estimate --quiet --dataset " + ds.string() + " --boxes gt --class-map 025_mug=1", "needs --boxes detector");
+  // sand estimate takes the map in its configuration (detector.class_map), and binds by it.
+  const fs::path cfg = dir / "map.json";
+  sand::test::write_file(cfg, "{\"detector\": {\"class_map\": \"025_mug=1\"}}\n");
+  sand::test::expect_sand_error("estimate --quiet --dataset " + ds.string() + " --boxes detector --config " + cfg.string(),
+                                "are both bound to model 1");
+  sand::test::write_file(cfg, "{\"detector\": {\"class_map\": \"025_mug\"}}\n");
+  sand::test::expect_sand_error("estimate --quiet --dataset " + ds.string() + " --boxes detector --config " + cfg.string(),
+                                "class map: \"025_mug\" has no '='");
+  sand::test::write_file(cfg, "{\"detector\": {\"class_map\": 3}}\n");
+  sand::test::expect_sand_error("estimate --quiet --dataset " + ds.string() + " --config " + cfg.string(), "must be a string");
 
   // One byte of obj_000005.ply changed: the can's class binds to nothing, both are named.
   const fs::path can = ds / "models" / "obj_000005.ply";

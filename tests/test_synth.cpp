@@ -12,6 +12,7 @@
 
 #include <opencv2/imgcodecs.hpp>
 
+#include "sand/detector/class_binding.hpp"
 #include "sand/engine/cpu_raster.hpp"
 #include "sand/engine/error.hpp"
 #include "sand/io/bop.hpp"
@@ -240,6 +241,23 @@ TEST_CASE("synth scenes: same seed gives a byte-identical dataset, BopDataset re
   CHECK(ds.models().size() == 4);
   CHECK(ds.model_info(14).name == "025_mug");
   CHECK(ds.model_info(108).name == "driller");
+  // The models are their sources byte for byte, so the shipped detector's classes (trained with
+  // these ids) bind to them by SHA-256 under the same ids (sand/detector/class_binding.hpp).
+  CHECK(test::read_file(a / "models" / "obj_000108.ply") == test::read_file(test::assets() / "lmo-models" / "models" / "obj_000008.ply"));
+  CHECK(test::read_file(a / "models" / "obj_000014.glb") == test::read_file(test::assets() / "ycbv-real" / "models" / "obj_000014.glb"));
+  {
+    const auto config = detector::read_detector_config(test::assets() / "detector" / "sand_fcn.json");
+    std::set<int> ids;
+    for (const auto& [id, info] : ds.models()) ids.insert(id);
+    const auto binding = detector::bind_classes(config, a / "models", detector::model_files(a / "models", ids));
+    CHECK(binding.obj_ids() == std::vector<int>{8, 14, 101, 108});  // the configuration's order
+    for (const auto& c : binding.classes)
+      if (c.obj_id) {
+        CHECK(c.by == detector::BoundBy::sha256);
+        CHECK(*c.obj_id == c.class_id);
+      }
+    CHECK(binding.unbound_models.empty());
+  }
   REQUIRE(ds.scenes() == std::vector<int>{0});
   REQUIRE(ds.frames(0) == std::vector<int>{0});
   const Frame f = ds.load_frame(0, 0);

@@ -50,7 +50,7 @@ std::vector<ClassMapEntry> parse_class_map(const std::string& text) {
     const std::string item = trim(text.substr(start, comma == std::string::npos ? std::string::npos : comma - start));
     const size_t eq = item.rfind('=');
     const auto bad = [&](const std::string& why) {
-      return Error("--class-map: \"" + item + "\" " + why + " (expected CLASS=OBJ_ID or CLASS=none, CLASS a class's name or model file name)");
+      return Error("class map: \"" + item + "\" " + why + " (expected CLASS=OBJ_ID or CLASS=none, CLASS a class's name or model file name)");
     };
     if (eq == std::string::npos) throw bad("has no '='");
     ClassMapEntry e;
@@ -110,18 +110,18 @@ ClassBinding bind_classes(const DetectorConfig& config, const fs::path& folder, 
     if (hit.empty()) {
       std::vector<std::string> known;
       for (const auto& c : b.classes) known.push_back(c.model.empty() || c.model == c.name ? c.name : c.name + " or " + c.model);
-      throw Error("--class-map: no class of " + where + " is named \"" + e.klass + "\" (by name or model file: " + join(known) + ")");
+      throw Error("class map: no class of " + where + " is named \"" + e.klass + "\" (by name or model file: " + join(known) + ")");
     }
     if (hit.size() > 1) {
       std::vector<std::string> names;
       for (size_t i : hit) names.push_back(b.classes[i].name);
-      throw Error("--class-map: \"" + e.klass + "\" is the model file of " + std::to_string(hit.size()) + " classes (" +
+      throw Error("class map: \"" + e.klass + "\" is the model file of " + std::to_string(hit.size()) + " classes (" +
                   join(names) + "); name the class instead");
     }
     BoundClass& c = b.classes[hit[0]];
-    if (mapped[hit[0]]) throw Error("--class-map: class " + label(c) + " is mapped twice");
+    if (mapped[hit[0]]) throw Error("class map: class " + label(c) + " is mapped twice");
     if (e.obj_id && !files.count(*e.obj_id))
-      throw Error("--class-map: " + e.klass + "=" + std::to_string(*e.obj_id) + ": " + folder.string() + " has no model " +
+      throw Error("class map: " + e.klass + "=" + std::to_string(*e.obj_id) + ": " + folder.string() + " has no model " +
                   std::to_string(*e.obj_id) + " (its models: " + id_list(files) + ")");
     mapped[hit[0]] = true;
     c.mapped = true;

@@ -44,7 +44,6 @@ struct EstimateArgs {
   std::string rgb, depth, camera, models;
   std::string boxes = "detector", objects;
   std::string detector_model = default_detector_model().string();  // --boxes detector
-  std::string class_map;                                            // --boxes detector: --class-map
   // What the run uses: the preset of --weight / --search, then --config, then the flags given.
   EstimateConfig cfg;
   std::string out_csv, out_json, overlay;
@@ -56,8 +55,7 @@ struct EstimateArgs {
 // What a run keeps for all its frames: the dataset, the models (meshes loaded once), the device,
 // and stage 1's network with --boxes detector.
 struct Session {
-  explicit Session(const EstimateArgs& args) : a(args), class_map(detector::parse_class_map(args.class_map)) {
-    if (!class_map.empty() && a.boxes != "detector") throw Error("--class-map binds the detector's classes: it needs --boxes detector");
+  explicit Session(const EstimateArgs& args) : a(args) {
     if (a.dataset.empty()) {
       if (a.depth.empty() || a.camera.empty() || a.models.empty())
         throw Error("give either --dataset, or --depth, --camera and --models (and --rgb for the overlay)");
@@ -80,7 +78,6 @@ struct Session {
     if (pipeline) return pipeline->estimator();
     if (a.boxes == "detector") {
       pipeline = std::make_unique<Pipeline>(a.cfg, a.detector_model, context_options(a.device));
-      pipeline->set_class_map(class_map);
       return pipeline->estimator();
     }
     if (!estimator) estimator = std::make_unique<Estimator>(a.cfg, context_options(a.device));
@@ -96,7 +93,6 @@ struct Session {
   }
 
   const EstimateArgs& a;
-  std::vector<detector::ClassMapEntry> class_map;
   bool bound = false;
   std::optional<BopDataset> dataset;
   std::unique_ptr<ModelLibrary> models;
@@ -195,8 +191,7 @@ void register_estimate(CLI::App& app) {
   cmd->add_option("--models", a->models, "Without --dataset: folder of obj_XXXXXX.{glb,gltf,ply} (+ models_info.json)")->group(in);
   const char* bx = "Boxes";
   cmd->add_option("--boxes", a->boxes, "detector (stage 1 on the RGB image: both stages from RGB-D alone), gt (ground-truth bbox_visib, or mask_visib: stage 2 alone) or a JSON file {\"<obj_id>\": [{xmin, ymin, xmax, ymax, c}]} (sand detect writes one); boxes are clipped to the image")->capture_default_str()->group(bx);
-  cmd->add_option("--objects", a->objects, "Objects to look for, e.g. 8,14,21. Default: every object with boxes; with --boxes detector, every detector class bound to a model (--class-map) whose best confidence reaches --min-peak")->group(bx);
-  cmd->add_option("--class-map", a->class_map, "With --boxes detector: bind detector classes to model ids explicitly, over the hashes: CLASS=OBJ_ID[,...], CLASS a class's \"name\" or \"model\" file name in the detector configuration (e.g. 025_mug=3 or obj_000001.ply=1), OBJ_ID a model of --dataset / --models or none (leave the class unbound). Each other class is bound to the model file whose SHA-256 its configuration records, whatever its id")->group(bx);
+  cmd->add_option("--objects", a->objects, "Objects to look for, e.g. 8,14,21. Default: every object with boxes; with --boxes detector, every detector class bound to a model whose best confidence reaches --min-peak (each class is bound to the model file with the SHA-256 its configuration records, whatever its id; by hand: --config's detector.class_map, as sand detect --class-map)")->group(bx);
   cmd->add_option("--detector", a->detector_model, "With --boxes detector: the stage-1 model (NAME.onnx, configuration NAME.json beside it)")->capture_default_str()->group(bx);
   auto flags = std::make_shared<EstimateFlags>();
   cmd->add_option("--min-peak", flags->min_peak, "With --boxes detector and no --objects: look for the classes whose best box confidence is at least this (0..1; default 0.2)")->check(CLI::Range(0.0, 1.0))->group(bx);

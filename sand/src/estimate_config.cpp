@@ -77,7 +77,10 @@ json to_json_value(const T& v) {
 template <class T>
 void read_value(const json& j, const std::string& name, T& out) {
   const auto bad = [&](const char* what) { throw Error(name + " must be " + what + ", got " + j.dump()); };
-  if constexpr (std::is_same_v<T, WeightKind>) {
+  if constexpr (std::is_same_v<T, std::string>) {
+    if (!j.is_string()) bad("a string");
+    out = j.get<std::string>();
+  } else if constexpr (std::is_same_v<T, WeightKind>) {
     if (j == "sand") out = WeightKind::sand;
     else if (j == "paper") out = WeightKind::paper;
     else bad("\"sand\" or \"paper\"");
@@ -114,6 +117,7 @@ void visit_detector(DetectorBoxOptions& d, F&& f) {
   f("min_peak", d.min_peak);
   f("top_k", d.top_k);
   f("min_box", d.min_box);
+  f("class_map", d.class_map);
 }
 
 template <class F>

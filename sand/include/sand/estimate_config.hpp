@@ -5,7 +5,7 @@
 // JSON (`sand estimate --config FILE`, `--print-config`):
 //   {"filter": {the keys of a results JSON's "params" block (sand/io/results.hpp), units in the
 //               names: "epsilon_m", "sigma_r0_deg", ...},
-//    "detector": {"min_peak", "top_k", "min_box"},
+//    "detector": {"min_peak", "top_k", "min_box", "class_map"},
 //    "box_noise": {"jitter", "distractors"},
 //    "polish": {"icp", "iterations"},
 //    "seeds": {"fpfh"}}
@@ -26,6 +26,9 @@ struct DetectorBoxOptions {
   double min_peak = 0.2;  // classes whose best box confidence is under this are not looked for (0..1)
   size_t top_k = 100;     // boxes per class passed to stage 2 (0 = every cell of every level)
   double min_box = 40;    // pixels: the smallest object box the pyramid covers
+  // Detector classes bound to model ids by hand, over the models' SHA-256:
+  // "CLASS=OBJ_ID[,...]" (sand/detector/class_binding.hpp parse_class_map; "" = none).
+  std::string class_map;
 };
 
 // An ICP polish of each present estimate after the filter (issue 24 item 2; off by default):

@@ -41,7 +41,8 @@ class Pipeline {
   // Computed on first use per models folder and kept; detect() and estimate() use it. Throws
   // sand::Error as bind_classes() does.
   const detector::ClassBinding& bind(const ModelLibrary& models);
-  // Explicit bindings (`--class-map`) applied over the hashes from then on.
+  // Explicit bindings applied over the hashes from then on, in place of config.detector.class_map
+  // (which the constructor parses; a malformed map throws sand::Error there).
   void set_class_map(std::vector<detector::ClassMapEntry> class_map);
 
   // Stage 1. `objects` empty: every detector class bound to a model of `models` whose best box

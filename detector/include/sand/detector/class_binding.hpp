@@ -8,7 +8,8 @@
 // objects of a real BOP LM-O dataset (obj_000001.ply ...) as they come.
 //
 // In order, for each class:
-//   1. a class-map entry (`--class-map CLASS=OBJ_ID`) binds it to that dataset id, or leaves it
+//   1. a class-map entry (`sand detect --class-map CLASS=OBJ_ID`, sand estimate's configuration
+//      key detector.class_map) binds it to that dataset id, or leaves it
 //      unbound (`CLASS=none`), whatever its hash;
 //   2. else a class with "sha256" is bound to the model of that hash, or to none;
 //   3. else (a configuration older than class binding) the class is bound to the dataset model
