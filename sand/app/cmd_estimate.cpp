@@ -84,7 +84,16 @@ struct Session {
     return *estimator;
   }
 
+  // The detector's classes bound to the models (once: the models do not change between frames),
+  // what did not bind told on stderr.
+  void bind() {
+    if (bound) return;
+    for (const std::string& line : pipeline->bind(*models).notes()) std::fprintf(stderr, "%s\n", line.c_str());
+    bound = true;
+  }
+
   const EstimateArgs& a;
+  bool bound = false;
   std::optional<BopDataset> dataset;
   std::unique_ptr<ModelLibrary> models;
   std::unique_ptr<Pipeline> pipeline;    // --boxes detector
@@ -106,6 +115,7 @@ FrameResult estimate_frame(Session& s, int scene, int im, const std::string& ove
     if (frame.rgb.empty())
       throw Error("--boxes detector needs the colour image (--rgb, or a dataset frame with rgb/); give --boxes gt or a boxes JSON file");
     s.stage2();
+    s.bind();
     const Stage1 st = s.pipeline->detect(frame, *s.models, opt.objects);
     print_stage1(st, a.cfg.detector.min_peak);
     boxes = st.boxes;
@@ -181,7 +191,7 @@ void register_estimate(CLI::App& app) {
   cmd->add_option("--models", a->models, "Without --dataset: folder of obj_XXXXXX.{glb,gltf,ply} (+ models_info.json)")->group(in);
   const char* bx = "Boxes";
   cmd->add_option("--boxes", a->boxes, "detector (stage 1 on the RGB image: both stages from RGB-D alone), gt (ground-truth bbox_visib, or mask_visib: stage 2 alone) or a JSON file {\"<obj_id>\": [{xmin, ymin, xmax, ymax, c}]} (sand detect writes one); boxes are clipped to the image")->capture_default_str()->group(bx);
-  cmd->add_option("--objects", a->objects, "Objects to look for, e.g. 8,14,21. Default: every object with boxes; with --boxes detector, every detector class with a model whose best confidence reaches --min-peak")->group(bx);
+  cmd->add_option("--objects", a->objects, "Objects to look for, e.g. 8,14,21. Default: every object with boxes; with --boxes detector, every detector class bound to a model whose best confidence reaches --min-peak (each class is bound to the model file with the SHA-256 its configuration records, whatever its id; by hand: --config's detector.class_map, as sand detect --class-map)")->group(bx);
   cmd->add_option("--detector", a->detector_model, "With --boxes detector: the stage-1 model (NAME.onnx, configuration NAME.json beside it)")->capture_default_str()->group(bx);
   auto flags = std::make_shared<EstimateFlags>();
   cmd->add_option("--min-peak", flags->min_peak, "With --boxes detector and no --objects: look for the classes whose best box confidence is at least this (0..1; default 0.2)")->check(CLI::Range(0.0, 1.0))->group(bx);
