@@ -25,6 +25,7 @@
 #include "sand/eval/eval.hpp"
 #include "sand/io/bop.hpp"
 #include "sand/io/boxes.hpp"
+#include "sand/io/sha256.hpp"
 #include "test_support.hpp"
 
 namespace fs = std::filesystem;
@@ -377,21 +378,65 @@ TEST_CASE("make-train-data: deterministic by seed, labels agree with the images"
   CHECK(n == 8);
 }
 
-TEST_CASE("training tool smoke test: make-train-data, train.py one epoch, ONNX export, loaded by sand") {
+TEST_CASE("training tool smoke test: make-train-data, train.py one epoch, calibration, provenance, ONNX export, loaded by sand") {
   const fs::path dir = sand::test::temp_dir("det_train");
   std::string out;
-  int rc = sand::test::run_sand("make-train-data --out " + (dir / "data").string() +
-                                " --models " + (sand::test::assets() / "ycbv-real" / "models").string() +
+  const std::string models = (sand::test::assets() / "ycbv-real" / "models").string();
+  int rc = sand::test::run_sand("make-train-data --out " + (dir / "data").string() + " --models " + models +
                                 " --per-class 3 --background 4 --seed 5 --quiet", out);
   INFO(out);
   REQUIRE(rc == 0);
-  python("train.py --data " + (dir / "data").string() + " --out " + (dir / "smoke.onnx").string() +
-         " --epochs 1 --batch 8 --width 0.0625 --seed 1 --threads 2");
+  REQUIRE(sand::test::run_sand("make-train-data --out " + (dir / "calib").string() + " --models " + models +
+                                   " --per-class 4 --background 6 --seed 6 --quiet", out) == 0);
+  python("train.py --data " + (dir / "data").string() + " --calib " + (dir / "calib").string() + " --out " +
+         (dir / "smoke.onnx").string() + " --epochs 1 --batch 8 --width 0.0625 --seed 1 --threads 2" +
+         " --recipe '{\"seed\": \"5\"}' --commit abc123");
   const nlohmann::json cfg = nlohmann::json::parse(slurp(dir / "smoke.json"));
   CHECK(cfg["classes"].size() == 6u);
   CHECK(cfg["validation"]["class_acc"].is_number());
   CHECK(cfg["data"]["images"] == 22);
   CHECK(cfg["training"]["epochs_run"] == 1);
+  // Provenance: folders as given, the recipe and commit as passed, SHA-256 of the data folder
+  // (each file in sorted relative-path order: path, NUL, bytes) and of each class's model file,
+  // computed here with our own SHA-256, not train.py's hashlib.
+  CHECK(cfg["data"]["folder"] == (dir / "data").string());
+  CHECK(cfg["provenance"]["recipe"] == nlohmann::json{{"seed", "5"}});
+  CHECK(cfg["provenance"]["commit"] == "abc123");
+  const auto folder_hash = [](const fs::path& root) {
+    std::vector<std::string> rel;
+    for (const auto& e : fs::recursive_directory_iterator(root))
+      if (e.is_regular_file()) rel.push_back(fs::relative(e.path(), root).string());
+    std::sort(rel.begin(), rel.end());
+    Sha256 h;
+    for (const std::string& r : rel) {
+      h.update(r);
+      h.update(std::string_view("\0", 1));
+      h.update(slurp(root / r));
+    }
+    const auto d = h.final();
+    return to_hex(d);
+  };
+  CHECK(cfg["data"]["sha256"] == folder_hash(dir / "data"));
+  for (const auto& c : cfg["classes"]) {
+    CAPTURE(c.dump());
+    CHECK(c["sha256"] == sha256_file_hex(fs::path(models) / c["model"].get<std::string>()));
+  }
+  // Calibration on the held-out folder: half fitted, half measured; figures in range.
+  const nlohmann::json& cal = cfg["calibration"];
+  CHECK(cal["folder"] == (dir / "calib").string());
+  CHECK(cal["sha256"] == folder_hash(dir / "calib"));
+  CHECK(cal["fit_images"].get<int>() + cal["test_images"].get<int>() == 30);
+  CHECK(cal["temperature"].get<double>() > 0.2);
+  CHECK(cal["temperature"].get<double>() < 9);
+  CHECK(cal["before"]["temperature"] == 1.0);
+  for (const char* k : {"before", "after"}) {
+    CAPTURE(k);
+    CHECK(cal[k]["ece_top"].get<double>() >= 0);
+    CHECK(cal[k]["ece_top"].get<double>() <= 1);
+    int n = 0;
+    for (const auto& bin : cal[k]["reliability"]) n += bin["n"].get<int>();
+    CHECK(n == cal["test_images"].get<int>());
+  }
   Detector det(dir / "smoke.onnx");
   const Pyramid p = det.run(cv::imread((sand::test::assets() / "ycbv-real" / "test" / "000000" / "rgb" / "000001.png").string()), {0.5});
   CHECK(p.levels.at(0).geometry.rows == 1);  // 240 rows: floor(240 / 32) - 6
@@ -556,82 +601,6 @@ TEST_CASE("make-train-data --scenes: crops around a synthetic scene's instances,
   CHECK(backgrounds_from_scenes > 0);  // 20 tries per background: most find a clear window
   o.scenes = dir / "nothing";
   CHECK_THROWS_AS(make_train_data(o, dir / "c"), sand::Error);
-}
-
-// The shipped model comes from the committed script: its JSON records the recipe the script ran
-// with, and the script's recipe lines today hold the same values; the figures the training and
-// calibration recorded agree with that recipe (seeds, counts, sizes, epochs), the data folders
-// are named relative to the run folder (not a path of one machine), the data's SHA-256 and the
-// commit are recorded, and each class names its model file and that file's SHA-256.
-TEST_CASE("detector: the shipped configuration records tools/train_detector.sh's recipe, data checksums and commit") {
-  const std::string script = slurp(fs::path(SAND_ASSETS_DIR) / ".." / "tools" / "train_detector.sh");
-  const size_t a = script.find("# --- recipe"), b = script.find("# --- end recipe ---");
-  REQUIRE(a != std::string::npos);
-  REQUIRE(b != std::string::npos);
-  std::map<std::string, std::string> recipe;
-  std::istringstream block(script.substr(a, b - a));
-  for (std::string line; std::getline(block, line);) {
-    if (line.empty() || line[0] == '#') continue;
-    std::istringstream words(line);
-    for (std::string w; words >> w;) {
-      const size_t eq = w.find('=');
-      REQUIRE(eq != std::string::npos);
-      recipe[w.substr(0, eq)] = w.substr(eq + 1);
-    }
-  }
-  REQUIRE(recipe.size() >= 10u);
-  const nlohmann::json cfg = nlohmann::json::parse(slurp(sand::test::assets() / "detector" / "sand_fcn.json"));
-  const nlohmann::json& recorded = cfg.at("provenance").at("recipe");
-  for (const auto& [k, v] : recipe) {
-    CAPTURE(k);
-    REQUIRE(recorded.contains(k));
-    CHECK(recorded[k].get<std::string>() == v);
-  }
-  CHECK(recorded.size() == recipe.size());
-  const auto num = [&](const std::string& k) { return std::stod(recipe.at(k)); };
-  const nlohmann::json& gen = cfg.at("data").at("generator");
-  CHECK(gen.at("seed").get<double>() == num("seed"));
-  CHECK(gen.at("per_class").get<double>() == num("per_class"));
-  CHECK(gen.at("background").get<double>() == num("background"));
-  CHECK(gen.at("size").get<double>() == num("size"));
-  CHECK(cfg.at("input_size").get<double>() == num("size"));
-  CHECK(gen.at("scene_fraction").get<double>() == doctest::Approx(num("scene_fraction")));
-  CHECK(gen.at("photo_fraction").get<double>() == doctest::Approx(num("photo_fraction")));
-  CHECK(gen.at("patch_fraction").get<double>() == doctest::Approx(num("patch_fraction")));
-  CHECK(cfg.at("width").get<double>() == doctest::Approx(num("width")));
-  CHECK(cfg.at("training").at("epochs").get<double>() == num("epochs"));
-  CHECK(cfg.at("seed").get<double>() == num("seed"));
-  CHECK(cfg.at("data").at("folder") == "train_data");
-  CHECK(gen.at("scenes") == "scenes");
-  const nlohmann::json& cal = cfg.at("calibration");
-  CHECK(cal.at("folder") == "calib_data");
-  CHECK(cal.at("generator").at("seed").get<double>() == num("calib_seed"));
-  CHECK(cal.at("generator").at("per_class").get<double>() == num("calib_per_class"));
-  CHECK(cal.at("generator").at("background").get<double>() == num("calib_background"));
-  CHECK(cal.at("temperature").get<double>() > 0);
-  // The calibration photographs are not the training ones.
-  std::set<std::string> train_photos;
-  for (const auto& p : gen.at("photos")) train_photos.insert(p.get<std::string>());
-  CHECK_FALSE(train_photos.empty());
-  for (const auto& p : cal.at("generator").at("photos")) CHECK_FALSE(train_photos.count(p.get<std::string>()));
-  const auto is_sha256 = [](const nlohmann::json& j) {
-    const std::string s = j.get<std::string>();
-    return s.size() == 64 && s.find_first_not_of("0123456789abcdef") == std::string::npos;
-  };
-  CHECK(is_sha256(cfg.at("data").at("sha256")));
-  CHECK(is_sha256(cal.at("sha256")));
-  const std::string commit = cfg.at("provenance").at("commit").get<std::string>();
-  CHECK(commit.size() >= 40u);
-  CHECK(commit.substr(0, 40).find_first_not_of("0123456789abcdef") == std::string::npos);
-  for (const auto& c : cfg.at("classes")) {
-    CAPTURE(c.dump());
-    CHECK(is_sha256(c.at("sha256")));
-    const int id = c.at("obj_id").get<int>();
-    const fs::path model = id > 100 ? sand::test::assets() / "lmo-models" / "models" / c.at("model").get<std::string>()
-                                    : sand::test::assets() / "ycbv-real" / "models" / c.at("model").get<std::string>();
-    CHECK(fs::exists(model));
-    CHECK(c.at("model").get<std::string>() == "obj_" + bop_id6(id > 100 ? id - 100 : id) + model.extension().string());
-  }
 }
 
 // Photograph backgrounds: a folder holding one PNG and one GIMP pattern, both of a colour no

@@ -48,6 +48,8 @@ mkdir -p "$(dirname "$out")"
 out=$(cd "$(dirname "$out")" && pwd)/$(basename "$out")
 cd "$run"  # the configuration records the data folders relative to the run folder
 start=$(date +%s)
+commit=$(git -C "$root" rev-parse HEAD 2>/dev/null || echo unknown)
+[ -z "$(git -C "$root" status --porcelain --untracked-files=no 2>/dev/null)" ] || commit="$commit-dirty"
 echo "== sand make-scenes: $scenes scenes, seed $scene_seed -> $run/scenes"
 "$build/sand/sand" make-scenes --out scenes --seed "$scene_seed" --scenes "$scenes"
 echo "== sand make-train-data: $per_class crops per class ($scene_fraction of them from the scenes) + $background backgrounds, ${size}x${size}, seed $seed -> $run/train_data"
@@ -64,5 +66,5 @@ recipe=$(printf '{"seed": "%s", "size": "%s", "per_class": "%s", "background": "
 echo "== train.py: width $width, $epochs epochs, AdamW, calibrated on calib_data -> $out"
 /usr/bin/python3 "$root/detector/train/train.py" --data train_data --calib calib_data --out "$out" --width "$width" \
   --epochs "$epochs" --optimizer adam --dropout 0.1 --seed "$seed" --threads "${SAND_TRAIN_THREADS:-$(nproc)}" \
-  --recipe "$recipe"
+  --recipe "$recipe" --commit "$commit"
 echo "== done in $(( $(date +%s) - start )) s: $out and ${out%.onnx}.json"

@@ -289,6 +289,7 @@ def main():
     ap.add_argument("--calib", default=None,
                     help="held-out make-train-data folder (another seed and other photographs) to fit and "
                          "measure the softmax temperature on; without it the model is left uncalibrated")
+    ap.add_argument("--commit", default=None, help="the commit the calling script ran at (default: this checkout's HEAD at the start)")
     ap.add_argument("--recipe", default=None, help="JSON object of the calling script's settings, recorded as is")
     args = ap.parse_args()
     if args.lr is None:
@@ -299,6 +300,8 @@ def main():
         fail("--val-fraction must be in [0, 1)")
 
     t_start = time.time()
+    # At the start (or the caller's, --commit): a commit made while this trains did not make the data.
+    commit = args.commit or git_commit()
     torch.set_num_threads(args.threads)
     torch.manual_seed(args.seed)
     random.seed(args.seed)
@@ -427,7 +430,7 @@ def main():
                        "chance_aspect_acc": chance_aspect,
                        "confusion": conf.tolist() if conf is not None else None},
         "calibration": calibration,
-        "provenance": {"commit": git_commit(), "command": [os.path.basename(sys.argv[0])] + sys.argv[1:],
+        "provenance": {"commit": commit, "command": [os.path.basename(sys.argv[0])] + sys.argv[1:],
                        "recipe": json.loads(args.recipe) if args.recipe else None},
         "total_seconds": time.time() - t_start,
     }
