@@ -485,11 +485,15 @@ TEST_CASE("train.py holds out whole scenes: no scene has crops on both sides of 
 // The shipped model (tools/train_detector.sh wrote it; CI does not train). Two checks that can
 // fail: on fresh crops of the training distribution (seeds the training never saw; scene crops
 // as the model's JSON says it was trained, from fresh scenes) the class of each crop's single cell
-// is right nearly as often as the held-out validation said (0.933 for the model trained without
-// scene crops; 0.906 for the shipped one, trained with crops of 300 scenes and validated on 30
-// held-out scenes, which scores 0.871 here; 0.85 leaves room for the sampling noise of 210 crops), and on the bundled real frames
-// every present object has a good box (IoU > 0.5 with bbox_visib) among its 300 best (what the
-// shipped model reached: see the README; the synthetic-to-real gap is large).
+// is right about as often as the held-out validation recorded in the model's JSON said, within
+// 2.5 standard errors of 210 crops (0.075 at an accuracy near 0.77). The crops here have
+// procedural backgrounds only (CI does not install the photograph packages; 30 % of the training
+// backgrounds were procedural). Models so far: 0.933 recorded / no scene crops; 0.906 recorded /
+// 0.871 here (scene crops, procedural backgrounds); 0.766 recorded / 0.733 here (the
+// photographic recipe, whose validation crops hold photographs, occluders and camera effects).
+// On the bundled real frames every present object has a good box (IoU > 0.5 with bbox_visib)
+// among its 300 best, the mug among its 20 best (what the models reached: see docs/detector.md;
+// the synthetic-to-real gap is large).
 TEST_CASE("detector: the shipped model classifies fresh training-like crops and boxes the real objects") {
   const fs::path onnx = sand::test::assets() / "detector" / "sand_fcn.onnx";
   Detector det(onnx);
@@ -529,8 +533,9 @@ TEST_CASE("detector: the shipped model classifies fresh training-like crops and 
   }
   REQUIRE(n == 15 * 14);
   const double acc = double(right) / n;
-  MESSAGE("shipped model, fresh crops: class accuracy " << acc);
-  CHECK(acc >= 0.85);
+  const double recorded = model_json.at("validation").at("class_acc").get<double>();
+  MESSAGE("shipped model, fresh crops: class accuracy " << acc << " (its validation recorded " << recorded << ")");
+  CHECK(acc >= recorded - 0.075);
 
   const BopDataset ds(sand::test::ycbv());
   for (int im : {1, 2}) {
@@ -543,9 +548,15 @@ TEST_CASE("detector: the shipped model classifies fresh training-like crops and 
     for (int id : {8, 14, 21}) {
       CAPTURE(im);
       CAPTURE(id);
-      double best = 0;
-      for (const Box& b : d.boxes.at(id)) best = std::max(best, sand::box_iou(b, gt.at(id).at(0)));
+      double best = 0, best20 = 0;
+      const auto& list = d.boxes.at(id);
+      for (size_t k = 0; k < list.size(); ++k) {
+        const double v = sand::box_iou(list[k], gt.at(id).at(0));
+        best = std::max(best, v);
+        if (k < 20) best20 = std::max(best20, v);
+      }
       CHECK(best > 0.5);
+      if (id == 14) CHECK(best20 > 0.5);
     }
   }
 }
@@ -601,6 +612,82 @@ TEST_CASE("make-train-data --scenes: crops around a synthetic scene's instances,
   CHECK(backgrounds_from_scenes > 0);  // 20 tries per background: most find a clear window
   o.scenes = dir / "nothing";
   CHECK_THROWS_AS(make_train_data(o, dir / "c"), sand::Error);
+}
+
+// The shipped model comes from the committed script: its JSON records the recipe the script ran
+// with, and the script's recipe lines today hold the same values; the figures the training and
+// calibration recorded agree with that recipe (seeds, counts, sizes, epochs), the data folders
+// are named relative to the run folder (not a path of one machine), the data's SHA-256 and the
+// commit are recorded, and each class names its model file and that file's SHA-256.
+TEST_CASE("detector: the shipped configuration records tools/train_detector.sh's recipe, data checksums and commit") {
+  const std::string script = slurp(fs::path(SAND_ASSETS_DIR) / ".." / "tools" / "train_detector.sh");
+  const size_t a = script.find("# --- recipe"), b = script.find("# --- end recipe ---");
+  REQUIRE(a != std::string::npos);
+  REQUIRE(b != std::string::npos);
+  std::map<std::string, std::string> recipe;
+  std::istringstream block(script.substr(a, b - a));
+  for (std::string line; std::getline(block, line);) {
+    if (line.empty() || line[0] == '#') continue;
+    std::istringstream words(line);
+    for (std::string w; words >> w;) {
+      const size_t eq = w.find('=');
+      REQUIRE(eq != std::string::npos);
+      recipe[w.substr(0, eq)] = w.substr(eq + 1);
+    }
+  }
+  REQUIRE(recipe.size() >= 10u);
+  const nlohmann::json cfg = nlohmann::json::parse(slurp(sand::test::assets() / "detector" / "sand_fcn.json"));
+  const nlohmann::json& recorded = cfg.at("provenance").at("recipe");
+  for (const auto& [k, v] : recipe) {
+    CAPTURE(k);
+    REQUIRE(recorded.contains(k));
+    CHECK(recorded[k].get<std::string>() == v);
+  }
+  CHECK(recorded.size() == recipe.size());
+  const auto num = [&](const std::string& k) { return std::stod(recipe.at(k)); };
+  const nlohmann::json& gen = cfg.at("data").at("generator");
+  CHECK(gen.at("seed").get<double>() == num("seed"));
+  CHECK(gen.at("per_class").get<double>() == num("per_class"));
+  CHECK(gen.at("background").get<double>() == num("background"));
+  CHECK(gen.at("size").get<double>() == num("size"));
+  CHECK(cfg.at("input_size").get<double>() == num("size"));
+  CHECK(gen.at("scene_fraction").get<double>() == doctest::Approx(num("scene_fraction")));
+  CHECK(gen.at("photo_fraction").get<double>() == doctest::Approx(num("photo_fraction")));
+  CHECK(gen.at("patch_fraction").get<double>() == doctest::Approx(num("patch_fraction")));
+  CHECK(cfg.at("width").get<double>() == doctest::Approx(num("width")));
+  CHECK(cfg.at("training").at("epochs").get<double>() == num("epochs"));
+  CHECK(cfg.at("seed").get<double>() == num("seed"));
+  CHECK(cfg.at("data").at("folder") == "train_data");
+  CHECK(gen.at("scenes") == "scenes");
+  const nlohmann::json& cal = cfg.at("calibration");
+  CHECK(cal.at("folder") == "calib_data");
+  CHECK(cal.at("generator").at("seed").get<double>() == num("calib_seed"));
+  CHECK(cal.at("generator").at("per_class").get<double>() == num("calib_per_class"));
+  CHECK(cal.at("generator").at("background").get<double>() == num("calib_background"));
+  CHECK(cal.at("temperature").get<double>() > 0);
+  // The calibration photographs are not the training ones.
+  std::set<std::string> train_photos;
+  for (const auto& p : gen.at("photos")) train_photos.insert(p.get<std::string>());
+  CHECK_FALSE(train_photos.empty());
+  for (const auto& p : cal.at("generator").at("photos")) CHECK_FALSE(train_photos.count(p.get<std::string>()));
+  const auto is_sha256 = [](const nlohmann::json& j) {
+    const std::string s = j.get<std::string>();
+    return s.size() == 64 && s.find_first_not_of("0123456789abcdef") == std::string::npos;
+  };
+  CHECK(is_sha256(cfg.at("data").at("sha256")));
+  CHECK(is_sha256(cal.at("sha256")));
+  const std::string commit = cfg.at("provenance").at("commit").get<std::string>();
+  CHECK(commit.size() >= 40u);
+  CHECK(commit.substr(0, 40).find_first_not_of("0123456789abcdef") == std::string::npos);
+  for (const auto& c : cfg.at("classes")) {
+    CAPTURE(c.dump());
+    CHECK(is_sha256(c.at("sha256")));
+    const int id = c.at("obj_id").get<int>();
+    const fs::path model = id > 100 ? sand::test::assets() / "lmo-models" / "models" / c.at("model").get<std::string>()
+                                    : sand::test::assets() / "ycbv-real" / "models" / c.at("model").get<std::string>();
+    CHECK(fs::exists(model));
+    CHECK(c.at("model").get<std::string>() == "obj_" + bop_id6(id > 100 ? id - 100 : id) + model.extension().string());
+  }
 }
 
 // Photograph backgrounds: a folder holding one PNG and one GIMP pattern, both of a colour no
