@@ -14,7 +14,8 @@
 # Environment: SAND_BUILD_DIR (default build/; built by tools/build.sh if sand is missing),
 # SAND_TRAIN_RUN (run folder for scenes/, train_data/, calib_data/; default a fresh temporary
 # folder, deleted afterwards),
-# SAND_TRAIN_THREADS (torch threads, default the number of cores).
+# SAND_TRAIN_THREADS (torch threads, default the number of cores; give 1 when another process
+# keeps a core busy: two threads then ran at 9 images/s on the 2-core machine, one at 126).
 set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
 build=${SAND_BUILD_DIR:-$root/build}
