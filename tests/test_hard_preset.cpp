@@ -10,6 +10,7 @@
 #include <iterator>
 #include <map>
 
+#include <glm/gtc/matrix_transform.hpp>
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 
@@ -231,6 +232,50 @@ TEST_CASE("hard preset: nothing interpenetrates, stacked and leaning objects tou
   CHECK(kinds[Rest::Kind::on_object] > 0);
   CHECK(kinds[Rest::Kind::leaning] > 0);
   CHECK(occluders >= 20);
+}
+
+TEST_CASE("hard preset: sweep_contact finds the first contact of two boxes exactly, edge against edge included") {
+  const Mesh cube = test::box_mesh(glm::vec3(0.05f));  // 10 cm, centred at its origin (float: 1e-6 relative)
+  const glm::dmat4 I(1.0);
+  const double r = 0.05 * std::sqrt(2.0);  // a 45-degree-turned cube's half width
+  // Face to face: 30 cm apart centre to centre, 20 cm between the faces.
+  SweepResult s = sweep_contact(cube, I, cube, glm::translate(I, glm::dvec3(0.3, 0, 0)), {1, 0, 0}, 1e-4);
+  REQUIRE(s.hit);
+  CHECK(s.distance == doctest::Approx(0.2).epsilon(1e-6));
+  REQUIRE(!s.contacts.empty());
+  for (const SweepContact& c : s.contacts) {
+    CHECK(c.normal.x == doctest::Approx(-1.0));  // the fixed one pushes back against the motion
+    CHECK(c.point.x == doctest::Approx(0.25));    // on the fixed one's face
+  }
+  // Along a slant, the same pair: the faces meet after 0.2 / cos(a) when the offset across
+  // stays within the faces (0.2 tan(a) < 0.1 here).
+  const double a = 20 * 3.14159265358979323846 / 180;
+  s = sweep_contact(cube, I, cube, glm::translate(I, glm::dvec3(0.3, 0, 0)), {std::cos(a), std::sin(a), 0}, 1e-4);
+  REQUIRE(s.hit);
+  CHECK(s.distance == doctest::Approx(0.2 / std::cos(a)).epsilon(1e-6));
+  // Edge against edge: the moving cube turned 45 degrees about z leads with a vertical edge at
+  // x = r, the fixed one turned 45 degrees about y at x = 0.4 leads with a horizontal edge at
+  // x = 0.4 - r; they cross at (0.4 - r, 0, 0) after 0.4 - 2r. No vertex meets a face there:
+  // testing vertices alone would give 0.4 - r - (r - 0.05) (a vertex on the other's side faces).
+  const glm::dmat4 Ta = glm::rotate(I, 3.14159265358979323846 / 4, glm::dvec3(0, 0, 1));
+  const glm::dmat4 Tb = glm::rotate(glm::translate(I, glm::dvec3(0.4, 0, 0)), 3.14159265358979323846 / 4, glm::dvec3(0, 1, 0));
+  s = sweep_contact(cube, Ta, cube, Tb, {1, 0, 0}, 1e-4);
+  REQUIRE(s.hit);
+  CHECK(s.distance == doctest::Approx(0.4 - 2 * r).epsilon(1e-6));
+  REQUIRE(!s.contacts.empty());
+  for (const SweepContact& c : s.contacts) {
+    CHECK(c.point.x == doctest::Approx(0.4 - r).epsilon(1e-6));
+    CHECK(std::abs(c.point.y) < 1e-6);
+    CHECK(std::abs(c.point.z) < 1e-6);
+    CHECK(c.normal.x == doctest::Approx(-1.0));
+  }
+  // The same pair the other way round (the fixed one moving back along -x).
+  s = sweep_contact(cube, Tb, cube, Ta, {-1, 0, 0}, 1e-4);
+  REQUIRE(s.hit);
+  CHECK(s.distance == doctest::Approx(0.4 - 2 * r).epsilon(1e-6));
+  // Passing beside it: no contact.
+  s = sweep_contact(cube, I, cube, glm::translate(I, glm::dvec3(0.3, 0.2, 0)), {1, 0, 0}, 1e-4);
+  CHECK(!s.hit);
 }
 
 TEST_CASE("hard preset: props are in the depth image and hide objects in mask_visib, but are not ground truth") {

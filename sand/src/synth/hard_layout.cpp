@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <limits>
 #include <optional>
 #include <stdexcept>
@@ -45,6 +46,81 @@ glm::dmat4 tilt_y(double theta) {
 double depth_inside(const Polygon& hull, glm::dvec2 q) {
   if (hull.size() < 3) return -std::numeric_limits<double>::max();
   return -polygon_separation(hull, Polygon{q});
+}
+
+glm::dvec3 unit_perpendicular(const glm::dvec3& u) {
+  const glm::dvec3 a = std::abs(u.x) < 0.9 ? glm::dvec3(1, 0, 0) : glm::dvec3(0, 1, 0);
+  return glm::normalize(glm::cross(u, a));
+}
+
+double cross2(glm::dvec2 a, glm::dvec2 b) { return a.x * b.y - a.y * b.x; }
+
+// A uniform grid of buckets over a rectangle of the plane across the sweep direction.
+class Grid2 {
+ public:
+  Grid2(glm::dvec2 lo, glm::dvec2 hi, int across) : lo_(lo) {
+    const glm::dvec2 ext = hi - lo;
+    cell_ = std::max({ext.x, ext.y, 1e-9}) / across;
+    nu_ = std::max(1, static_cast<int>(std::ceil(ext.x / cell_)));
+    nv_ = std::max(1, static_cast<int>(std::ceil(ext.y / cell_)));
+    cells_.resize(static_cast<size_t>(nu_) * static_cast<size_t>(nv_));
+  }
+  // The cells the box [a, b] overlaps; false when it misses the grid.
+  bool range(glm::dvec2 a, glm::dvec2 b, int& i0, int& i1, int& j0, int& j1) const {
+    const double fu0 = (a.x - lo_.x) / cell_, fu1 = (b.x - lo_.x) / cell_;
+    const double fv0 = (a.y - lo_.y) / cell_, fv1 = (b.y - lo_.y) / cell_;
+    if (fu1 < 0 || fv1 < 0 || fu0 >= nu_ || fv0 >= nv_) return false;
+    i0 = std::max(0, static_cast<int>(std::floor(fu0)));
+    i1 = std::min(nu_ - 1, static_cast<int>(std::floor(fu1)));
+    j0 = std::max(0, static_cast<int>(std::floor(fv0)));
+    j1 = std::min(nv_ - 1, static_cast<int>(std::floor(fv1)));
+    return true;
+  }
+  void insert(uint32_t id, glm::dvec2 a, glm::dvec2 b) {
+    int i0, i1, j0, j1;
+    if (!range(a, b, i0, i1, j0, j1)) return;
+    for (int j = j0; j <= j1; ++j)
+      for (int i = i0; i <= i1; ++i) cells_[static_cast<size_t>(j) * static_cast<size_t>(nu_) + static_cast<size_t>(i)].push_back(id);
+  }
+  const std::vector<uint32_t>& at(int i, int j) const {
+    return cells_[static_cast<size_t>(j) * static_cast<size_t>(nu_) + static_cast<size_t>(i)];
+  }
+
+ private:
+  glm::dvec2 lo_;
+  double cell_ = 1;
+  int nu_ = 1, nv_ = 1;
+  std::vector<std::vector<uint32_t>> cells_;
+};
+
+// A mesh at its pose: table-frame vertices, their coordinates along the sweep (s) and across it (uv).
+struct SweptMesh {
+  const Mesh* mesh = nullptr;
+  std::vector<glm::dvec3> p;
+  std::vector<double> s;
+  std::vector<glm::dvec2> uv;
+  std::vector<std::pair<uint32_t, uint32_t>> edges;  // unique vertex pairs of the triangles
+  glm::dvec2 lo{std::numeric_limits<double>::max()}, hi{-std::numeric_limits<double>::max()};
+};
+
+SweptMesh swept(const Mesh& m, const glm::dmat4& T, const glm::dvec3& d, const glm::dvec3& e1, const glm::dvec3& e2) {
+  SweptMesh out;
+  out.mesh = &m;
+  out.p = transformed(m, T);
+  for (const glm::dvec3& q : out.p) {
+    out.s.push_back(glm::dot(q, d));
+    out.uv.emplace_back(glm::dot(q, e1), glm::dot(q, e2));
+    out.lo = glm::min(out.lo, out.uv.back());
+    out.hi = glm::max(out.hi, out.uv.back());
+  }
+  for (size_t t = 0; t + 2 < m.indices.size(); t += 3)
+    for (int k = 0; k < 3; ++k) {
+      const uint32_t a = m.indices[t + static_cast<size_t>(k)], b = m.indices[t + static_cast<size_t>((k + 1) % 3)];
+      out.edges.emplace_back(std::min(a, b), std::max(a, b));
+    }
+  std::sort(out.edges.begin(), out.edges.end());
+  out.edges.erase(std::unique(out.edges.begin(), out.edges.end()), out.edges.end());
+  return out;
 }
 
 // Props and objects that move together, in a local frame (yaw 0, near the origin).
@@ -189,6 +265,108 @@ const char* to_string(Rest::Kind k) {
     case Rest::Kind::leaning: return "leaning";
     default: return "table";
   }
+}
+
+SweepResult sweep_contact(const Mesh& moving, const glm::dmat4& T_moving, const Mesh& fixed, const glm::dmat4& T_fixed,
+                          glm::dvec3 dir, double tolerance) {
+  dir = glm::normalize(dir);
+  const glm::dvec3 e1 = unit_perpendicular(dir), e2 = glm::cross(dir, e1);
+  const SweptMesh m = swept(moving, T_moving, dir, e1, e2), f = swept(fixed, T_fixed, dir, e1, e2);
+  SweepResult out;
+  // Only what lies across from the other can touch it: the overlap of the two across-boxes.
+  const glm::dvec2 lo = glm::max(m.lo, f.lo) - 1e-7, hi = glm::min(m.hi, f.hi) + 1e-7;
+  if (lo.x > hi.x || lo.y > hi.y) return out;
+  const auto inside = [&](glm::dvec2 a, glm::dvec2 b) { return b.x >= lo.x && b.y >= lo.y && a.x <= hi.x && a.y <= hi.y; };
+  struct Hit {
+    double t;
+    glm::dvec3 point, normal;
+  };
+  std::vector<Hit> hits;
+  double best = std::numeric_limits<double>::max();
+  const auto record = [&](double t, const glm::dvec3& point, glm::dvec3 normal) {
+    if (t < -1e-9 || t > best + tolerance) return;
+    const double len = glm::length(normal);
+    if (len < 1e-300) return;
+    normal /= len;
+    if (glm::dot(normal, dir) > 0) normal = -normal;
+    best = std::min(best, t);
+    hits.push_back({t, point, normal});
+  };
+  constexpr int kAcross = 192;
+  // Vertices of one cast onto the triangles of the other: `sign` +1 casts m's vertices along dir
+  // onto f, -1 casts f's vertices along -dir onto m.
+  const auto vertex_face = [&](const SweptMesh& tri, const SweptMesh& pts, double sign) {
+    Grid2 grid(lo, hi, kAcross);
+    const std::vector<uint32_t>& idx = tri.mesh->indices;
+    for (size_t t = 0; t + 2 < idx.size(); t += 3) {
+      const glm::dvec2 &a = tri.uv[idx[t]], &b = tri.uv[idx[t + 1]], &c = tri.uv[idx[t + 2]];
+      const glm::dvec2 bl = glm::min(a, glm::min(b, c)), bh = glm::max(a, glm::max(b, c));
+      if (inside(bl, bh)) grid.insert(static_cast<uint32_t>(t / 3), bl, bh);
+    }
+    for (size_t v = 0; v < pts.p.size(); ++v) {
+      const glm::dvec2 q = pts.uv[v];
+      int i0, i1, j0, j1;
+      if (!inside(q, q) || !grid.range(q, q, i0, i1, j0, j1)) continue;
+      for (uint32_t t : grid.at(i0, j0)) {
+        const uint32_t ia = idx[3 * t], ib = idx[3 * t + 1], ic = idx[3 * t + 2];
+        const glm::dvec2 &a = tri.uv[ia], &b = tri.uv[ib], &c = tri.uv[ic];
+        const double area = cross2(b - a, c - a);
+        if (std::abs(area) < 1e-16) continue;  // edge-on: its contacts are edge-edge ones
+        const double wa = cross2(b - q, c - q) / area, wb = cross2(c - q, a - q) / area, wc = 1 - wa - wb;
+        if (wa < -1e-9 || wb < -1e-9 || wc < -1e-9) continue;
+        const double st = wa * tri.s[ia] + wb * tri.s[ib] + wc * tri.s[ic];
+        const double t_hit = sign * (st - pts.s[v]);
+        const glm::dvec3 normal = glm::cross(tri.p[ib] - tri.p[ia], tri.p[ic] - tri.p[ia]);
+        // The contact point on the fixed mesh, with the moving one moved by t_hit.
+        const glm::dvec3 point = sign > 0 ? pts.p[v] + t_hit * dir : pts.p[v];
+        record(t_hit, point, normal);
+      }
+    }
+  };
+  vertex_face(f, m, +1);
+  vertex_face(m, f, -1);
+  // Edges of m swept along dir against the edges of f: where their projections cross.
+  {
+    Grid2 grid(lo, hi, kAcross);
+    for (size_t k = 0; k < f.edges.size(); ++k) {
+      const glm::dvec2 &a = f.uv[f.edges[k].first], &b = f.uv[f.edges[k].second];
+      const glm::dvec2 bl = glm::min(a, b), bh = glm::max(a, b);
+      if (inside(bl, bh)) grid.insert(static_cast<uint32_t>(k), bl, bh);
+    }
+    std::vector<uint32_t> seen;
+    for (const auto& [pa, pb] : m.edges) {
+      const glm::dvec2 p0 = m.uv[pa], r = m.uv[pb] - p0;
+      const glm::dvec2 bl = glm::min(p0, m.uv[pb]), bh = glm::max(p0, m.uv[pb]);
+      int i0, i1, j0, j1;
+      if (!inside(bl, bh) || !grid.range(bl, bh, i0, i1, j0, j1)) continue;
+      seen.clear();
+      for (int j = j0; j <= j1; ++j)
+        for (int i = i0; i <= i1; ++i)
+          for (uint32_t k : grid.at(i, j)) seen.push_back(k);
+      std::sort(seen.begin(), seen.end());
+      seen.erase(std::unique(seen.begin(), seen.end()), seen.end());
+      for (uint32_t k : seen) {
+        const uint32_t qa = f.edges[k].first, qb = f.edges[k].second;
+        const glm::dvec2 q0 = f.uv[qa], w = f.uv[qb] - q0;
+        const double den = cross2(r, w);
+        if (std::abs(den) <= 1e-12 * glm::length(r) * glm::length(w)) continue;  // parallel: vertex-face covers it
+        // Interior crossings only: at an endpoint a vertex meets an edge, which vertex_face finds
+        // (with the face's normal, where the edges' common normal would be arbitrary).
+        const double alpha = cross2(q0 - p0, w) / den, beta = cross2(q0 - p0, r) / den;
+        constexpr double kEnd = 1e-9;
+        if (alpha <= kEnd || alpha >= 1 - kEnd || beta <= kEnd || beta >= 1 - kEnd) continue;
+        const double sp = m.s[pa] + alpha * (m.s[pb] - m.s[pa]), sq = f.s[qa] + beta * (f.s[qb] - f.s[qa]);
+        const glm::dvec3 point = f.p[qa] + beta * (f.p[qb] - f.p[qa]);
+        record(sq - sp, point, glm::cross(m.p[pb] - m.p[pa], f.p[qb] - f.p[qa]));
+      }
+    }
+  }
+  if (hits.empty()) return out;
+  out.hit = true;
+  out.distance = std::max(0.0, best);
+  for (const Hit& h : hits)
+    if (h.t <= best + tolerance) out.contacts.push_back({h.point, h.normal, h.t});
+  return out;
 }
 
 HardLayout place_hard(std::span<const Mesh> meshes, std::span<const std::vector<StablePose>> poses,

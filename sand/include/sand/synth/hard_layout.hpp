@@ -95,6 +95,25 @@ struct Rest {
 };
 const char* to_string(Rest::Kind k);
 
+// How far the mesh `moving` (at T_moving, table frame) can move along the unit direction `dir`
+// before it first touches `fixed` (at T_fixed), exactly on the two triangle meshes: the least of
+// every vertex of `moving` cast along dir against the triangles of `fixed`, every vertex of
+// `fixed` cast against -dir on the triangles of `moving`, and every edge of one swept against
+// every edge of the other (the three ways two polyhedra first meet). Candidates are found in a
+// uniform grid over the plane across dir. The two are assumed apart at the start (distance >= 0).
+struct SweepContact {
+  glm::dvec3 point{0.0};   // table frame, with `moving` moved by SweepResult::distance
+  glm::dvec3 normal{0.0};  // unit; the frictionless force `fixed` exerts on `moving` (dot(normal, dir) <= 0)
+  double distance = 0;     // of this contact's hit (>= SweepResult::distance)
+};
+struct SweepResult {
+  bool hit = false;        // false: `moving` passes `fixed` without touching it
+  double distance = 0;     // metres along dir to the first contact
+  std::vector<SweepContact> contacts;  // every hit within `tolerance` of the first
+};
+SweepResult sweep_contact(const Mesh& moving, const glm::dmat4& T_moving, const Mesh& fixed, const glm::dmat4& T_fixed,
+                          glm::dvec3 dir, double tolerance);
+
 struct HardLayout {
   std::vector<Placement> placements;  // one per model, in the models' order
   std::vector<Rest> rests;            // per placement
