@@ -125,12 +125,13 @@ void run_make_scenes(MakeScenesArgs& a) {
 // --help's description of the presets, with the hard preset's defaults (hard_layout.hpp).
 std::string preset_help() {
   const synth::HardOptions h;
-  char buf[1600];
+  char buf[2048];
   std::snprintf(buf, sizeof buf,
                 "Scene arrangement. default: the objects rest on the table with footprints apart (the benchmark's "
                 "scenes, byte-identical to before presets existed). hard: a cluttered capture: each object is "
-                "stacked (probability %.2f) on a flat-topped object or a box, leans against a box (%.2f; when its "
-                "shape allows) or stands on the table; %d-%d textured distractor props (boxes, cylinders, small "
+                "stacked (probability %.2f) on a flat-topped object or a box (up to %d levels), leans against "
+                "another object or a box (%.2f, an object first for a share %.2f of them; when its shape allows) "
+                "or stands on the table; %d-%d textured distractor props (boxes, cylinders, small "
                 "clutter) stand among them; %d-%d occluders (poles, boards, hanging bars; %.2f-%.2f m wide, "
                 "%.2f-%.2f m in front of the clutter, their tops %.2f to %.2f m above the central line of sight) "
                 "stand across the scene's view direction, and every view looks from within %.0f degrees azimuth "
@@ -138,7 +139,7 @@ std::string preset_help() {
                 "visib_fract, but are not in scene_gt. Nothing interpenetrates; stacked objects rest in stable "
                 "poses on flat supports, leaning ones are in equilibrium with foot friction %.1f. Each scene's "
                 "props and rests: test/<scene>/scene_props.json; the preset and its parameters: generator.json",
-                h.stack_probability, h.lean_probability, h.min_distractors, h.max_distractors, h.min_occluders,
+                h.stack_probability, h.max_stack_level, h.lean_probability, h.lean_on_object_share, h.min_distractors, h.max_distractors, h.min_occluders,
                 h.max_occluders, h.occluder_min_width, h.occluder_max_width, h.occluder_min_gap, h.occluder_max_gap,
                 h.occluder_min_reach, h.occluder_max_reach, h.view_spread_deg, h.view_elevation_spread_deg, h.friction);
   return buf;
@@ -177,7 +178,9 @@ void register_make_scenes(CLI::App& app) {
   cmd->add_option("--min-occluders", h.min_occluders, "Fewest occluders per scene")->capture_default_str()->group(hg);
   cmd->add_option("--max-occluders", h.max_occluders, "Most occluders per scene")->capture_default_str()->group(hg);
   cmd->add_option("--stack-probability", h.stack_probability, "Probability that an object is stacked on an object or a box")->capture_default_str()->group(hg);
-  cmd->add_option("--lean-probability", h.lean_probability, "Probability that an object leans against a box (when its shape allows)")->capture_default_str()->group(hg);
+  cmd->add_option("--lean-probability", h.lean_probability, "Probability that an object leans against an object or a box (when its shape allows)")->capture_default_str()->group(hg);
+  cmd->add_option("--lean-on-object-share", h.lean_on_object_share, "Share of the leaning objects that try another object as the support first (then a box)")->capture_default_str()->group(hg);
+  cmd->add_option("--max-stack-level", h.max_stack_level, "Highest stack level (1: the table, a box counts as a level; 3: an object on an object on an object or a box)")->capture_default_str()->group(hg);
   cmd->add_option("--occluder-min-reach", h.occluder_min_reach, "Occluder top (a bar's middle) above the central line of sight where it stands, least (metres; negative: below)")->capture_default_str()->group(hg);
   cmd->add_option("--occluder-max-reach", h.occluder_max_reach, "Occluder top above the central line of sight, most (metres)")->capture_default_str()->group(hg);
   cmd->add_option("--occluder-max-height", h.occluder_max_height, "Tallest occluder (metres; a bar's middle at most this high)")->capture_default_str()->group(hg);

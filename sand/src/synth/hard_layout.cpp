@@ -48,6 +48,13 @@ double depth_inside(const Polygon& hull, glm::dvec2 q) {
   return -polygon_separation(hull, Polygon{q});
 }
 
+// How far short of the first contact a swept support stops (metres): the meshes then touch within
+// this, and no rounding can put a vertex of one inside the other.
+constexpr double kSweepBackoff = 2e-5;
+// The surfaces that touch a swept support: sweep hits within this of the first (metres; a rigid
+// contact, not contact_tolerance, within which a scanned surface's whole curved patch would lie).
+constexpr double kContactGap = 5e-5;
+
 glm::dvec3 unit_perpendicular(const glm::dvec3& u) {
   const glm::dvec3 a = std::abs(u.x) < 0.9 ? glm::dvec3(1, 0, 0) : glm::dvec3(0, 1, 0);
   return glm::normalize(glm::cross(u, a));
@@ -128,11 +135,12 @@ struct Group {
   struct Object {
     size_t slot;  // position in `models`
     glm::dmat4 T;
-    Rest rest;    // support: index into prims (on_primitive, leaning) or a slot (on_object)
+    Rest rest;    // support: index into prims (on_primitive, leaning) or a slot (on_object, leaning_on_object)
   };
   std::vector<Object> objects;
   std::vector<Primitive> prims;
   std::vector<glm::dvec2> points;  // every part's footprint points
+  bool leaning = false;            // holds a leaning object (nothing is stacked in such a group)
 };
 
 struct ObjectDraw {
@@ -161,10 +169,10 @@ bool supported_on(const std::vector<glm::dvec3>& lower, const std::vector<glm::d
 }
 
 // An object on another: the upper's centre of mass over a random point of the lower's top; up to
-// 30 draws. The lower rests at `lower.T0`.
-std::optional<glm::dmat4> stack_on_object(const ObjectDraw& lower, const ObjectDraw& upper, Rng& rng,
-                                          const HardOptions& o, double& H) {
-  const std::vector<glm::dvec3> lv = transformed(*lower.mesh, lower.T0);
+// 30 draws. The lower rests at `T_lower` (its group's frame: on the table, a box or an object).
+std::optional<glm::dmat4> stack_on_object(const ObjectDraw& lower, const glm::dmat4& T_lower, const ObjectDraw& upper,
+                                          Rng& rng, const HardOptions& o, double& H) {
+  const std::vector<glm::dvec3> lv = transformed(*lower.mesh, T_lower);
   H = -std::numeric_limits<double>::max();
   for (const glm::dvec3& v : lv) H = std::max(H, v.z);
   std::vector<glm::dvec2> top;
@@ -186,51 +194,141 @@ std::optional<glm::dmat4> stack_on_object(const ObjectDraw& lower, const ObjectD
   return std::nullopt;
 }
 
+// The table contact polygon of an object resting at d.T0 (its vertices within tol of the table).
+Polygon table_contact(const ObjectDraw& d, double tol) {
+  std::vector<glm::dvec2> base;
+  for (const glm::dvec3& v : transformed(*d.mesh, d.T0))
+    if (v.z < tol) base.emplace_back(v.x, v.y);
+  return convex_hull_2d(base);
+}
+
+// One leaning draw (see the header), shared by both supports: edge k of the contact polygon turned
+// to face +x, the object tilted about it towards +x by theta (5-75 degrees), then moved so that its
+// lowest vertex is at z = 0 and its most +x vertex at x = 0. Kept when the foot (the vertices
+// within contact_tolerance of the table) is a line (< 1 cm across, >= 1 cm along y) spanning the
+// centre of mass by support_margin, with the centre of mass > 3 mm beyond every foot point
+// towards +x; the support then decides the rest.
+struct Tilt {
+  glm::dmat4 T{1.0};
+  std::vector<glm::dvec3> v;  // vertices at T
+  glm::dvec3 com{0.0};        // centre of mass at T
+  double fx0 = 1e9, fx1 = -1e9, fy0 = 1e9, fy1 = -1e9;  // the foot band's x and y ranges
+  double ylo = 1e9, yhi = -1e9;                         // every vertex's y range
+};
+
+std::optional<Tilt> tilt_draw(const ObjectDraw& d, const Polygon& contact, Rng& rng, const HardOptions& o) {
+  const double tol = o.contact_tolerance;
+  const size_t k = static_cast<size_t>(rng.uniform_int(0, static_cast<int>(contact.size()) - 1));
+  const glm::dvec2 e = contact[(k + 1) % contact.size()] - contact[k];
+  const double past = rng.uniform(1, 20) * kPi / 180;
+  if (glm::length(e) < 0.01) return std::nullopt;
+  const glm::dvec2 n(e.y, -e.x);  // outward (counter-clockwise polygon)
+  // The tipping angle about the edge: where the centre of mass passes over it; tilted 1-20
+  // degrees past it (at most 85 degrees).
+  const glm::dvec3 c0(d.T0 * glm::dvec4(d.com, 1.0));
+  const double inward = glm::dot(contact[k] - glm::dvec2(c0), n / glm::length(n));
+  const double theta = std::min(std::atan2(inward, c0.z) + past, 85 * kPi / 180);
+  const glm::dmat4 R = tilt_y(theta) * rotate_z(-std::atan2(n.y, n.x)) * d.T0;
+  Tilt t;
+  t.v = transformed(*d.mesh, R);
+  double zmin = std::numeric_limits<double>::max(), xmax = -zmin;
+  for (const glm::dvec3& p : t.v) zmin = std::min(zmin, p.z), xmax = std::max(xmax, p.x);
+  t.T = translate({-xmax, 0, -zmin}) * R;
+  for (glm::dvec3& p : t.v) p -= glm::dvec3(xmax, 0, zmin);
+  for (const glm::dvec3& p : t.v) {
+    t.ylo = std::min(t.ylo, p.y), t.yhi = std::max(t.yhi, p.y);
+    if (p.z < tol) t.fx0 = std::min(t.fx0, p.x), t.fx1 = std::max(t.fx1, p.x), t.fy0 = std::min(t.fy0, p.y), t.fy1 = std::max(t.fy1, p.y);
+  }
+  t.com = glm::dvec3(t.T * glm::dvec4(d.com, 1.0));
+  // The foot band (vertices within tol of the table; a scanned edge is rounded over a few mm):
+  // gravity must turn the object towards +x about every foot point.
+  const bool line_foot = t.fx1 - t.fx0 < 0.01 && t.fy1 - t.fy0 >= 0.01;
+  const bool spans = t.com.y > t.fy0 + o.support_margin && t.com.y < t.fy1 - o.support_margin;
+  if (!line_foot || !spans || t.com.x - t.fx1 < 0.003) return std::nullopt;
+  return t;
+}
+
 // An object leaning against a box on its +x side (see the header). Returns the object's pose and
 // the box; up to 40 draws of edge and tilt.
 std::optional<std::pair<glm::dmat4, Primitive>> lean_on_box(const ObjectDraw& d, Rng& rng, const HardOptions& o) {
   const double tol = o.contact_tolerance;
-  std::vector<glm::dvec2> base;
-  for (const glm::dvec3& v : transformed(*d.mesh, d.T0))
-    if (v.z < tol) base.emplace_back(v.x, v.y);
-  const Polygon contact = convex_hull_2d(base);
+  const Polygon contact = table_contact(d, tol);
   if (contact.size() < 3) return std::nullopt;
   for (int attempt = 0; attempt < 40; ++attempt) {
-    const size_t k = static_cast<size_t>(rng.uniform_int(0, static_cast<int>(contact.size()) - 1));
-    const glm::dvec2 e = contact[(k + 1) % contact.size()] - contact[k];
-    const double theta = rng.uniform(5, 75) * kPi / 180;
-    if (glm::length(e) < 0.01) continue;
-    const glm::dvec2 n(e.y, -e.x);  // outward (counter-clockwise polygon)
-    const glm::dmat4 R = tilt_y(theta) * rotate_z(-std::atan2(n.y, n.x)) * d.T0;
-    std::vector<glm::dvec3> v = transformed(*d.mesh, R);
-    double zmin = std::numeric_limits<double>::max(), xmax = -zmin;
-    for (const glm::dvec3& p : v) zmin = std::min(zmin, p.z), xmax = std::max(xmax, p.x);
-    const glm::dmat4 T = translate({-xmax, 0, -zmin}) * R;
-    for (glm::dvec3& p : v) p -= glm::dvec3(xmax, 0, zmin);
-    double fx0 = 1e9, fx1 = -1e9, fy0 = 1e9, fy1 = -1e9, wy = 0, wz = 0, ylo = 1e9, yhi = -1e9;
+    const std::optional<Tilt> t = tilt_draw(d, contact, rng, o);
+    if (!t) continue;
+    double wy = 0, wz = 0;
     int wall_n = 0;
-    for (const glm::dvec3& p : v) {
-      ylo = std::min(ylo, p.y), yhi = std::max(yhi, p.y);
-      if (p.z < tol) fx0 = std::min(fx0, p.x), fx1 = std::max(fx1, p.x), fy0 = std::min(fy0, p.y), fy1 = std::max(fy1, p.y);
-      if (p.x > -tol) wy += p.y, wz = std::max(wz, p.z), ++wall_n;
-    }
-    wy /= std::max(wall_n, 1);  // where along the face the wall pushes
-    const glm::dvec4 c = T * glm::dvec4(d.com, 1.0);
-    // The foot band (vertices within tol of the table; a scanned edge is rounded over a few mm):
-    // gravity must turn the object into the wall about every foot point, and the friction bound
-    // holds for the farthest one.
-    const double dist = c.x - fx1, lever = c.x - fx0;
     double wall_low = std::numeric_limits<double>::max();  // the lowest wall contact: the lever arm
-    for (const glm::dvec3& p : v)
-      if (p.x > -tol) wall_low = std::min(wall_low, p.z);
-    const bool line_foot = fx1 - fx0 < 0.01 && fy1 - fy0 >= 0.01;
-    const bool spans = c.y > fy0 + o.support_margin && c.y < fy1 - o.support_margin && wy > fy0 && wy < fy1;
-    if (!line_foot || !spans || wall_low < 0.01 || dist < 0.003 || lever > o.friction * wall_low) continue;
+    for (const glm::dvec3& p : t->v)
+      if (p.x > -tol) wy += p.y, wz = std::max(wz, p.z), ++wall_n, wall_low = std::min(wall_low, p.z);
+    wy /= std::max(wall_n, 1);  // where along the face the wall pushes
+    // The friction bound holds for the farthest foot point.
+    const double lever = t->com.x - t->fx0;
+    if (!(wy > t->fy0 && wy < t->fy1) || wall_low < 0.01 || lever > o.friction * wall_low) continue;
     Primitive box;
     box.role = Primitive::Role::wall;
-    box.size = {rng.uniform(0.03, 0.12), (yhi - ylo) + rng.uniform(0.02, 0.08), wz + rng.uniform(0.01, 0.06)};
-    box.T_table_prim = translate({0.5 * box.size.x, 0.5 * (ylo + yhi), 0.0});
-    return std::make_pair(T, box);
+    box.size = {rng.uniform(0.03, 0.12), (t->yhi - t->ylo) + rng.uniform(0.02, 0.08), wz + rng.uniform(0.01, 0.06)};
+    box.T_table_prim = translate({0.5 * box.size.x, 0.5 * (t->ylo + t->yhi), 0.0});
+    return std::make_pair(t->T, box);
+  }
+  return std::nullopt;
+}
+
+// Static equilibrium of the planar (x, z) problem of a leaning object: unit weight at `com`, a
+// frictionless contact force along the unit `n` (on the leaning object) at `P`, and the foot's
+// force at (f, 0) for f at both ends of the foot band [fx0, fx1]: the moments about the foot give
+// the contact force N; it must be positive, the foot's normal force 1 - N n.z positive, and the
+// foot's friction |N (n.x, n.y)| within mu times it. For n = -x this is com.x - f <= mu P.z.
+bool lean_equilibrium(const glm::dvec3& com, const glm::dvec3& P, const glm::dvec3& n, double fx0, double fx1, double mu) {
+  for (const double f : {fx0, fx1}) {
+    const double arm = (P.x - f) * n.z - P.z * n.x;  // moment of the unit contact force about the foot
+    if (arm <= 1e-9 || com.x - f <= 0) return false;
+    const double N = (com.x - f) / arm;
+    const double foot = 1 - N * n.z;
+    if (foot <= 0 || N * std::hypot(n.x, n.y) > mu * foot) return false;
+  }
+  return true;
+}
+
+// An object leaning against a table-standing object on its +x side (see the header): the support
+// (one of `supports`, slots of `draws`) is swept along -x onto the tilted object. Returns the
+// leaning object's pose, the support's pose (both in the support's group frame) and the support.
+struct ObjectLean {
+  glm::dmat4 T_lean{1.0}, T_support{1.0};
+  size_t support = 0;
+};
+
+std::optional<ObjectLean> lean_on_object(const ObjectDraw& d, std::span<const ObjectDraw> draws,
+                                         const std::vector<size_t>& supports, Rng& rng, const HardOptions& o) {
+  const Polygon contact = table_contact(d, o.contact_tolerance);
+  if (contact.size() < 3 || supports.empty()) return std::nullopt;
+  const double cos_max = std::cos(o.lean_contact_max_angle_deg * kPi / 180);
+  for (int attempt = 0; attempt < 40; ++attempt) {
+    const std::optional<Tilt> t = tilt_draw(d, contact, rng, o);
+    if (!t) continue;
+    const size_t j = supports[static_cast<size_t>(rng.uniform_int(0, static_cast<int>(supports.size()) - 1))];
+    const ObjectDraw& b = draws[j];
+    const glm::dmat4 R = rotate_z(rng.uniform(0, 2 * kPi)) * b.T0;
+    double bx = std::numeric_limits<double>::max(), by0 = bx, by1 = -bx;
+    for (const glm::dvec3& p : transformed(*b.mesh, R)) bx = std::min(bx, p.x), by0 = std::min(by0, p.y), by1 = std::max(by1, p.y);
+    // Centred along the face within the middle half of the foot, 1 cm beyond the object at first.
+    const double span = t->fy1 - t->fy0;
+    const double yc = rng.uniform(t->fy0 + 0.25 * span, t->fy1 - 0.25 * span);
+    const glm::dmat4 Tb = translate({0.01 - bx, yc - 0.5 * (by0 + by1), 0.0}) * R;
+    const SweepResult sw = sweep_contact(*b.mesh, Tb, *d.mesh, t->T, {-1, 0, 0}, kContactGap);
+    if (!sw.hit || sw.contacts.empty()) continue;
+    bool ok = true;
+    double wy = 0;
+    for (const SweepContact& c : sw.contacts) {
+      const glm::dvec3 n = -c.normal;  // the support's force on the leaning object
+      wy += c.point.y;
+      ok = ok && -n.x >= cos_max && c.point.z >= 0.01 &&
+           lean_equilibrium(t->com, c.point, n, t->fx0, t->fx1, o.friction);
+    }
+    wy /= static_cast<double>(sw.contacts.size());
+    if (!ok || !(wy > t->fy0 && wy < t->fy1)) continue;
+    return ObjectLean{t->T, translate({-std::max(0.0, sw.distance - kSweepBackoff), 0, 0}) * Tb, j};
   }
   return std::nullopt;
 }
@@ -262,7 +360,8 @@ const char* to_string(Rest::Kind k) {
   switch (k) {
     case Rest::Kind::on_primitive: return "on_box";
     case Rest::Kind::on_object: return "on_object";
-    case Rest::Kind::leaning: return "leaning";
+    case Rest::Kind::leaning: return "leans_on_box";
+    case Rest::Kind::leaning_on_object: return "leans_on_object";
     default: return "table";
   }
 }
@@ -379,7 +478,7 @@ HardLayout place_hard(std::span<const Mesh> meshes, std::span<const std::vector<
     const StablePose& pose = draw_stable_pose(poses[m], rng);
     draws.push_back({&meshes[m], centre_of_mass(meshes[m]), &pose, resting_pose(meshes[m], pose, 0.0, {0, 0})});
   }
-  // Each object's role; stacked ones look for a lower object among the table-standing ones.
+  // Each object's role: on the table, stacked (on an object or a box) or leaning (on an object or a box).
   enum class Role { table, stack, lean };
   std::vector<Role> roles;
   for (size_t i = 0; i < models.size(); ++i) {
@@ -387,55 +486,88 @@ HardLayout place_hard(std::span<const Mesh> meshes, std::span<const std::vector<
     roles.push_back(u < o.stack_probability ? Role::stack : u < o.stack_probability + o.lean_probability ? Role::lean : Role::table);
   }
   std::vector<Group> groups;
-  std::vector<std::optional<size_t>> group_of(models.size());  // a table-standing object's group
-  std::vector<bool> carries(models.size(), false);
-  const auto object_group = [&](size_t i, glm::dmat4 T) {
-    Group g;
-    g.objects.push_back({i, T, Rest{}});
-    add_points(g.points, footprint(*draws[i].mesh, T));
-    group_of[i] = groups.size();
-    groups.push_back(std::move(g));
+  // Where each placed object is: its group and its index in the group's objects.
+  struct Where {
+    bool placed = false;
+    size_t group = 0, index = 0;
   };
-  std::vector<size_t> stacked;
+  std::vector<Where> where(models.size());
+  std::vector<bool> carries(models.size(), false);  // something rests on it or leans against it
+  const auto add_object = [&](size_t g, size_t i, const glm::dmat4& T, const Rest& rest) {
+    groups[g].objects.push_back({i, T, rest});
+    add_points(groups[g].points, footprint(*draws[i].mesh, T));
+    where[i] = {true, g, groups[g].objects.size() - 1};
+  };
+  const auto new_group = [&] {
+    groups.emplace_back();
+    return groups.size() - 1;
+  };
+  const auto object_of = [&](size_t j) -> Group::Object& { return groups[where[j].group].objects[where[j].index]; };
+  // The table-standing objects first: they are the supports that the others lean on or stack on.
+  for (size_t i = 0; i < models.size(); ++i)
+    if (roles[i] == Role::table) add_object(new_group(), i, draws[i].T0, Rest{});
+  // Leaning: against a free table-standing object (share lean_on_object_share, when one is in
+  // equilibrium), else against a box, else standing on the table.
   for (size_t i = 0; i < models.size(); ++i) {
-    if (roles[i] == Role::lean) {
-      if (auto lean = lean_on_box(draws[i], rng, o)) {
-        Group g;
-        g.prims.push_back(lean->second);
-        g.objects.push_back({i, lean->first, Rest{Rest::Kind::leaning, 0, 0.0}});
-        add_points(g.points, footprint(*draws[i].mesh, lean->first));
-        add_points(g.points, primitive_footprint(lean->second));
-        groups.push_back(std::move(g));
+    if (roles[i] != Role::lean) continue;
+    if (rng.uniform() < o.lean_on_object_share) {
+      std::vector<size_t> free;
+      for (size_t j = 0; j < models.size(); ++j)
+        if (where[j].placed && !carries[j] && object_of(j).rest.kind == Rest::Kind::table &&
+            groups[where[j].group].objects.size() == 1 && groups[where[j].group].prims.empty())
+          free.push_back(j);
+      if (auto lean = lean_on_object(draws[i], draws, free, rng, o)) {
+        const size_t j = lean->support, g = where[j].group;
+        object_of(j).T = lean->T_support;  // the support moved onto the leaning object
+        groups[g].points.clear();
+        add_points(groups[g].points, footprint(*draws[j].mesh, lean->T_support));
+        add_object(g, i, lean->T_lean, Rest{Rest::Kind::leaning_on_object, j, 0.0, 1});
+        groups[g].leaning = true;
+        carries[j] = true;
         continue;
       }
-      roles[i] = Role::table;
     }
-    if (roles[i] == Role::stack) {
-      stacked.push_back(i);
+    if (auto lean = lean_on_box(draws[i], rng, o)) {
+      const size_t g = new_group();
+      groups[g].prims.push_back(lean->second);
+      groups[g].leaning = true;
+      add_points(groups[g].points, primitive_footprint(lean->second));
+      add_object(g, i, lean->first, Rest{Rest::Kind::leaning, 0, 0.0, 1});
       continue;
     }
-    object_group(i, draws[i].T0);
+    roles[i] = Role::table;
+    add_object(new_group(), i, draws[i].T0, Rest{});
   }
-  for (size_t i : stacked) {
-    // First on a table-standing object that carries nothing yet (in random order), else on a box.
+  // Stacking: on an object that carries nothing yet, on the table, a box or another object, whose
+  // group has no leaning object, up to max_stack_level (in random order), else on a box.
+  for (size_t i = 0; i < models.size(); ++i) {
+    if (roles[i] != Role::stack) continue;
     std::vector<size_t> lowers;
-    for (size_t j = 0; j < models.size(); ++j)
-      if (group_of[j] && !carries[j] && groups[*group_of[j]].objects.size() == 1) lowers.push_back(j);
+    for (size_t j = 0; j < models.size(); ++j) {
+      if (!where[j].placed || carries[j] || groups[where[j].group].leaning) continue;
+      const Rest& r = object_of(j).rest;
+      const bool flat = r.kind == Rest::Kind::table || r.kind == Rest::Kind::on_primitive || r.kind == Rest::Kind::on_object;
+      if (flat && r.level + 1 <= o.max_stack_level) lowers.push_back(j);
+    }
     for (size_t k = 0; k + 1 < lowers.size(); ++k)
       std::swap(lowers[k], lowers[k + static_cast<size_t>(rng.uniform_int(0, static_cast<int>(lowers.size() - k) - 1))]);
     bool done = false;
     for (size_t j : lowers) {
       double H = 0;
-      if (auto T = stack_on_object(draws[j], draws[i], rng, o, H)) {
-        Group& g = groups[*group_of[j]];
-        g.objects.push_back({i, *T, Rest{Rest::Kind::on_object, j, H}});
-        add_points(g.points, footprint(*draws[i].mesh, *T));
+      const glm::dmat4 T_lower = object_of(j).T;
+      const int level = object_of(j).rest.level + 1;
+      if (auto T = stack_on_object(draws[j], T_lower, draws[i], rng, o, H)) {
+        add_object(where[j].group, i, *T, Rest{Rest::Kind::on_object, j, H, level});
         carries[j] = true;
         done = true;
         break;
       }
     }
     if (done) continue;
+    if (o.max_stack_level < 2) {  // no room for a box below it
+      add_object(new_group(), i, draws[i].T0, Rest{});
+      continue;
+    }
     const Polygon f = footprint(*draws[i].mesh, draws[i].T0);
     glm::dvec2 lo(std::numeric_limits<double>::max()), hi(-std::numeric_limits<double>::max());
     for (const glm::dvec2& q : f) lo = glm::min(lo, q), hi = glm::max(hi, q);
@@ -443,12 +575,10 @@ HardLayout place_hard(std::span<const Mesh> meshes, std::span<const std::vector<
     box.role = Primitive::Role::support;
     box.size = {hi.x - lo.x + 2 * rng.uniform(0.005, 0.04), hi.y - lo.y + 2 * rng.uniform(0.005, 0.04), rng.uniform(0.02, 0.08)};
     box.T_table_prim = translate({0.5 * (lo.x + hi.x), 0.5 * (lo.y + hi.y), 0.0});
-    Group g;
-    g.prims.push_back(box);
-    const glm::dmat4 T = translate({0, 0, box.size.z}) * draws[i].T0;
-    g.objects.push_back({i, T, Rest{Rest::Kind::on_primitive, 0, box.size.z}});
-    add_points(g.points, primitive_footprint(box));
-    groups.push_back(std::move(g));
+    const size_t g = new_group();
+    groups[g].prims.push_back(box);
+    add_points(groups[g].points, primitive_footprint(box));
+    add_object(g, i, translate({0, 0, box.size.z}) * draws[i].T0, Rest{Rest::Kind::on_primitive, 0, box.size.z, 2});
   }
   const int distractors = rng.uniform_int(o.min_distractors, std::max(o.min_distractors, o.max_distractors));
   for (int k = 0; k < distractors; ++k) {

@@ -88,6 +88,10 @@ void check_options(const GeneratorOptions& o, size_t set_size) {
   need(h.min_occluders >= 0 && h.min_occluders <= h.max_occluders, "need 0 <= min occluders <= max occluders");
   need(h.stack_probability >= 0 && h.lean_probability >= 0 && h.stack_probability + h.lean_probability <= 1,
        "need stack and lean probabilities >= 0 with a sum <= 1");
+  need(h.lean_on_object_share >= 0 && h.lean_on_object_share <= 1, "need 0 <= lean-on-object share <= 1");
+  need(h.max_stack_level >= 1 && h.max_stack_level <= 8, "need 1 <= max stack level <= 8");
+  need(h.lean_contact_max_angle_deg >= 0 && h.lean_contact_max_angle_deg < 90,
+       "need 0 <= lean contact angle < 90 degrees");
   need(h.occluder_min_reach <= h.occluder_max_reach, "need occluder min reach <= max reach");
   need(h.occluder_max_height > 0.02, "the occluders' max height must be > 0.02 m");
   need(h.occluder_min_width > 0 && h.occluder_min_width <= h.occluder_max_width, "need 0 < occluder min width <= max width");
@@ -271,7 +275,9 @@ void SceneGenerator::begin(const fs::path& out) const {
   const HardOptions& h = options_.hard;
   const json hard_json = {
       {"distractors", {h.min_distractors, h.max_distractors}}, {"stack_probability", h.stack_probability},
-      {"lean_probability", h.lean_probability}, {"occluders", {h.min_occluders, h.max_occluders}},
+      {"lean_probability", h.lean_probability}, {"lean_on_object_share", h.lean_on_object_share},
+      {"max_stack_level", h.max_stack_level}, {"lean_contact_max_angle_deg", h.lean_contact_max_angle_deg},
+      {"occluders", {h.min_occluders, h.max_occluders}},
       {"occluder_reach_m", {h.occluder_min_reach, h.occluder_max_reach}}, {"occluder_max_height_m", h.occluder_max_height},
       {"occluder_width_m", {h.occluder_min_width, h.occluder_max_width}},
       {"occluder_gap_m", {h.occluder_min_gap, h.occluder_max_gap}},
@@ -395,9 +401,10 @@ SceneResult SceneGenerator::write_scene(int scene, const fs::path& out, SceneRen
     json props = json::array(), rests = json::array();
     for (const Primitive& p : lay.props) props.push_back(primitive_json(p));
     for (const Rest& r : lay.rests) {
-      json j = {{"rest", to_string(r.kind)}, {"height_m", r.height}};
+      // "prop": index into "props"; "gt": index of the supporting object in scene_gt.json's lists.
+      json j = {{"rest", to_string(r.kind)}, {"height_m", r.height}, {"level", r.level}};
       if (r.kind == Rest::Kind::on_primitive || r.kind == Rest::Kind::leaning) j["prop"] = r.support;
-      if (r.kind == Rest::Kind::on_object) j["gt"] = r.support;
+      if (r.kind == Rest::Kind::on_object || r.kind == Rest::Kind::leaning_on_object) j["gt"] = r.support;
       rests.push_back(j);
     }
     write_json(dir / "scene_props.json", {{"frame", "world (table): z up, metres; R_p2w: prop -> world rotation, "

@@ -1,8 +1,9 @@
 #pragma once
-// The hard preset's arrangement (`sand make-scenes --preset hard`): objects stacked on flat-topped
-// objects and on boxes, objects leaning against boxes, free distractor props (boxes, cylinders,
-// small clutter) among them, and tall occluders between the cameras and the objects. Props are
-// distractors.hpp primitives: rendered, never ground truth.
+// The hard preset's arrangement (`sand make-scenes --preset hard`): objects stacked on objects
+// (up to max_stack_level levels) and on boxes, objects leaning against boxes and against each
+// other, free distractor props (boxes, cylinders, small clutter) among them, and tall occluders
+// between the cameras and the objects. Props are distractors.hpp primitives: rendered, never
+// ground truth.
 //
 // Frames and units as placement.hpp: table frame z up, table top z = 0, metres, T_table_obj.
 //
@@ -20,18 +21,46 @@
 //    the lower's near-plane hull; the upper's centre of mass must project inside the hull of those
 //    contacts by support_margin (static equilibrium on a flat patch). Simplification: a scanned
 //    surface within contact_tolerance (1 mm) of the plane counts as touching it.
-//  * leaning (Rest::leaning): a stable pose turned so that one edge of its contact polygon faces a
-//    wall-like box, tilted about that edge towards the box by an angle past its tipping angle,
-//    then moved until its lowest vertex is at z = 0 and its most box-ward vertex touches the box's
-//    face plane (every vertex on the object's side of it, so no interpenetration). Equilibrium of
-//    the planar problem with a frictionless wall and friction `friction` at the foot: the foot is
-//    the band of vertices within contact_tolerance of the table (a line contact, < 1 cm across as
-//    scanned edges are rounded, >= 1 cm along the face); the centre of mass lies beyond every foot
-//    point towards the wall by > 3 mm (gravity turns it into the wall), and its distance d from the
-//    farthest foot point satisfies d <= friction x (height of the lowest wall contact) (the foot
-//    does not slide); the foot spans the centre of mass
-//    and the wall contacts' mean position along the face, and the wall contact is on the face, >= 1 cm
-//    below the box's top edge.
+//    The lower is an object on the table, on a box or on another object, whose group holds no
+//    leaning object and which carries nothing yet, as long as the upper's level stays within
+//    max_stack_level (Rest::level: the table's objects are level 1, a box counts as a level, so
+//    an object on a box is level 2, on an object one above the lower; 3 by default: an object on
+//    an object on an object, or on an object on a box). Each object carries at most one other;
+//    the plane z = H of each level lies above everything below it, so a stack never
+//    interpenetrates itself.
+//  * leaning against a box (Rest::leaning): a stable pose turned so that one edge of its contact
+//    polygon faces a wall-like box, tilted about that edge towards the box by an angle past its
+//    tipping angle (tilt_draw: 1-20 degrees past it, at most 85), then moved until its lowest vertex is at z = 0 and its most
+//    box-ward vertex touches the box's face plane (every vertex on the object's side of it, so no
+//    interpenetration). Equilibrium of the planar problem with a frictionless wall and friction
+//    `friction` at the foot: the foot is the band of vertices within contact_tolerance of the
+//    table (a line contact, < 1 cm across as scanned edges are rounded, >= 1 cm along the face);
+//    the centre of mass lies beyond every foot point towards the wall by > 3 mm (gravity turns it
+//    into the wall), and its distance d from the farthest foot point satisfies d <= friction x
+//    (height of the lowest wall contact) (the foot does not slide); the foot spans the centre of
+//    mass and the wall contacts' mean position along the face, and the wall contact is on the
+//    face, >= 1 cm below the box's top edge.
+//  * leaning against an object (Rest::leaning_on_object): the same tilted draw (tilt_draw), and a
+//    table-standing object B (in its stable pose, a random yaw, centred along the face within the
+//    middle half of the foot) set apart on the side it leans towards, then moved horizontally
+//    towards it until the meshes first touch (sweep_contact: exact on the two triangle meshes,
+//    vertex-face both ways and edge-edge), stopped 0.02 mm short of the contact, so the two
+//    never interpenetrate. Contacts: every sweep hit within 0.05 mm of the first (the surfaces
+//    that touch; within contact_tolerance a curved scan's whole patch would count), each with
+//    the contact normal of its face (edge-edge: the edges' common normal). Kept
+//    only in equilibrium, for every contact alone (the planar problem of the box, with the
+//    contact's own normal: frictionless contact force along it, friction `friction` at the foot):
+//    the normal within lean_contact_max_angle_deg (15) of horizontal and of the push direction, the
+//    contact >= 1 cm above the table, the same foot (a line >= 1 cm spanning the centre of mass
+//    and the contacts' mean position along the face, the centre of mass > 3 mm beyond it), a
+//    positive contact force, a non-negative foot force, and the foot's friction bound
+//    |horizontal force| <= friction x (normal force) at both ends of the foot band. For a
+//    horizontal normal this is d <= friction x (contact height), the box's rule. B itself is
+//    assumed not to tip or slide under the push (masses are not modelled; see docs/synthetic.md).
+//    Which support: with probability lean_on_object_share a leaning object tries the
+//    table-standing objects that nothing rests on or leans against yet (uniformly among them,
+//    40 draws), and falls back to a box when none is in equilibrium; otherwise (and after that
+//    fallback) it leans on a box as before; when no box draw works either it stands on the table.
 //  * props stand upright on the table (boxes on a face, cylinders on a cap), except the occluder
 //    bars, which hang (their mount is outside the scene).
 // The layout also draws the scene's view direction (uniform azimuth, elevation uniform in the
@@ -58,7 +87,9 @@ struct HardOptions {
   // an object is 2-8 cm tall, 0.5-4 cm wider than the object's footprint on every side.
   int min_distractors = 4, max_distractors = 8;
   double stack_probability = 0.2;  // an object rests on another object (if one fits) or on a box
-  double lean_probability = 0.2;   // an object leans against a box (if its shape allows)
+  double lean_probability = 0.2;   // an object leans against an object or a box (if its shape allows)
+  double lean_on_object_share = 0.5;  // of the leaning ones: try an object as the support first
+  int max_stack_level = 3;         // highest Rest::level of a stacked object (2: one object on another)
   // Occluders across the scene's line of sight (HardLayout::view_azimuth, view_elevation): upright
   // poles (cylinders) and boards (thin boxes) standing on the table, or horizontal bars hanging
   // across the view (a shelf edge, a rail: their mount is not modelled), between min_gap and
@@ -85,14 +116,18 @@ struct HardOptions {
   double friction = 0.5;           // foot friction coefficient of the leaning test
   double contact_tolerance = 0.001;  // metres: a surface this close to a contact plane touches it
   double support_margin = 0.002;   // metres the centre of mass lies inside a support polygon
+  double lean_contact_max_angle_deg = 15;  // a leaning object's contact normal from horizontal
 };
 
 struct Rest {
-  enum class Kind { table, on_primitive, on_object, leaning };
+  enum class Kind { table, on_primitive, on_object, leaning, leaning_on_object };
   Kind kind = Kind::table;
-  size_t support = 0;  // on_primitive, leaning: index into primitives; on_object: into placements
+  // on_primitive, leaning: index into primitives; on_object, leaning_on_object: into placements
+  size_t support = 0;
   double height = 0;   // z of the plane it rests on (0 for the table and leaning)
+  int level = 1;       // stack level: 1 on the table (standing or leaning), 2 on a box, lower's + 1 on an object
 };
+// "table", "on_box", "on_object", "leans_on_box", "leans_on_object" (scene_props.json).
 const char* to_string(Rest::Kind k);
 
 // How far the mesh `moving` (at T_moving, table frame) can move along the unit direction `dir`

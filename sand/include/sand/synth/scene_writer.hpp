@@ -34,9 +34,10 @@
 //   default  the scenes above; its output is byte-identical to the generator before presets
 //            existed (generator.json aside, which gains the "preset" key), so old figures stay
 //            comparable.
-//   hard     the same objects arranged as hard_layout.hpp does it: stacked on objects and boxes,
-//            leaning against boxes, among free distractor props, behind occluders that the cameras
-//            look past (sample_hard_camera). Props (distractors.hpp) are rendered into rgb, depth
+//   hard     the same objects arranged as hard_layout.hpp does it: stacked on objects and boxes
+//            (up to 3 levels), leaning against each other and against boxes, among free
+//            distractor props, behind occluders that the cameras look past
+//            (sample_hard_camera). Props (distractors.hpp) are rendered into rgb, depth
 //            and the label image, so they occlude in mask_visib and visib_fract, but they are not
 //            in scene_gt.json / scene_gt_info.json / test_targets; each scene's props and how
 //            every ground-truth object rests are in test/<scene>/scene_props.json (not BOP).
