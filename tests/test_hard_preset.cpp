@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <cmath>
 #include <fstream>
+#include <functional>
 #include <iterator>
 #include <map>
 
@@ -102,6 +103,79 @@ bool separated(const Hull& a, const Hull& b, double tol) {
   return polygon_separation(a.xy, b.xy) >= -tol;
 }
 
+// Generalised winding number of the closed triangle mesh (vertices V, triangles of m) about q:
+// the triangles' signed solid angles (Van Oosterom and Strackee 1983) over 4 pi; about 1 inside,
+// 0 outside (and robust to small holes of a scan).
+double winding_number(const std::vector<glm::dvec3>& V, const Mesh& m, const glm::dvec3& q) {
+  double sum = 0;
+  for (size_t t = 0; t + 2 < m.indices.size(); t += 3) {
+    const glm::dvec3 a = V[m.indices[t]] - q, b = V[m.indices[t + 1]] - q, c = V[m.indices[t + 2]] - q;
+    const double la = glm::length(a), lb = glm::length(b), lc = glm::length(c);
+    const double num = glm::dot(a, glm::cross(b, c));
+    const double den = la * lb * lc + glm::dot(a, b) * lc + glm::dot(a, c) * lb + glm::dot(b, c) * la;
+    sum += 2 * std::atan2(num, den);
+  }
+  return sum / (4 * 3.14159265358979323846);
+}
+
+// Distance from p to the triangle abc (Ericson, Real-Time Collision Detection, 5.1.5).
+double point_triangle_distance(const glm::dvec3& p, const glm::dvec3& a, const glm::dvec3& b, const glm::dvec3& c) {
+  const glm::dvec3 ab = b - a, ac = c - a, ap = p - a;
+  const double d1 = glm::dot(ab, ap), d2 = glm::dot(ac, ap);
+  if (d1 <= 0 && d2 <= 0) return glm::length(p - a);
+  const glm::dvec3 bp = p - b;
+  const double d3 = glm::dot(ab, bp), d4 = glm::dot(ac, bp);
+  if (d3 >= 0 && d4 <= d3) return glm::length(p - b);
+  const double vc = d1 * d4 - d3 * d2;
+  if (vc <= 0 && d1 >= 0 && d3 <= 0) return glm::length(p - (a + d1 / (d1 - d3) * ab));
+  const glm::dvec3 cp = p - c;
+  const double d5 = glm::dot(ab, cp), d6 = glm::dot(ac, cp);
+  if (d6 >= 0 && d5 <= d6) return glm::length(p - c);
+  const double vb = d5 * d2 - d1 * d6;
+  if (vb <= 0 && d2 >= 0 && d6 <= 0) return glm::length(p - (a + d2 / (d2 - d6) * ac));
+  const double va = d3 * d6 - d5 * d4;
+  if (va <= 0 && d4 - d3 >= 0 && d5 - d6 >= 0) return glm::length(p - (b + (d4 - d3) / ((d4 - d3) + (d5 - d6)) * (c - b)));
+  const double den = 1 / (va + vb + vc);
+  return glm::length(p - (a + ab * (vb * den) + ac * (vc * den)));
+}
+
+// The vertices of `a` inside the bounding box of `b` (only these can be inside b's closed mesh),
+// every k-th of them so that at most `cap` remain.
+std::vector<glm::dvec3> inside_box_of(const std::vector<glm::dvec3>& a, const std::vector<glm::dvec3>& b, size_t cap) {
+  glm::dvec3 lo(1e9), hi(-1e9);
+  for (const glm::dvec3& p : b) lo = glm::min(lo, p), hi = glm::max(hi, p);
+  std::vector<glm::dvec3> in;
+  for (const glm::dvec3& p : a)
+    if (glm::all(glm::greaterThanEqual(p, lo)) && glm::all(glm::lessThanEqual(p, hi))) in.push_back(p);
+  if (in.size() <= cap) return in;
+  std::vector<glm::dvec3> out;
+  const size_t step = (in.size() + cap - 1) / cap;
+  for (size_t k = 0; k < in.size(); k += step) out.push_back(in[k]);
+  return out;
+}
+
+// The least distance of a's vertices near b (within 5 mm of its box, at most 1500) to b's
+// triangles near them.
+double near_distance(const std::vector<glm::dvec3>& a, const std::vector<glm::dvec3>& b, const Mesh& mb) {
+  glm::dvec3 lo(1e9), hi(-1e9);
+  for (const glm::dvec3& p : b) lo = glm::min(lo, p), hi = glm::max(hi, p);
+  std::vector<glm::dvec3> near;
+  for (const glm::dvec3& p : a)
+    if (glm::all(glm::greaterThanEqual(p, lo - 0.005)) && glm::all(glm::lessThanEqual(p, hi + 0.005))) near.push_back(p);
+  if (near.empty()) return 1e9;
+  glm::dvec3 nlo(1e9), nhi(-1e9);
+  for (const glm::dvec3& p : near) nlo = glm::min(nlo, p), nhi = glm::max(nhi, p);
+  const size_t step = (near.size() + 1499) / 1500;
+  double best = 1e9;
+  for (size_t t = 0; t + 2 < mb.indices.size(); t += 3) {
+    const glm::dvec3 &x = b[mb.indices[t]], &y = b[mb.indices[t + 1]], &z = b[mb.indices[t + 2]];
+    const glm::dvec3 tlo = glm::min(x, glm::min(y, z)), thi = glm::max(x, glm::max(y, z));
+    if (glm::any(glm::lessThan(thi, nlo - 0.005)) || glm::any(glm::greaterThan(tlo, nhi + 0.005))) continue;
+    for (size_t k = 0; k < near.size(); k += step) best = std::min(best, point_triangle_distance(near[k], x, y, z));
+  }
+  return best;
+}
+
 // T_cam_world from scene_camera.json's cam_R_w2c (row-major) and cam_t_w2c (mm).
 glm::dmat4 camera_pose(const json& cam) {
   glm::dmat4 T(1.0);
@@ -167,7 +241,14 @@ TEST_CASE("hard preset: nothing interpenetrates, stacked and leaning objects tou
       CAPTURE(i);
       const double lo = obj_hull[i].zlo;
       CHECK(lo > -1e-6);  // nothing below the table
-      for (size_t j = 0; j < i; ++j) CHECK(separated(obj_hull[i], obj_hull[j], 1e-6));
+      for (size_t j = 0; j < i; ++j) {
+        // An object leaning on another touches it where their hulls overlap: the exact mesh test
+        // is in "objects lean on objects" below.
+        const auto leans_on = [&](size_t a, size_t b) {
+          return l.rests[a].kind == Rest::Kind::leaning_on_object && l.rests[a].support == b;
+        };
+        if (!leans_on(i, j) && !leans_on(j, i)) CHECK(separated(obj_hull[i], obj_hull[j], 1e-6));
+      }
       for (size_t k = 0; k < prim.size(); ++k) {
         CAPTURE(k);
         CHECK(separated(obj_hull[i], prim[k], 1e-6));
@@ -180,7 +261,7 @@ TEST_CASE("hard preset: nothing interpenetrates, stacked and leaning objects tou
       ++kinds[r.kind];
       const glm::dvec4 com = l.placements[i].T_table_obj * glm::dvec4(centre_of_mass(gen.meshes()[l.placements[i].model]), 1.0);
       switch (r.kind) {
-        case Rest::Kind::table: CHECK(lo < 1e-3); break;
+        case Rest::Kind::table: CHECK(lo < 1e-3); CHECK(r.level == 1); break;
         case Rest::Kind::on_primitive: {
           REQUIRE(r.support < l.props.size());
           const Primitive& box = l.props[r.support];
@@ -190,6 +271,7 @@ TEST_CASE("hard preset: nothing interpenetrates, stacked and leaning objects tou
           double out = -1e9;  // footprint inside the top face
           for (const glm::dvec2& q : l.placements[i].footprint) out = std::max(out, polygon_separation(top, Polygon{q}));
           CHECK(out <= 0);
+          CHECK(r.level == 2);  // the box is the first level
           break;
         }
         case Rest::Kind::on_object: {
@@ -198,6 +280,18 @@ TEST_CASE("hard preset: nothing interpenetrates, stacked and leaning objects tou
           for (const glm::dvec3& v : obj[r.support]) lower_top = std::max(lower_top, v.z);
           CHECK(std::abs(lo - lower_top) < 1e-3);  // touches the lower object's top
           CHECK(polygon_separation(l.placements[r.support].footprint, Polygon{glm::dvec2(com)}) < 0);  // over it
+          CHECK(r.level == l.rests[r.support].level + 1);
+          CHECK(r.level <= HardOptions{}.max_stack_level);
+          const Rest::Kind below = l.rests[r.support].kind;
+          CHECK((below == Rest::Kind::table || below == Rest::Kind::on_primitive || below == Rest::Kind::on_object));
+          break;
+        }
+        case Rest::Kind::leaning_on_object: {
+          REQUIRE(r.support < obj.size());
+          CHECK(r.support != i);
+          CHECK(lo < 1e-3);  // stands on the table
+          CHECK(l.rests[r.support].kind == Rest::Kind::table);
+          CHECK(r.level == 1);
           break;
         }
         case Rest::Kind::leaning: {
@@ -216,6 +310,7 @@ TEST_CASE("hard preset: nothing interpenetrates, stacked and leaning objects tou
             if (v.z < 1e-3) foot = std::min(foot, primitive_signed_distance(wall, {v.x, v.y, mid}));
           CHECK(primitive_signed_distance(wall, {com.x, com.y, mid}) < foot);
           CHECK(wall.size.z > 0.01);
+          CHECK(r.level == 1);
           break;
         }
       }
@@ -226,8 +321,8 @@ TEST_CASE("hard preset: nothing interpenetrates, stacked and leaning objects tou
     }
   }
   MESSAGE("20 scenes: ", kinds[Rest::Kind::table], " on the table, ", kinds[Rest::Kind::on_primitive], " on boxes, ",
-          kinds[Rest::Kind::on_object], " on objects, ", kinds[Rest::Kind::leaning], " leaning; ", props, " props (",
-          occluders, " occluders)");
+          kinds[Rest::Kind::on_object], " on objects, ", kinds[Rest::Kind::leaning], " leaning on boxes, ",
+          kinds[Rest::Kind::leaning_on_object], " on objects; ", props, " props (", occluders, " occluders)");
   CHECK(kinds[Rest::Kind::on_primitive] > 0);
   CHECK(kinds[Rest::Kind::on_object] > 0);
   CHECK(kinds[Rest::Kind::leaning] > 0);
@@ -276,6 +371,94 @@ TEST_CASE("hard preset: sweep_contact finds the first contact of two boxes exact
   // Passing beside it: no contact.
   s = sweep_contact(cube, I, cube, glm::translate(I, glm::dvec3(0.3, 0.2, 0)), {1, 0, 0}, 1e-4);
   CHECK(!s.hit);
+}
+
+TEST_CASE("hard preset: objects lean on objects without interpenetrating, and stacks reach three levels") {
+  // More leaning (all of it on objects first) and stacking than the defaults, so that a few
+  // scenes hold both cases; seed 1 as the default.
+  static const SceneGenerator gen(default_object_set(test::assets()), [] {
+    GeneratorOptions o;
+    o.preset = Preset::hard;
+    o.hard.lean_probability = 0.35;
+    o.hard.stack_probability = 0.35;
+    o.hard.lean_on_object_share = 1.0;
+    return o;
+  }());
+  int leans = 0, level3 = 0;
+  size_t inside_tested = 0;
+  for (int s = 0; s < 40 && (leans < 4 || level3 < 2); ++s) {
+    CAPTURE(s);
+    const SceneGenerator::Layout l = gen.layout(s);
+    std::vector<std::vector<glm::dvec3>> obj;
+    for (const Placement& p : l.placements) obj.push_back(world_vertices(gen.meshes()[p.model], p.T_table_obj));
+    const auto zlo = [&](size_t i) {
+      double z = 1e9;
+      for (const glm::dvec3& v : obj[i]) z = std::min(z, v.z);
+      return z;
+    };
+    const auto zhi = [&](size_t i) {
+      double z = -1e9;
+      for (const glm::dvec3& v : obj[i]) z = std::max(z, v.z);
+      return z;
+    };
+    // The stack level from the chain of supports down to the table (a box counts as a level).
+    const std::function<int(size_t)> level_of = [&](size_t i) -> int {
+      const Rest& r = l.rests[i];
+      if (r.kind == Rest::Kind::on_primitive) return 2;
+      if (r.kind == Rest::Kind::on_object) return r.support < obj.size() && r.support != i ? level_of(r.support) + 1 : -100;
+      return 1;
+    };
+    for (size_t i = 0; i < obj.size(); ++i) {
+      CAPTURE(i);
+      const Rest& r = l.rests[i];
+      CHECK(r.level == level_of(i));
+      CHECK(r.level <= 3);
+      if (r.kind == Rest::Kind::leaning_on_object) {
+        REQUIRE(r.support < obj.size());
+        const size_t j = r.support;
+        const Mesh &mi = gen.meshes()[l.placements[i].model], &mj = gen.meshes()[l.placements[j].model];
+        ++leans;
+        CHECK(std::abs(zlo(i)) < 1e-3);  // its foot on the table
+        CHECK(std::abs(zlo(j)) < 1e-3);  // and the support's
+        // No vertex of either inside the other's closed mesh.
+        for (const glm::dvec3& p : inside_box_of(obj[i], obj[j], 300)) {
+          CHECK(std::abs(winding_number(obj[j], mj, p)) < 0.5);
+          ++inside_tested;
+        }
+        for (const glm::dvec3& p : inside_box_of(obj[j], obj[i], 300)) {
+          CHECK(std::abs(winding_number(obj[i], mi, p)) < 0.5);
+          ++inside_tested;
+        }
+        // They touch: some vertex of one within 2 mm of the other's surface (mesh edges are a
+        // few mm; an edge-edge contact leaves the nearest vertex up to about half an edge away).
+        CHECK(std::min(near_distance(obj[i], obj[j], mj), near_distance(obj[j], obj[i], mi)) < 2e-3);
+      }
+      if (level_of(i) == 3) {
+        ++level3;
+        // Each level's lowest vertex at the top of the one below.
+        REQUIRE(r.kind == Rest::Kind::on_object);
+        const size_t j = r.support;
+        CHECK(std::abs(zlo(i) - zhi(j)) < 1e-3);
+        const Rest& rj = l.rests[j];
+        if (rj.kind == Rest::Kind::on_object) {
+          const size_t k = rj.support;
+          CHECK(std::abs(zlo(j) - zhi(k)) < 1e-3);
+          CHECK(l.rests[k].kind == Rest::Kind::table);
+          CHECK(std::abs(zlo(k)) < 1e-3);
+          CHECK(zlo(i) >= zhi(k) - 1e-6);  // the top one clears the bottom one
+        } else {
+          REQUIRE(rj.kind == Rest::Kind::on_primitive);
+          REQUIRE(rj.support < l.props.size());
+          CHECK(std::abs(zlo(j) - primitive_top(l.props[rj.support])) < 1e-3);
+        }
+      }
+    }
+  }
+  MESSAGE(leans, " objects leaning on objects (", inside_tested, " vertices tested inside the other), ", level3,
+          " at stack level 3");
+  CHECK(leans > 0);
+  CHECK(inside_tested > 0);
+  CHECK(level3 > 0);
 }
 
 TEST_CASE("hard preset: props are in the depth image and hide objects in mask_visib, but are not ground truth") {
