@@ -28,18 +28,19 @@
 //    an object on an object, or on an object on a box). Each object carries at most one other;
 //    the plane z = H of each level lies above everything below it, so a stack never
 //    interpenetrates itself.
-//  * leaning against a box (Rest::leaning): a stable pose turned so that one edge of its contact
-//    polygon faces a wall-like box, tilted about that edge towards the box by an angle past its
-//    tipping angle (tilt_draw: 1-20 degrees past it, at most 85), then moved until its lowest vertex is at z = 0 and its most
-//    box-ward vertex touches the box's face plane (every vertex on the object's side of it, so no
-//    interpenetration). Equilibrium of the planar problem with a frictionless wall and friction
-//    `friction` at the foot: the foot is the band of vertices within contact_tolerance of the
-//    table (a line contact, < 1 cm across as scanned edges are rounded, >= 1 cm along the face);
-//    the centre of mass lies beyond every foot point towards the wall by > 3 mm (gravity turns it
-//    into the wall), and its distance d from the farthest foot point satisfies d <= friction x
-//    (height of the lowest wall contact) (the foot does not slide); the foot spans the centre of
-//    mass and the wall contacts' mean position along the face, and the wall contact is on the
-//    face, >= 1 cm below the box's top edge.
+//  * leaning against a box (Rest::leaning): a stable pose turned so that one edge of its
+//    contact polygon faces a wall-like box, tilted about that edge towards the box by an angle
+//    past its tipping angle (tilt_draw: 1-20 degrees past it, at most 85), then moved until
+//    its lowest vertex is at z = 0 and its most box-ward vertex touches the box's face plane
+//    (every vertex on the object's side of it, so no interpenetration). Equilibrium of the
+//    planar problem with a frictionless wall and friction `friction` at the foot: the foot is
+//    the band of vertices within contact_tolerance of the table (a line contact, < 1 cm across
+//    as scanned edges are rounded, >= 1 cm along the face); the centre of mass lies beyond
+//    every foot point towards the wall by > 3 mm (gravity turns it into the wall), and its
+//    distance d from the farthest foot point satisfies d <= friction x (height of the lowest
+//    wall contact) (the foot does not slide); the foot spans the centre of mass and the wall
+//    contacts' mean position along the face, and the wall contact is on the face, >= 1 cm
+//    below the box's top edge.
 //  * leaning against an object (Rest::leaning_on_object): the same tilted draw (tilt_draw), and a
 //    table-standing object B (in its stable pose, a random yaw, centred along the face within the
 //    middle half of the foot) set apart on the side it leans towards, then moved horizontally
