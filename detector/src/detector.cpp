@@ -213,13 +213,6 @@ Pyramid Detector::run(const cv::Mat& image, const std::vector<double>& scales) {
   return p;
 }
 
-std::vector<int> classes_with_models(const DetectorConfig& config, const std::set<int>& ids) {
-  std::vector<int> out;
-  for (const auto& c : config.classes)
-    if (ids.count(c.obj_id)) out.push_back(c.obj_id);
-  return out;
-}
-
 Detection detect(Detector& detector, const cv::Mat& image, const DetectOptions& o) {
   using Clock = std::chrono::steady_clock;
   const auto ms = [](Clock::time_point t) { return std::chrono::duration<double, std::milli>(Clock::now() - t).count(); };

@@ -97,10 +97,6 @@ class Detector {
   void forward(const cv::Mat& rgb_float_nchw, Level& level);
 };
 
-// The obj_ids of the configuration's classes (in its order) that are in `ids`: the classes a
-// dataset or a models folder has models for (stage 2 needs a model per object).
-std::vector<int> classes_with_models(const DetectorConfig& config, const std::set<int>& ids);
-
 // Stage 1 end to end on one image, as `sand detect` and `sand estimate --boxes detector` run it.
 struct DetectOptions {
   std::vector<double> scales;  // pyramid scales; empty = default_scales(S, min_box, max_box)
