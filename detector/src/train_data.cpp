@@ -313,11 +313,16 @@ cv::Mat read_gimp_pattern(const fs::path& path) {
   return bgr.clone();
 }
 
+// A file name's extension in lower case (".jpg" for "a.JPG").
+std::string lower_extension(const fs::path& p) {
+  std::string ext = p.extension().string();
+  std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
+  return ext;
+}
+
 // A photograph as 8-bit BGR, its long side at most 1024 px (area-filtered).
 cv::Mat read_photo(const fs::path& path) {
-  std::string ext = path.extension().string();
-  std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
-  cv::Mat m = ext == ".pat" ? read_gimp_pattern(path) : cv::imread(path.string(), cv::IMREAD_COLOR);
+  cv::Mat m = lower_extension(path) == ".pat" ? read_gimp_pattern(path) : cv::imread(path.string(), cv::IMREAD_COLOR);
   if (m.empty()) throw Error(path.string() + ": cannot read the photograph");
   const int L = std::max(m.cols, m.rows);
   if (L > 1024) cv::resize(m, m, cv::Size(), 1024.0 / L, 1024.0 / L, cv::INTER_AREA);
@@ -702,8 +707,7 @@ std::vector<TrainObject> find_train_objects(const std::vector<fs::path>& folders
 
 std::vector<fs::path> find_photos(const std::vector<fs::path>& places) {
   const auto is_image = [](const fs::path& p) {
-    std::string ext = p.extension().string();
-    std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
+    const std::string ext = lower_extension(p);
     return ext == ".jpg" || ext == ".jpeg" || ext == ".png" || ext == ".pat";
   };
   std::vector<fs::path> out;
