@@ -561,10 +561,45 @@ TEST_CASE("detector: the shipped model classifies fresh training-like crops and 
   }
 }
 
+// The background images' near misses (train_data.hpp, kNearMiss*): every object placed is small,
+// off-centre or seen in part, and the parts (larger than the crop) are there, about a sixth of
+// the backgrounds (half of them hold near misses, 1-3 each, a third of those parts). The fill
+// column says which: the largest near miss's long side / S.
+TEST_CASE("make-train-data: background near misses are small, off-centre or parts larger than the crop") {
+  const fs::path dir = sand::test::temp_dir("det_near");
+  TrainDataOptions o;
+  o.objects = find_train_objects({sand::test::assets() / "ycbv-real" / "models"}, {0});
+  o.objects.resize(3);
+  o.per_class = 0;
+  o.background = 60;
+  o.size = 48;
+  make_train_data(o, dir / "a");
+  int none = 0, parts = 0, smaller = 0;
+  const auto in = [](double v, const std::array<double, 2>& r) { return v >= r[0] - 1e-3 && v <= r[1] + 1e-3; };
+  for (const auto& f : label_rows(slurp(dir / "a" / "labels.csv"))) {
+    CAPTURE(f[0]);
+    CHECK(f[1] == "0");
+    const double fill = std::stod(f[9]);
+    if (fill == 0) {
+      ++none;
+    } else if (fill > 1.0) {
+      CHECK(in(fill, kNearMissPart));
+      ++parts;
+    } else {
+      CHECK((in(fill, kNearMissSmall) || in(fill, kNearMissOff)));
+      ++smaller;
+    }
+  }
+  MESSAGE("60 backgrounds: " << none << " without objects, " << smaller << " with small or off-centre ones, " << parts << " with parts");
+  CHECK(none >= 15);
+  CHECK(parts >= 4);
+  CHECK(smaller >= 4);
+}
+
 TEST_CASE("make-train-data --scenes: crops around a synthetic scene's instances, deterministic, labels inside the crop") {
   const fs::path dir = sand::test::temp_dir("det_scenes");
   std::string out;
-  REQUIRE(sand::test::run_sand("make-scenes --quiet --seed 77 --scenes 1 --views 2 --width 320 --height 240 --out " +
+  REQUIRE(sand::test::run_sand("make-scenes --quiet --seed 77 --scenes 1 --views 2 --out " +
                                    (dir / "ds").string(), out) == 0);
   const BopDataset ds(dir / "ds");
   std::set<int> present;
@@ -573,7 +608,7 @@ TEST_CASE("make-train-data --scenes: crops around a synthetic scene's instances,
   TrainDataOptions o;
   o.objects = find_train_objects({sand::test::assets() / "ycbv-real" / "models", sand::test::assets() / "lmo-models" / "models"}, {0, 100});
   o.per_class = 3;
-  o.background = 6;
+  o.background = 24;
   o.size = 64;
   o.scenes = dir / "ds";
   o.scene_fraction = 1.0;
@@ -586,16 +621,25 @@ TEST_CASE("make-train-data --scenes: crops around a synthetic scene's instances,
   CHECK(meta["scene_fraction"] == 1.0);
   // Positives of classes with instances are scene crops (visib_fract written as 1); their box
   // lies in the crop with a fill in [fill_min, fill_max] unless the crop edge cut it.
-  int scene_crops = 0, backgrounds_from_scenes = 0;
+  int scene_crops = 0, backgrounds_from_scenes = 0, parts = 0;
   for (const auto& f : label_rows(la)) {
     CAPTURE(f[0]);
     REQUIRE(f.size() == 12u);
     const int cls = std::stoi(f[1]);
     CHECK(f[11] == (f[10] == "scene" ? "0" : "-1"));  // the dataset's one scene
-    if (cls == 0) {
-      backgrounds_from_scenes += f[10] == "scene";
+    if (cls == 0 && f[10] == "scene") {
+      // A clear window (fill 0) or a part of an instance, as much larger than the window as
+      // sand::detector::kNearMissPart says.
+      ++backgrounds_from_scenes;
+      const double fill = std::stod(f[9]);
+      if (fill > 0) {
+        ++parts;
+        CHECK(fill >= kNearMissPart[0] - 1e-3);
+        CHECK(fill <= kNearMissPart[1] + 1e-3);
+      }
       continue;
     }
+    if (cls == 0) continue;
     CHECK(f[10] == (present.count(std::stoi(f[2])) ? "scene" : "render"));
     if (f[10] != "scene") continue;
     ++scene_crops;
@@ -610,6 +654,8 @@ TEST_CASE("make-train-data --scenes: crops around a synthetic scene's instances,
   }
   CHECK(scene_crops == 3 * static_cast<int>(present.size()));
   CHECK(backgrounds_from_scenes > 0);  // 20 tries per background: most find a clear window
+  CHECK(parts > 0);
+  CHECK(parts < backgrounds_from_scenes);
   o.scenes = dir / "nothing";
   CHECK_THROWS_AS(make_train_data(o, dir / "c"), sand::Error);
 }
@@ -646,6 +692,7 @@ TEST_CASE("detector: the shipped configuration records tools/train_detector.sh's
   CHECK(recorded.size() == recipe.size());
   const auto num = [&](const std::string& k) { return std::stod(recipe.at(k)); };
   const nlohmann::json& gen = cfg.at("data").at("generator");
+  const nlohmann::json& cal = cfg.at("calibration");
   CHECK(gen.at("seed").get<double>() == num("seed"));
   CHECK(gen.at("per_class").get<double>() == num("per_class"));
   CHECK(gen.at("background").get<double>() == num("background"));
@@ -659,7 +706,6 @@ TEST_CASE("detector: the shipped configuration records tools/train_detector.sh's
   CHECK(cfg.at("seed").get<double>() == num("seed"));
   CHECK(cfg.at("data").at("folder") == "train_data");
   CHECK(gen.at("scenes") == "scenes");
-  const nlohmann::json& cal = cfg.at("calibration");
   CHECK(cal.at("folder") == "calib_data");
   CHECK(cal.at("generator").at("seed").get<double>() == num("calib_seed"));
   CHECK(cal.at("generator").at("per_class").get<double>() == num("calib_per_class"));

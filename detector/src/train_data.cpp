@@ -402,7 +402,7 @@ class Generator {
   }
   void clutter(Rng& rng, const Intrinsics& K, double z0, double r0, glm::dvec2 centre_px, double long_px,
                int exclude, std::vector<Placed>& objs);
-  void near_misses(Rng& rng, const Intrinsics& K, std::vector<Placed>& objs);
+  double near_misses(Rng& rng, Intrinsics& K, std::vector<Placed>& objs);
   cv::Mat backdrop(Rng& rng, cv::RNG& cvrng);
   Patch patch(Rng& rng, cv::RNG& cvrng, glm::dvec4 box);
   void finish(Rng& rng, cv::RNG& cvrng, const ColorImage& img, const Intrinsics& K, const Lighting& light,
@@ -438,25 +438,40 @@ void Generator::clutter(Rng& rng, const Intrinsics& K, double z0, double r0, glm
   }
 }
 
-// Objects a window must not fire on: small, or far off the crop centre.
-void Generator::near_misses(Rng& rng, const Intrinsics& K, std::vector<Placed>& objs) {
+// Objects a window must not fire on (kNearMiss* in the header): small, far off the crop centre, or
+// so large that the window sees only a part of it. Returns the largest long side / S placed (the
+// background's `fill`; 0 when none). May raise K's focal length before the first object is placed,
+// so that a part stays beyond the near plane.
+double Generator::near_misses(Rng& rng, Intrinsics& K, std::vector<Placed>& objs) {
   const int n = rng.uniform_int(1, 3);
   const double S = o_.size;
+  double largest = 0;
   for (int k = 0; k < n; ++k) {
     const int m = rng.uniform_int(0, static_cast<int>(models_.size()) - 1);
     const Model& mod = models_[static_cast<size_t>(m)];
-    const bool small = rng.chance(0.5);
-    const double long_px = small ? rng.uniform(0.08, 0.25) * S : rng.uniform(0.4, 1.0) * S;
+    const double r = mod.sphere.radius, kind = rng.uniform(0, 1);
+    const bool small = kind < 1.0 / 3, part = kind >= 2.0 / 3;
+    const double long_px = (small  ? rng.uniform(kNearMissSmall[0], kNearMissSmall[1])
+                            : part ? rng.uniform(kNearMissPart[0], kNearMissPart[1])
+                                   : rng.uniform(kNearMissOff[0], kNearMissOff[1])) * S;
     // Approximate the projected long side by the sphere's diameter.
-    const double z = K.cam.fx * 2.0 * mod.sphere.radius / long_px;
+    double z = K.cam.fx * 2.0 * r / long_px;
+    const double z_min = r + 0.1;  // the whole sphere 5 cm beyond the colour renderer's near plane
+    if (z < z_min) {
+      if (!objs.empty()) continue;  // the focal length is fixed by the objects already placed
+      K.cam.fx = K.cam.fy = long_px * z_min / (2.0 * r);
+      z = z_min;
+    }
     glm::dvec2 px{rng.uniform(0, S), rng.uniform(0, S)};
-    if (!small) {
-      const double th = rng.uniform(0, 6.2832), d = rng.uniform(0.38, 0.75) * S;
+    if (!small && !part) {
+      const double th = rng.uniform(0, 6.2832), d = rng.uniform(kNearMissOffCentre[0], kNearMissOffCentre[1]) * S;
       px = glm::dvec2(S / 2, S / 2) + d * glm::dvec2(std::cos(th), std::sin(th)) / std::max(std::abs(std::cos(th)), std::abs(std::sin(th)));
     }
     const glm::dvec3 p((px.x - K.cam.cx) * z / K.cam.fx, (px.y - K.cam.cy) * z / K.cam.fy, z);
     objs.push_back({static_cast<uint32_t>(m), pose(mod, random_rotation(rng), p), false});
+    largest = std::max(largest, long_px / S);
   }
+  return largest;
 }
 
 cv::Mat Generator::backdrop(Rng& rng, cv::RNG& cvrng) {
@@ -565,12 +580,29 @@ bool Generator::from_scene(Rng& rng, cv::RNG& cvrng, int cls, cv::Mat& bgr, Labe
   for (int attempt = 0; attempt < 20; ++attempt) {
     const auto& [scene, im] = scenes->frames()[static_cast<size_t>(rng.uniform_int(0, static_cast<int>(scenes->frames().size()) - 1))];
     const cv::Mat img = scenes->rgb(scene, im);
-    const double side = std::min({std::exp(rng.uniform(std::log(80.0), std::log(480.0))), double(img.cols), double(img.rows)});
-    const double x0 = rng.uniform(0, img.cols - side), y0 = rng.uniform(0, img.rows - side);
+    const auto& boxes = scenes->boxes(scene, im);
+    double side = std::min({std::exp(rng.uniform(std::log(80.0), std::log(480.0))), double(img.cols), double(img.rows)});
+    double x0 = rng.uniform(0, img.cols - side), y0 = rng.uniform(0, img.rows - side);
+    // A part (kScenePartFraction of them): a window centred inside an instance's box whose long
+    // side is kNearMissPart x the window's, the window at least kScenePartMinSide pixels.
+    int part = -1;
+    if (!boxes.empty() && rng.chance(kScenePartFraction)) {
+      part = rng.uniform_int(0, static_cast<int>(boxes.size()) - 1);
+      const glm::dvec4& b = boxes[static_cast<size_t>(part)];
+      const double L = std::max(b[2], b[3]);
+      if (L < kNearMissPart[0] * kScenePartMinSide) continue;
+      side = L / rng.uniform(kNearMissPart[0], std::min(kNearMissPart[1], L / kScenePartMinSide));
+      x0 = b[0] + rng.uniform(0, b[2]) - 0.5 * side, y0 = b[1] + rng.uniform(0, b[3]) - 0.5 * side;
+      lab.fill = L / side;
+    }
+    // No other instance is one a window of this side and place fires on (kNearMiss* bounds).
     bool clear = true;
-    for (const glm::dvec4& b : scenes->boxes(scene, im)) {
+    for (size_t q = 0; q < boxes.size(); ++q) {
+      if (static_cast<int>(q) == part) continue;
+      const glm::dvec4& b = boxes[q];
+      const double L = std::max(b[2], b[3]);
       const double dx = std::abs(b[0] + 0.5 * b[2] - (x0 + 0.5 * side)), dy = std::abs(b[1] + 0.5 * b[3] - (y0 + 0.5 * side));
-      if (std::max(b[2], b[3]) >= 0.25 * side && std::max(dx, dy) <= 0.35 * side) clear = false;
+      if (L >= kNearMissSmall[1] * side && L < kNearMissPart[0] * side && std::max(dx, dy) < kNearMissOffCentre[0] * side) clear = false;
     }
     if (!clear) continue;
     photometric(rng, cvrng, crop_square(img, x0, y0, side, o_.size), bgr);
@@ -604,7 +636,7 @@ Label Generator::make(int i, int cls, cv::Mat& bgr) {
   if (cls == 0) {
     K.cam = {S * rng.uniform(1.0, 2.5), 0, S / 2 - 0.5, S / 2 - 0.5};
     K.cam.fy = K.cam.fx;
-    if (rng.chance(0.5)) near_misses(rng, K, objs);
+    if (rng.chance(0.5)) lab.fill = near_misses(rng, K, objs);
     const ColorImage img = render(K, objs, light);
     std::optional<Patch> p;
     if (rng.chance(o_.patch_fraction)) {

@@ -9,8 +9,9 @@
 //   DIR/labels.csv    file,class,obj_id,aspect_bin,xmin,ymin,xmax,ymax,visib_fract,fill,source,scene
 //                     (class 0 = background, then obj_id = 0, aspect_bin = -1, box = -1; the box
 //                     is the main object's VISIBLE box in the box convention of sand/core/box.hpp,
-//                     pixel i inside when xmin <= i < xmax; fill = long side / S; source =
-//                     render or scene, see `scenes` below; scene = the scene id a scene crop
+//                     pixel i inside when xmin <= i < xmax; fill = long side / S (of a
+//                     background: of its largest near-miss object, 0 if none); source = render
+//                     or scene, see `scenes` below; scene = the scene id a scene crop
 //                     was cut from, -1 for a rendered one: train.py holds out whole scenes)
 //   DIR/images/NNNNNN.png  8-bit sRGB colour
 //
@@ -28,13 +29,25 @@
 // exposure x0.6-1.5, white balance, defocus / motion / Gaussian blur, a gamma 0.75-1.35 and
 // contrast response curve, shot and read noise, 8 bits, and JPEG at quality 30-95 for half of
 // them. A background image: the same backgrounds and patches, and in half of them 1-3 objects
-// that a window must NOT fire on (too small, long side < 0.25 S, or centred more than 0.35 S off
-// the centre). Optionally (TrainDataOptions::scenes) a fraction of both are crops of synthetic
+// that a window must NOT fire on (kNearMiss* below: too small; centred too far off the centre; or
+// so large that the crop shows only a part of it); its `fill` is the largest one's long side / S
+// (0 when none). Optionally (TrainDataOptions::scenes) a fraction of both are crops of synthetic
 // scenes instead (with the same camera effects).
+//
+// The near-miss bounds follow from the decoder (geometry.hpp: a cell's box is box_fill = 0.7 of
+// its window, windows a quarter of S apart at input 128 / stride 32, pyramid levels sqrt(2)
+// apart): every object has a level and a cell where its long side is 0.59-0.83 of the window and
+// its centre within 1/8 of S, the range the positives cover (train_detector.sh: fill 0.55-0.9,
+// jitter 0.125). A window 1/4 of S off the object gives a box of IoU < 0.5 with it, and so does a
+// window whose object is smaller than 1/4 of it or larger than itself: those are the negatives. The
+// gap between (fill 0.9-1.6, offset 0.125-0.25) is left unlabelled. Without the parts (before
+// 2026-12-23) the shipped model fired hardest on windows a half to a third of the real objects'
+// size (docs/benchmarks.md, "Stage 1 on real images").
 //
 // Deterministic: image i depends only on (seed, i) (std::mt19937_64 with our own uniform draws,
 // cv::RNG for noise images) and the models. Images are numbered class by class: per_class images
 // of class 1, then class 2, ..., then the background images.
+#include <array>
 #include <cstdint>
 #include <filesystem>
 #include <functional>
@@ -44,6 +57,21 @@
 #include "sand/engine/mesh.hpp"
 
 namespace sand::detector {
+
+// Near-miss objects of the background images, as fractions of S: long side of a small one, long
+// side and centre offset (the larger of |dx|, |dy|) of an off-centre one, long side of one seen in
+// part (centred anywhere in the crop; the long side is approximated by the bounding sphere's
+// projected diameter, an upper bound, hence 1.6 rather than 1). Scene backgrounds: a fraction
+// kScenePartFraction are windows centred inside an instance's visible box that long side /
+// kNearMissPart wide (at least kScenePartMinSide pixels), and a scene background holds no other
+// instance of long side kNearMissSmall[1]-kNearMissPart[0] x its side within
+// kNearMissOffCentre[0] x its side of its centre.
+inline constexpr std::array<double, 2> kNearMissSmall{0.08, 0.25};
+inline constexpr std::array<double, 2> kNearMissOff{0.4, 1.0};
+inline constexpr std::array<double, 2> kNearMissOffCentre{0.25, 0.75};
+inline constexpr std::array<double, 2> kNearMissPart{1.6, 4.0};
+inline constexpr double kScenePartFraction = 0.4;
+inline constexpr double kScenePartMinSide = 48;  // pixels of the scene image
 
 struct TrainObject {
   int obj_id = 0;
@@ -57,16 +85,17 @@ struct TrainDataOptions {
   int background = 100;              // background images
   int size = 224;                    // S (pixels)
   uint64_t seed = 1;
-  double fill_min = 0.4, fill_max = 1.0;
-  double centre_jitter = 0.08;       // fraction of S
+  double fill_min = 0.55, fill_max = 0.9;  // see the near-miss bounds above (0.4-1.0 before 2026-12-23)
+  double centre_jitter = 0.125;      // fraction of S (0.08 before 2026-12-23)
   int clutter_max = 3;
   double min_visib = 0.6;            // fraction of the main object's unoccluded pixels kept
   // Crops of whole scenes (a `sand make-scenes` BOP dataset: rgb/, scene_gt.json,
   // scene_gt_info.json): with probability scene_fraction a positive of class k is a square crop
   // around a random instance of obj_id k with bbox_visib long side >= 16 px (fill and centre drawn
   // as for rendered positives; the crop resized to S x S, reflected where it leaves the image),
-  // and a background is a random square of side 80-480 px (log-uniform) that holds no instance
-  // with long side >= 0.25 x side within 0.35 x side of its centre (20 tries, else rendered).
+  // and a background is a random square of side 80-480 px (log-uniform), or a part of an
+  // instance (kScenePartFraction), that holds no other instance a window fires on (kNearMiss*
+  // above; 20 tries, else rendered).
   // Both get the rendered crops' brightness, contrast, blur and noise jitter. Classes without
   // instances in the dataset stay rendered. Empty = rendered crops only (and the same images as
   // before this option existed).
