@@ -701,6 +701,10 @@ TEST_CASE("detector: the shipped configuration records tools/train_detector.sh's
   CHECK(gen.at("scene_fraction").get<double>() == doctest::Approx(num("scene_fraction")));
   CHECK(gen.at("photo_fraction").get<double>() == doctest::Approx(num("photo_fraction")));
   CHECK(gen.at("patch_fraction").get<double>() == doctest::Approx(num("patch_fraction")));
+  CHECK(gen.at("fill").at(0).get<double>() == doctest::Approx(num("fill_min")));
+  CHECK(gen.at("fill").at(1).get<double>() == doctest::Approx(num("fill_max")));
+  CHECK(gen.at("centre_jitter").get<double>() == doctest::Approx(num("jitter")));
+  CHECK(cal.at("generator").at("fill") == gen.at("fill"));
   CHECK(cfg.at("width").get<double>() == doctest::Approx(num("width")));
   CHECK(cfg.at("training").at("epochs").get<double>() == num("epochs"));
   CHECK(cfg.at("seed").get<double>() == num("seed"));

@@ -24,7 +24,8 @@ out=${1:-$root/assets/detector/sand_fcn.onnx}
 "$root/tools/deps.sh" --train  # torch, torchvision and the photograph packages (needs root when missing)
 # --- recipe: the shipped model's settings (tests/test_detector.cpp checks the shipped JSON's
 # "provenance" -> "recipe" against these lines; change both together by retraining) ---
-seed=1 size=128 per_class=2000 background=6000 width=0.125 epochs=10
+seed=1 size=128 per_class=2000 background=6000 width=0.125 epochs=12
+fill_min=0.55 fill_max=0.9 jitter=0.125
 scene_seed=2 scenes=300 scene_fraction=0.35 photo_fraction=0.7 patch_fraction=0.3
 calib_seed=7 calib_per_class=150 calib_background=1500
 # --- end recipe ---
@@ -56,13 +57,14 @@ echo "== sand make-scenes: $scenes scenes, seed $scene_seed -> $run/scenes"
 echo "== sand make-train-data: $per_class crops per class ($scene_fraction of them from the scenes) + $background backgrounds, ${size}x${size}, seed $seed -> $run/train_data"
 "$build/sand/sand" make-train-data --out train_data --per-class "$per_class" --background "$background" \
   --size "$size" --seed "$seed" --scenes scenes --scene-fraction "$scene_fraction" \
+  --fill-min "$fill_min" --fill-max "$fill_max" --jitter "$jitter" \
   --photos "${train_photos[@]}" --photo-fraction "$photo_fraction" --patch-fraction "$patch_fraction"
 echo "== sand make-train-data (calibration, held out): $calib_per_class per class + $calib_background backgrounds, seed $calib_seed, other photographs -> $run/calib_data"
 "$build/sand/sand" make-train-data --out calib_data --per-class "$calib_per_class" --background "$calib_background" \
-  --size "$size" --seed "$calib_seed" --photos "${calib_photos[@]}" --photo-fraction "$photo_fraction" \
+  --size "$size" --seed "$calib_seed" --fill-min "$fill_min" --fill-max "$fill_max" --jitter "$jitter" --photos "${calib_photos[@]}" --photo-fraction "$photo_fraction" \
   --patch-fraction "$patch_fraction" --quiet
-recipe=$(printf '{"seed": "%s", "size": "%s", "per_class": "%s", "background": "%s", "width": "%s", "epochs": "%s", "scene_seed": "%s", "scenes": "%s", "scene_fraction": "%s", "photo_fraction": "%s", "patch_fraction": "%s", "calib_seed": "%s", "calib_per_class": "%s", "calib_background": "%s"}' \
-  "$seed" "$size" "$per_class" "$background" "$width" "$epochs" "$scene_seed" "$scenes" "$scene_fraction" \
+recipe=$(printf '{"seed": "%s", "size": "%s", "per_class": "%s", "background": "%s", "width": "%s", "epochs": "%s", "fill_min": "%s", "fill_max": "%s", "jitter": "%s", "scene_seed": "%s", "scenes": "%s", "scene_fraction": "%s", "photo_fraction": "%s", "patch_fraction": "%s", "calib_seed": "%s", "calib_per_class": "%s", "calib_background": "%s"}' \
+  "$seed" "$size" "$per_class" "$background" "$width" "$epochs" "$fill_min" "$fill_max" "$jitter" "$scene_seed" "$scenes" "$scene_fraction" \
   "$photo_fraction" "$patch_fraction" "$calib_seed" "$calib_per_class" "$calib_background")
 echo "== train.py: width $width, $epochs epochs, AdamW, calibrated on calib_data -> $out"
 /usr/bin/python3 "$root/detector/train/train.py" --data train_data --calib calib_data --out "$out" --width "$width" \
