@@ -367,7 +367,7 @@ PYBIND11_MODULE(sand, m) {
              return std::make_unique<sand::detector::Detector>(file.empty() ? sand::default_detector_model() : file);
            }),
            py::arg("model") = py::none(), "NAME.onnx with NAME.json beside it (default: the shipped model)")
-      .def_property_readonly("classes",
+      .def_property_readonly("classes",  // the configuration's obj_ids, in class order
                              [](const sand::detector::Detector& d) {
                                std::vector<int> ids;
                                for (const auto& c : d.config().classes) ids.push_back(c.obj_id);
@@ -392,9 +392,11 @@ PYBIND11_MODULE(sand, m) {
           },
           py::arg("frame"), py::arg("obj_ids") = std::vector<int>{}, py::arg("min_box") = 40.0, py::arg("top_k") = 100,
           py::arg("min_peak") = 0.0,
-          "Every heatmap cell's box per class, best first, cut to top_k (0 = all): {obj_id: N x 5 array}. obj_ids: "
-          "the classes (default all); min_box: the smallest box the pyramid covers (pixels); min_peak: leave out "
-          "classes whose best confidence is under it");
+          "Every heatmap cell's box per class, best first, cut to top_k (0 = all): {obj_id: N x 5 array}, keyed by "
+          "the configuration's obj_ids (Detector.classes: the ids the model was trained under, not bound to a "
+          "dataset; Pipeline.detect(frame, models) binds classes to a dataset's models by SHA-256 and keys by its "
+          "ids). obj_ids: the classes (configuration ids; default all); min_box: the smallest box the pyramid "
+          "covers (pixels); min_peak: leave out classes whose best confidence is under it");
 
   py::class_<sand::Pipeline>(m, "Pipeline", "Both stages: the detector's boxes, then the Estimator on them")
       .def(py::init([](py::object config, const py::object& detector, const std::string& device, bool validation) {

@@ -75,6 +75,10 @@ TEST_CASE("class binding: by content, whatever the ids; boxes renamed to the dat
   CHECK(b.classes[0].by == BoundBy::sha256);
   CHECK(b.classes[1].obj_id == 3);
   CHECK(b.obj_ids() == std::vector<int>{7, 3});
+  CHECK(b.id_map() == std::map<int, int>{{101, 7}, {102, 3}});
+  // The heatmap picture's rows name the dataset's ids (they named the training ids before).
+  CHECK(heatmap_row_labels(f.config, {102, 101}, b.id_map()) == std::vector<std::string>{"max over classes", "3 can", "7 ape"});
+  CHECK(heatmap_row_labels(f.config, {101}) == std::vector<std::string>{"max over classes", "101 ape"});
   CHECK(b.unbound_models == std::vector<int>{9});
   CHECK(b.class_id(7) == 101);
   CHECK(b.class_id(3) == 102);
@@ -96,6 +100,7 @@ TEST_CASE("class binding: by content, whatever the ids; boxes renamed to the dat
   const ClassBinding e = f.bind();
   CHECK_FALSE(e.classes[0].obj_id);
   CHECK(e.obj_ids() == std::vector<int>{3});
+  CHECK(e.id_map() == std::map<int, int>{{102, 3}});
   CHECK(e.unbound_models == std::vector<int>{7, 9});
   CHECK(e.to_dataset_ids(by_class).size() == 1u);
   const std::string n2 = joined(e.notes());

@@ -186,6 +186,13 @@ std::vector<int> ClassBinding::obj_ids() const {
   return out;
 }
 
+std::map<int, int> ClassBinding::id_map() const {
+  std::map<int, int> out;
+  for (const BoundClass& c : classes)
+    if (c.obj_id) out[c.class_id] = *c.obj_id;
+  return out;
+}
+
 std::optional<int> ClassBinding::class_id(int obj_id) const {
   for (const BoundClass& c : classes)
     if (c.obj_id == obj_id) return c.class_id;

@@ -236,14 +236,27 @@ Detection detect(Detector& detector, const cv::Mat& image, const DetectOptions& 
   return d;
 }
 
+std::vector<std::string> heatmap_row_labels(const DetectorConfig& config, const std::vector<int>& obj_ids,
+                                            const std::map<int, int>& shown_ids) {
+  std::vector<std::string> labels{"max over classes"};
+  for (int id : obj_ids)
+    for (const auto& c : config.classes)
+      if (c.obj_id == id) {
+        const auto shown = shown_ids.find(c.obj_id);
+        labels.push_back(std::to_string(shown == shown_ids.end() ? c.obj_id : shown->second) + " " + c.name);
+      }
+  return labels;
+}
+
 cv::Mat draw_heatmaps(const cv::Mat& image_bgr, const Pyramid& pyramid, const DetectorConfig& config,
-                      const std::vector<int>& obj_ids, int tile_height) {
+                      const std::vector<int>& obj_ids, int tile_height, const std::map<int, int>& shown_ids) {
   // Rows: "any object" (max over classes), then each listed class. Columns: levels, finest first.
-  std::vector<std::pair<std::string, std::vector<int>>> rows{{"max over classes", {}}};
+  const std::vector<std::string> labels = heatmap_row_labels(config, obj_ids, shown_ids);
+  std::vector<std::pair<std::string, std::vector<int>>> rows{{labels[0], {}}};
   for (const auto& c : config.classes) rows[0].second.push_back(c.index);
   for (int id : obj_ids)
     for (const auto& c : config.classes)
-      if (c.obj_id == id) rows.push_back({std::to_string(c.obj_id) + " " + c.name, {c.index}});
+      if (c.obj_id == id) rows.push_back({labels[rows.size()], {c.index}});
   const int th = tile_height, tw = std::max(1, static_cast<int>(std::lround(th * double(image_bgr.cols) / image_bgr.rows)));
   cv::Mat base;
   cv::resize(image_bgr.channels() == 4 ? image_bgr(cv::Rect(0, 0, image_bgr.cols, image_bgr.rows)) : image_bgr, base, cv::Size(tw, th));

@@ -130,13 +130,14 @@ void run_detect(const DetectArgs& a) {
     if (!a.quiet) std::printf("wrote %s\n", a.out.c_str());
   }
   if (!a.heatmaps.empty()) {
-    std::vector<int> shown;  // configuration ids, as draw_heatmaps() names classes
+    std::vector<int> shown;  // configuration ids, as draw_heatmaps() takes classes
     for (const auto& [id, list] : by_class) shown.push_back(id);
     if (shown.size() > 6) {
       std::sort(shown.begin(), shown.end(), [&](int x, int y) { return by_class.at(x).front().c > by_class.at(y).front().c; });
       shown.resize(6);
     }
-    write_image(a.heatmaps, detector::draw_heatmaps(image, pyr, cfg, shown));
+    // Rows labelled with the ids the boxes are written under.
+    write_image(a.heatmaps, detector::draw_heatmaps(image, pyr, cfg, shown, 160, binding ? binding->id_map() : std::map<int, int>{}));
     if (!a.quiet) std::printf("wrote %s\n", a.heatmaps.c_str());
   }
 }

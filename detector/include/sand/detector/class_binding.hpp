@@ -68,6 +68,8 @@ struct ClassBinding {
   std::vector<const BoundClass*> legacy() const;
   // Dataset ids of the bound classes, in the configuration's order.
   std::vector<int> obj_ids() const;
+  // Configuration obj_id -> dataset id, for the bound classes (e.g. draw_heatmaps' shown_ids).
+  std::map<int, int> id_map() const;
   // The configuration obj_id (decode_boxes' key) of the class bound to dataset id `obj_id`, or
   // for a configuration without hashes, of the class with that obj_id even when the dataset has
   // no such model (as before class binding). Empty: no class is.

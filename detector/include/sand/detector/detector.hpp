@@ -13,6 +13,7 @@
 // outputs that do not match the configuration, an image that is not 8-bit colour) throws
 // sand::Error naming the file or value.
 #include <filesystem>
+#include <map>
 #include <set>
 #include <string>
 #include <vector>
@@ -118,8 +119,13 @@ Detection detect(Detector& detector, const cv::Mat& image_bgr, const DetectOptio
 
 // A picture of the pyramid for people: per level, the image at that scale with the heatmap of
 // max over object classes (turbo colour map, probability 0..1) blended in, and a row per listed
-// class, all levels side by side scaled to `tile_height` pixels.
+// class (configuration obj_ids), all levels side by side scaled to `tile_height` pixels. A row is
+// labelled "ID name", ID from `shown_ids` (configuration obj_id -> the id to print, e.g. a
+// dataset's after class_binding.hpp) where it has the class, else the configuration's obj_id.
 cv::Mat draw_heatmaps(const cv::Mat& image_bgr, const Pyramid& pyramid, const DetectorConfig& config,
-                      const std::vector<int>& obj_ids, int tile_height = 160);
+                      const std::vector<int>& obj_ids, int tile_height = 160, const std::map<int, int>& shown_ids = {});
+// draw_heatmaps' row labels: "max over classes", then "ID name" per listed class it finds.
+std::vector<std::string> heatmap_row_labels(const DetectorConfig& config, const std::vector<int>& obj_ids,
+                                            const std::map<int, int>& shown_ids = {});
 
 }  // namespace sand::detector
