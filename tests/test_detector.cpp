@@ -562,9 +562,9 @@ TEST_CASE("detector: the shipped model classifies fresh training-like crops and 
 }
 
 // The background images' near misses (train_data.hpp, kNearMiss*): every object placed is small,
-// off-centre or seen in part, and the parts (larger than the crop) are there, about a sixth of
-// the backgrounds (half of them hold near misses, 1-3 each, a third of those parts). The fill
-// column says which: the largest near miss's long side / S.
+// off-centre or seen in part, and the parts (larger than the crop) are there, about half of the
+// backgrounds (kNearMissShare of them hold near misses, 1-3 each, kNearMissPartShare of those
+// parts). The fill column says which: the largest near miss's long side / S.
 TEST_CASE("make-train-data: background near misses are small, off-centre or parts larger than the crop") {
   const fs::path dir = sand::test::temp_dir("det_near");
   TrainDataOptions o;
@@ -591,9 +591,9 @@ TEST_CASE("make-train-data: background near misses are small, off-centre or part
     }
   }
   MESSAGE("60 backgrounds: " << none << " without objects, " << smaller << " with small or off-centre ones, " << parts << " with parts");
-  CHECK(none >= 15);
-  CHECK(parts >= 4);
-  CHECK(smaller >= 4);
+  CHECK(none >= 8);     // expected 20 of 60
+  CHECK(parts >= 16);   // expected 28
+  CHECK(smaller >= 4);  // expected 12
 }
 
 TEST_CASE("make-train-data --scenes: crops around a synthetic scene's instances, deterministic, labels inside the crop") {
@@ -776,14 +776,16 @@ TEST_CASE("make-train-data --photos: backgrounds from photographs and GIMP patte
   o.background = 24;
   o.size = 64;
   o.patch_fraction = 0;
+  // Of the backgrounds no part of an object covers (fill <= 1: none, or small or off-centre ones).
   const auto magenta_share = [&](const fs::path& data) {
     int n = 0, magenta = 0;
     for (const auto& f : label_rows(slurp(data / "labels.csv"))) {
+      if (std::stod(f.at(9)) > 1.0) continue;
       const cv::Scalar m = cv::mean(cv::imread((data / f[0]).string(), cv::IMREAD_COLOR));
       magenta += m[0] > m[1] + 60 && m[2] > m[1] + 60;
       ++n;
     }
-    REQUIRE(n == 24);
+    REQUIRE(n >= 8);
     return double(magenta) / n;
   };
   make_train_data(o, dir / "none");
@@ -796,7 +798,7 @@ TEST_CASE("make-train-data --photos: backgrounds from photographs and GIMP patte
     CHECK(slurp(dir / "a" / "images" / im) == slurp(dir / "b" / "images" / im));
   const double with = magenta_share(dir / "a"), without = magenta_share(dir / "none");
   MESSAGE("magenta backgrounds: " << with << " with the photographs, " << without << " without");
-  CHECK(with >= 0.75);  // half of them hold 1-3 small or off-centre objects
+  CHECK(with >= 0.75);  // some hold 1-3 small or off-centre objects
   CHECK(without <= 0.25);
   const nlohmann::json meta = nlohmann::json::parse(slurp(dir / "a" / "dataset.json"));
   CHECK(meta.at("photos").size() == 2u);

@@ -24,7 +24,7 @@ out=${1:-$root/assets/detector/sand_fcn.onnx}
 "$root/tools/deps.sh" --train  # torch, torchvision and the photograph packages (needs root when missing)
 # --- recipe: the shipped model's settings (tests/test_detector.cpp checks the shipped JSON's
 # "provenance" -> "recipe" against these lines; change both together by retraining) ---
-seed=1 size=128 per_class=2000 background=6000 width=0.125 epochs=12
+seed=1 size=128 per_class=2000 background=9000 width=0.125 epochs=12
 fill_min=0.55 fill_max=0.9 jitter=0.125
 scene_seed=2 scenes=300 scene_fraction=0.35 photo_fraction=0.7 patch_fraction=0.3
 calib_seed=7 calib_per_class=150 calib_background=1500

@@ -445,12 +445,15 @@ void Generator::clutter(Rng& rng, const Intrinsics& K, double z0, double r0, glm
 double Generator::near_misses(Rng& rng, Intrinsics& K, std::vector<Placed>& objs) {
   const int n = rng.uniform_int(1, 3);
   const double S = o_.size;
+  std::vector<double> kinds(static_cast<size_t>(n));
+  for (double& k : kinds) k = rng.uniform(0, 1);
+  std::sort(kinds.begin(), kinds.end());  // parts first: the first may set the focal length
   double largest = 0;
-  for (int k = 0; k < n; ++k) {
+  for (const double kind : kinds) {
     const int m = rng.uniform_int(0, static_cast<int>(models_.size()) - 1);
     const Model& mod = models_[static_cast<size_t>(m)];
-    const double r = mod.sphere.radius, kind = rng.uniform(0, 1);
-    const bool small = kind < 1.0 / 3, part = kind >= 2.0 / 3;
+    const double r = mod.sphere.radius;
+    const bool part = kind < kNearMissPartShare, small = !part && kind < kNearMissPartShare + 0.5 * (1 - kNearMissPartShare);
     const double long_px = (small  ? rng.uniform(kNearMissSmall[0], kNearMissSmall[1])
                             : part ? rng.uniform(kNearMissPart[0], kNearMissPart[1])
                                    : rng.uniform(kNearMissOff[0], kNearMissOff[1])) * S;
@@ -636,7 +639,7 @@ Label Generator::make(int i, int cls, cv::Mat& bgr) {
   if (cls == 0) {
     K.cam = {S * rng.uniform(1.0, 2.5), 0, S / 2 - 0.5, S / 2 - 0.5};
     K.cam.fy = K.cam.fx;
-    if (rng.chance(0.5)) lab.fill = near_misses(rng, K, objs);
+    if (rng.chance(kNearMissShare)) lab.fill = near_misses(rng, K, objs);
     const ColorImage img = render(K, objs, light);
     std::optional<Patch> p;
     if (rng.chance(o_.patch_fraction)) {

@@ -28,8 +28,8 @@
 // blurred, offset silhouette (a cast shadow) in 60 % of the images. Then what a camera does:
 // exposure x0.6-1.5, white balance, defocus / motion / Gaussian blur, a gamma 0.75-1.35 and
 // contrast response curve, shot and read noise, 8 bits, and JPEG at quality 30-95 for half of
-// them. A background image: the same backgrounds and patches, and in half of them 1-3 objects
-// that a window must NOT fire on (kNearMiss* below: too small; centred too far off the centre; or
+// them. A background image: the same backgrounds and patches, and in kNearMissShare of them 1-3
+// objects that a window must NOT fire on (kNearMiss* below: too small; centred too far off the centre; or
 // so large that the crop shows only a part of it); its `fill` is the largest one's long side / S
 // (0 when none). Optionally (TrainDataOptions::scenes) a fraction of both are crops of synthetic
 // scenes instead (with the same camera effects).
@@ -70,7 +70,13 @@ inline constexpr std::array<double, 2> kNearMissSmall{0.08, 0.25};
 inline constexpr std::array<double, 2> kNearMissOff{0.4, 1.0};
 inline constexpr std::array<double, 2> kNearMissOffCentre{0.25, 0.75};
 inline constexpr std::array<double, 2> kNearMissPart{1.6, 4.0};
-inline constexpr double kScenePartFraction = 0.4;
+// The share of rendered backgrounds with near misses (1-3 each), and of near misses seen in part
+// (the rest small or off-centre, half each): the parts were 1/6 of the backgrounds at first
+// (1/2 with near misses, 1/3 of them parts), and the model trained so still fired hardest on
+// parts of the real objects; now about half of the rendered backgrounds hold one.
+inline constexpr double kNearMissShare = 2.0 / 3;
+inline constexpr double kNearMissPartShare = 0.5;
+inline constexpr double kScenePartFraction = 0.5;
 inline constexpr double kScenePartMinSide = 48;  // pixels of the scene image
 
 struct TrainObject {
