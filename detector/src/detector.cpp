@@ -236,27 +236,39 @@ Detection detect(Detector& detector, const cv::Mat& image, const DetectOptions& 
   return d;
 }
 
-std::vector<std::string> heatmap_row_labels(const DetectorConfig& config, const std::vector<int>& obj_ids,
-                                            const std::map<int, int>& shown_ids) {
-  std::vector<std::string> labels{"max over classes"};
+namespace {
+
+// The classes draw_heatmaps() gives a row of: each listed obj_id's classes, in the listed order.
+std::vector<const ClassInfo*> listed_classes(const DetectorConfig& config, const std::vector<int>& obj_ids) {
+  std::vector<const ClassInfo*> out;
   for (int id : obj_ids)
     for (const auto& c : config.classes)
-      if (c.obj_id == id) {
-        const auto shown = shown_ids.find(c.obj_id);
-        labels.push_back(std::to_string(shown == shown_ids.end() ? c.obj_id : shown->second) + " " + c.name);
-      }
+      if (c.obj_id == id) out.push_back(&c);
+  return out;
+}
+
+std::string row_label(const ClassInfo& c, const std::map<int, int>& shown_ids) {
+  const auto shown = shown_ids.find(c.obj_id);
+  return std::to_string(shown == shown_ids.end() ? c.obj_id : shown->second) + " " + c.name;
+}
+
+constexpr const char* kAnyClassRow = "max over classes";
+
+}  // namespace
+
+std::vector<std::string> heatmap_row_labels(const DetectorConfig& config, const std::vector<int>& obj_ids,
+                                            const std::map<int, int>& shown_ids) {
+  std::vector<std::string> labels{kAnyClassRow};
+  for (const ClassInfo* c : listed_classes(config, obj_ids)) labels.push_back(row_label(*c, shown_ids));
   return labels;
 }
 
 cv::Mat draw_heatmaps(const cv::Mat& image_bgr, const Pyramid& pyramid, const DetectorConfig& config,
                       const std::vector<int>& obj_ids, int tile_height, const std::map<int, int>& shown_ids) {
   // Rows: "any object" (max over classes), then each listed class. Columns: levels, finest first.
-  const std::vector<std::string> labels = heatmap_row_labels(config, obj_ids, shown_ids);
-  std::vector<std::pair<std::string, std::vector<int>>> rows{{labels[0], {}}};
+  std::vector<std::pair<std::string, std::vector<int>>> rows{{kAnyClassRow, {}}};
   for (const auto& c : config.classes) rows[0].second.push_back(c.index);
-  for (int id : obj_ids)
-    for (const auto& c : config.classes)
-      if (c.obj_id == id) rows.push_back({labels[rows.size()], {c.index}});
+  for (const ClassInfo* c : listed_classes(config, obj_ids)) rows.push_back({row_label(*c, shown_ids), {c->index}});
   const int th = tile_height, tw = std::max(1, static_cast<int>(std::lround(th * double(image_bgr.cols) / image_bgr.rows)));
   cv::Mat base;
   cv::resize(image_bgr.channels() == 4 ? image_bgr(cv::Rect(0, 0, image_bgr.cols, image_bgr.rows)) : image_bgr, base, cv::Size(tw, th));

@@ -56,9 +56,9 @@ void run_make_train_data(MakeTrainDataArgs& a) {
 void register_make_train_data(CLI::App& app) {
   auto* cmd = app.add_subcommand("make-train-data",
       "Render training crops for the stage-1 detector: S x S images of one object each at a random pose, scale "
-      "(long side of its box 40-100% of the crop, centred), lights, highlights, colours, clutter, occluding patches, "
+      "(long side of its box --fill-min to --fill-max of the crop, centred within --jitter), lights, highlights, colours, clutter, occluding patches, "
       "a procedural or photographed background (--photos) with a cast shadow, and a camera's exposure, white balance, "
-      "blur, response curve, noise and JPEG, plus background-only images; deterministic by --seed. Writes "
+      "blur, response curve, noise and JPEG, plus background-only images (with objects too small, too far off centre or seen only in part, which a window must not fire on); deterministic by --seed. Writes "
       "DIR/images/*.png, labels.csv, dataset.json");
   auto a = std::make_shared<MakeTrainDataArgs>();
   cmd->add_option("--out", a->out, "Output folder (created; must not hold a dataset already)")->required();
