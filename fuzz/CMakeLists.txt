@@ -26,6 +26,7 @@ add_library(fuzz_readers STATIC
   ${root}/sand/src/io/boxes.cpp
   ${root}/sand/src/io/results.cpp
   ${root}/sand/src/io/frame_files.cpp
+  ${root}/sand/src/io/image.cpp
   ${root}/sand/src/io/model_points.cpp
   ${root}/sand/src/eval/eval.cpp
   ${root}/sand/src/eval/pose_error.cpp)

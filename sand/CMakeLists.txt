@@ -20,6 +20,7 @@ add_library(sand_io STATIC
   src/io/boxes.cpp
   src/io/results.cpp
   src/io/frame_files.cpp
+  src/io/image.cpp
   src/io/model_library.cpp
   src/io/model_points.cpp
   src/io/sha256.cpp)

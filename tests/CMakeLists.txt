@@ -20,6 +20,7 @@ add_executable(sand_tests
   test_estimator.cpp
   test_eval.cpp
   test_fuzz_regressions.cpp
+  test_image.cpp
   test_filter_reference.cpp
   test_sand_weight.cpp
   test_support_plane.cpp

@@ -241,7 +241,7 @@ TEST_CASE("bop: undecodable or wrong-format images, bad poses, scene_gt_info and
   };
   SUBCASE("a depth PNG that does not decode") {
     tmp.write(tmp.scene() / "depth" / "000001.png", "\x89PNG\r\n\x1a\n but then nothing an image has");
-    expect(frame_error(), "depth/000001.png", "cannot decode image");
+    expect(frame_error(), "depth/000001.png", "PNG header has no IHDR chunk");
   }
   SUBCASE("an RGB PNG that does not decode") {
     const fs::path rgb = tmp.scene() / "rgb" / "000001.png";
@@ -252,7 +252,7 @@ TEST_CASE("bop: undecodable or wrong-format images, bad poses, scene_gt_info and
   }
   SUBCASE("a mask_visib that does not decode") {
     tmp.write(tmp.scene() / "mask_visib" / "000001_000001.png", "GIF89a");
-    expect(frame_error(), "mask_visib/000001_000001.png", "cannot decode image");
+    expect(frame_error(), "mask_visib/000001_000001.png", "not a PNG, JPEG, TIFF or OpenEXR image");
   }
   SUBCASE("an 8-bit depth PNG") {
     cv::imwrite((tmp.scene() / "depth" / "000001.png").string(), cv::Mat(480, 640, CV_8UC1, cv::Scalar(80)));

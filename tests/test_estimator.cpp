@@ -175,7 +175,7 @@ TEST_CASE("frame files: malformed --camera JSON, fx <= 0, +Inf depth, undecodabl
   SUBCASE("a depth file that does not decode") {
     write_file(dir / "d.png", "\x89PNG\r\n\x1a\n and no more");
     expect(error_of([&] { (void)sand::load_frame_files(dir / "d.png", good_cam); }), (dir / "d.png").string(),
-           "cannot decode depth image");
+           "PNG header has no IHDR chunk");
   }
   SUBCASE("8-bit, 3-channel or 4-channel depth") {
     for (const int type : {CV_8UC1, CV_16UC3, CV_16UC4, CV_32FC3}) {

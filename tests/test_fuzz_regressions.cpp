@@ -1,7 +1,7 @@
 // The inputs of fuzz/regressions/<harness>/ (tools/fuzz.sh's harnesses, fuzz/): each once made a
 // reader do something undefined (UBSan: a cast of a value the type cannot hold), accept a value
-// it cannot hold, or throw an error that did not name the file. Each must now be one sand::Error
-// naming the file and the value; and every file there must be listed here, so that a new
+// it cannot hold, throw an error that did not name the file, or allocate gigabytes. Each must now
+// be one sand::Error naming the file and the value; and every file there must be listed here, so that a new
 // regression input cannot go untested.
 #include <doctest/doctest.h>
 
@@ -78,6 +78,13 @@ std::map<std::string, std::function<Case(const fs::path&)>> cases() {
       {"mesh_ply/points_1e300.xyz", direct([](const fs::path& p) { (void)sand::load_model_points(p); },
                                            "line 2 is not three finite numbers x y z")},
       {"results_csv/t_1e300.csv", direct(results, "line 2: t: 1e+300 mm is out of range")},
+      // A 300-byte TIFF (named .png: OpenCV goes by the bytes) whose header claims 14850 x 65281
+      // 32-bit pixels: the decoder allocated 3.9 GB before reading any of them.
+      {"image/tiff_14850x65281.png", direct([](const fs::path& p) { (void)sand::read_depth_png(p, 0.1); },
+                                            "TIFF image of 14850 x 65281 pixels is larger than sand reads")},
+      // An OpenEXR header whose attribute name holds a newline: the message quoted it as it was.
+      {"image/exr_attribute_newline.png", direct([](const fs::path& p) { (void)sand::read_depth_png(p, 0.1); },
+                                                 "OpenEXR header attribute \"????\" runs past the end of the file")},
   };
 }
 

@@ -5,7 +5,7 @@
 #   bop_json     models_info, scene_camera, scene_gt, scene_gt_info (BopDataset, read_gt_info_boxes)
 #   io_json      boxes JSON (--boxes), camera JSON (--camera), results JSON (sand eval)
 #   results_csv  BOP results CSV (sand eval)
-#   image        depth / RGB / mask PNG decoding as the readers do it (OpenCV imread)
+#   image        depth / RGB / mask image decoding as the readers do it (sand/io/image.hpp)
 # Each harness starts from a seed corpus: real files from assets/ (copied to a temporary folder at
 # run time), the small broken ones in fuzz/corpus/<harness>/ and the inputs that once broke a
 # reader, fuzz/regressions/<harness>/ (tests/test_fuzz_regressions.cpp replays those in the

@@ -13,6 +13,7 @@
 #include "sand/core/json_file.hpp"
 #include "sand/detector/class_binding.hpp"
 #include "sand/detector/detector.hpp"
+#include "sand/io/image.hpp"
 #include "sand/engine/error.hpp"
 #include "sand/eval/eval_boxes.hpp"
 #include "sand/io/bop.hpp"
@@ -46,9 +47,7 @@ cv::Mat load_image(const DetectArgs& a) {
   if (!a.dataset.empty() && !a.rgb.empty()) throw Error("--dataset and --rgb exclude each other");
   if (a.dataset.empty() && a.rgb.empty()) throw Error("give --dataset DIR (with --scene, --frame) or --rgb FILE");
   if (!a.rgb.empty()) {
-    if (!fs::exists(a.rgb)) throw Error(a.rgb + ": no such file");
-    const cv::Mat m = cv::imread(a.rgb, cv::IMREAD_UNCHANGED);
-    if (m.empty()) throw Error(a.rgb + ": cannot decode image");
+    const cv::Mat m = read_image(a.rgb, cv::IMREAD_UNCHANGED);
     if (m.depth() != CV_8U || (m.channels() != 3 && m.channels() != 4))
       throw Error(a.rgb + ": expected an 8-bit colour image (3 channels, or 4 with alpha ignored), got " +
                   std::to_string(m.channels()) + " channel(s)" + (m.depth() != CV_8U ? " of more than 8 bits" : ""));

@@ -75,7 +75,7 @@ def test_frame_from_numpy_equals_the_dataset_frame_and_bad_arrays_raise():
         sand.Frame(f.depth, f.K, f.rgb[:100])
     with pytest.raises(sand.Error, match="none.json: cannot open file"):
         sand.load_frame_files("/nonexistent/depth.png", os.path.join(YCBV, "none.json"))
-    with pytest.raises(sand.Error, match="missing.png: cannot decode image"):
+    with pytest.raises(sand.Error, match="missing.png: no such file"):
         sand.load_frame_files("/nonexistent/depth.png", os.path.join(YCBV, "none.json"), pathlib.Path("missing.png"))
 
 

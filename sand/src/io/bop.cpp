@@ -12,6 +12,7 @@
 #include <string>
 
 #include "sand/engine/error.hpp"
+#include "sand/io/image.hpp"
 
 namespace sand {
 namespace fs = std::filesystem;
@@ -118,12 +119,6 @@ Intrinsics parse_camera(const json& cam, const fs::path& file, const std::string
   Intrinsics K;
   K.cam = PinholeCamera{k[0], k[4], k[2], k[5]};
   return K;
-}
-
-cv::Mat read_image(const fs::path& file, int flags) {
-  cv::Mat img = cv::imread(file.string(), flags);
-  if (img.empty()) throw Error(file.string() + ": cannot decode image");
-  return img;
 }
 
 fs::path find_rgb(const fs::path& scene_dir, int im_id) {

@@ -9,6 +9,7 @@
 
 #include "sand/core/json_file.hpp"
 #include "sand/engine/error.hpp"
+#include "sand/io/image.hpp"
 
 namespace sand {
 
@@ -74,8 +75,7 @@ void check_size(const std::string& what, int w, int h, const Intrinsics& K, cons
 DepthImage read_depth_file(const fs::path& file, double depth_scale) {
   if (!fs::exists(file)) throw Error(file.string() + ": no such file");
   // IMREAD_UNCHANGED keeps the channels: IMREAD_ANYDEPTH would make a 3-channel image grey and pass it.
-  const cv::Mat raw = cv::imread(file.string(), cv::IMREAD_UNCHANGED);
-  if (raw.empty()) throw Error(file.string() + ": cannot decode depth image");
+  const cv::Mat raw = read_image(file, cv::IMREAD_UNCHANGED);
   if (raw.channels() != 1 || (raw.depth() != CV_16U && raw.depth() != CV_32F))
     throw Error(file.string() + ": depth must be a 16-bit PNG (depth_scale mm) or a 32-bit float image (metres)");
   // 16-bit: the BOP reader's conversion, so explicit files and datasets give identical metres.
@@ -90,8 +90,7 @@ Frame load_frame_files(const fs::path& depth, const fs::path& camera, const fs::
   Frame f;
   cv::Mat colour;
   if (!rgb.empty()) {
-    colour = cv::imread(rgb.string(), cv::IMREAD_COLOR);
-    if (colour.empty()) throw Error(rgb.string() + ": cannot decode image");
+    colour = read_image(rgb, cv::IMREAD_COLOR);
   }
   f.K = read_camera_file(camera, f.depth_scale, colour.size());
   f.depth = read_depth_file(depth, f.depth_scale);

@@ -17,11 +17,12 @@ Intrinsics read_camera_file(const std::filesystem::path& file, double& depth_sca
 
 // Depth: a 16-bit PNG in units of `depth_scale` mm (converted as the BOP reader does), or a
 // 32-bit float image (TIFF, EXR) in metres; 0 = no measurement. Throws sand::Error naming the
-// file for a missing or undecodable file, another format, or a value that is not finite and >= 0.
+// file for a missing or undecodable file, another format, a size over sand/io/image.hpp's limits,
+// or a value that is not finite and >= 0.
 DepthImage read_depth_file(const std::filesystem::path& file, double depth_scale);
 
-// The frame of explicit files: depth and camera required, colour (8-bit, any format OpenCV
-// reads) optional (an empty path). Throws sand::Error when a size differs from the camera's.
+// The frame of explicit files: depth and camera required, colour (8-bit PNG, JPEG, TIFF or
+// OpenEXR; sand/io/image.hpp) optional (an empty path). Throws sand::Error when a size differs from the camera's.
 Frame load_frame_files(const std::filesystem::path& depth, const std::filesystem::path& camera,
                        const std::filesystem::path& rgb = {});
 
