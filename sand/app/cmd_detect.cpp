@@ -233,7 +233,7 @@ void register_detect(CLI::App& app) {
   cmd->add_option("--dataset", a->dataset, "BOP dataset folder; only classes bound to a model of DIR/models are output, under the dataset's ids (each class is bound to the model file with the SHA-256 its configuration records; --class-map for the rest)");
   cmd->add_option("--scene", a->scene, "Scene id")->capture_default_str();
   cmd->add_option("--frame", a->frame, "Image id within the scene")->capture_default_str();
-  cmd->add_option("--rgb", a->rgb, "Without --dataset: an 8-bit colour image file");
+  cmd->add_option("--rgb", a->rgb, "Without --dataset: an 8-bit colour image file, PNG/JPEG/TIFF/EXR up to 4096 x 4096 pixels");
   cmd->add_option("--out", a->out, "Boxes JSON {\"<obj_id>\": [{xmin, ymin, xmax, ymax, c}, ...]}, best first, pixels");
   cmd->add_option("--heatmaps", a->heatmaps, "PNG of the heatmap pyramid (max over classes, then the best classes)");
   cmd->add_option("--scales", a->scales, "Pyramid scales (resized size / image size), e.g. 2,1,0.5. Default: from --min-box and --max-box")->delimiter(',');

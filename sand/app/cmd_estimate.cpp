@@ -185,7 +185,7 @@ void register_estimate(CLI::App& app) {
   cmd->add_option("--dataset", a->dataset, "BOP dataset folder (models/, test/<scene>/...)")->group(in);
   cmd->add_option("--scene", a->scene, "Scene id (folder test/%06d)")->capture_default_str()->group(in);
   cmd->add_option("--frame", a->frame, "Image id within the scene")->capture_default_str()->group(in);
-  cmd->add_option("--rgb", a->rgb, "Without --dataset: colour image (for the overlay)")->group(in);
+  cmd->add_option("--rgb", a->rgb, "Without --dataset: 8-bit colour image, PNG/JPEG/TIFF/EXR up to 4096 x 4096 pixels (colour term, detector, overlay)")->group(in);
   cmd->add_option("--depth", a->depth, "Without --dataset: depth, 16-bit PNG (depth_scale mm) or 32-bit float TIFF/EXR (metres)")->group(in);
   cmd->add_option("--camera", a->camera, "Without --dataset: camera JSON {cam_K: [9], depth_scale: mm per unit, width, height}")->group(in);
   cmd->add_option("--models", a->models, "Without --dataset: folder of obj_XXXXXX.{glb,gltf,ply} (+ models_info.json)")->group(in);
