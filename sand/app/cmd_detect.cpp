@@ -13,11 +13,11 @@
 #include "sand/core/json_file.hpp"
 #include "sand/detector/class_binding.hpp"
 #include "sand/detector/detector.hpp"
-#include "sand/io/image.hpp"
 #include "sand/engine/error.hpp"
 #include "sand/eval/eval_boxes.hpp"
 #include "sand/io/bop.hpp"
 #include "sand/io/boxes.hpp"
+#include "sand/io/image.hpp"
 
 namespace sand::app {
 
