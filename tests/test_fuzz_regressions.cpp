@@ -78,7 +78,7 @@ std::map<std::string, std::function<Case(const fs::path&)>> cases() {
       {"mesh_ply/points_1e300.xyz", direct([](const fs::path& p) { (void)sand::load_model_points(p); },
                                            "line 2 is not three finite numbers x y z")},
       {"results_csv/t_1e300.csv", direct(results, "line 2: t: 1e+300 mm is out of range")},
-      // A 300-byte TIFF (named .png: OpenCV goes by the bytes) whose header claims 14850 x 65281
+      // A 142-byte TIFF (named .png: OpenCV goes by the bytes) whose header claims 14850 x 65281
       // 32-bit pixels: the decoder allocated 3.9 GB before reading any of them.
       {"image/tiff_14850x65281.png", direct([](const fs::path& p) { (void)sand::read_depth_png(p, 0.1); },
                                             "TIFF image of 14850 x 65281 pixels is larger than sand reads")},
