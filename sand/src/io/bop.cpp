@@ -221,12 +221,15 @@ glm::mat4 bop_pose(const std::vector<double>& R, const std::vector<double>& t_mm
 }
 
 DepthImage read_depth_png(const fs::path& file, double depth_scale) {
-  if (!fs::exists(file)) throw Error(file.string() + ": no such file");
   // IMREAD_UNCHANGED: IMREAD_ANYDEPTH alone would turn a 3-channel (or grey + alpha) 16-bit PNG
   // into grey silently, and the check below would pass a picture as depth.
   const cv::Mat raw = read_image(file, cv::IMREAD_UNCHANGED);
   if (raw.type() != CV_16UC1)
     throw Error(file.string() + ": depth must be a 16-bit single-channel PNG");
+  return depth_from_u16(raw, depth_scale);
+}
+
+DepthImage depth_from_u16(const cv::Mat& raw, double depth_scale) {
   DepthImage d;
   d.width = raw.cols;
   d.height = raw.rows;

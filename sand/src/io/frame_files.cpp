@@ -73,13 +73,12 @@ void check_size(const std::string& what, int w, int h, const Intrinsics& K, cons
 }  // namespace
 
 DepthImage read_depth_file(const fs::path& file, double depth_scale) {
-  if (!fs::exists(file)) throw Error(file.string() + ": no such file");
   // IMREAD_UNCHANGED keeps the channels: IMREAD_ANYDEPTH would make a 3-channel image grey and pass it.
   const cv::Mat raw = read_image(file, cv::IMREAD_UNCHANGED);
   if (raw.channels() != 1 || (raw.depth() != CV_16U && raw.depth() != CV_32F))
     throw Error(file.string() + ": depth must be a 16-bit PNG (depth_scale mm) or a 32-bit float image (metres)");
   // 16-bit: the BOP reader's conversion, so explicit files and datasets give identical metres.
-  if (raw.depth() == CV_16U) return read_depth_png(file, depth_scale);
+  if (raw.depth() == CV_16U) return depth_from_u16(raw, depth_scale);
   DepthImage d{raw.cols, raw.rows, {}};
   d.depth.assign(raw.begin<float>(), raw.end<float>());
   if (const std::string bad = bad_depth(d); !bad.empty()) throw Error(file.string() + ": " + bad);

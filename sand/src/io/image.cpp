@@ -1,5 +1,6 @@
 #include "sand/io/image.hpp"
 
+#include <algorithm>
 #include <cstdint>
 #include <cstring>
 #include <fstream>
@@ -39,6 +40,9 @@ std::string printable(const std::string& s) {
   return s.size() > 32 ? out + "..." : out;
 }
 
+// A size from a header, as an int (a larger one is refused by the limits anyway).
+int to_int(long long v) { return static_cast<int>(std::clamp<long long>(v, -1, 0x7fffffff)); }
+
 [[noreturn]] void bad(const std::string& name, const std::string& format, const std::string& why) {
   throw Error(name + ": " + format + " header " + why);
 }
@@ -46,7 +50,7 @@ std::string printable(const std::string& s) {
 // PNG: the 8-byte signature, then the IHDR chunk (length, "IHDR", width, height: big-endian).
 ImageHeader png(const Bytes& b, const std::string& name) {
   if (!b.has(8, 16) || std::memcmp(b.p + 12, "IHDR", 4) != 0) bad(name, "PNG", "has no IHDR chunk");
-  return {"PNG", int(std::min<uint32_t>(b.be(16, 4), 0x7fffffff)), int(std::min<uint32_t>(b.be(20, 4), 0x7fffffff))};
+  return {"PNG", to_int(b.be(16, 4)), to_int(b.be(20, 4))};
 }
 
 // JPEG: the segments after SOI up to the first start-of-frame marker (SOF0-SOF15 except DHT,
@@ -72,10 +76,13 @@ ImageHeader jpeg(const Bytes& b, const std::string& name) {
 
 // TIFF (classic, either byte order): the first IFD's ImageWidth (256) and ImageLength (257),
 // SHORT or LONG. BigTIFF is refused.
+// The 16-bit number after the byte-order mark: 42 classic TIFF, 43 BigTIFF.
+uint32_t tiff_version(const Bytes& b) { return b.p[0] == 'I' ? b.le(2, 2) : b.be(2, 2); }
+
 ImageHeader tiff(const Bytes& b, const std::string& name) {
   const bool little = b.p[0] == 'I';
   const auto u = [&](size_t at, int len) { return little ? b.le(at, len) : b.be(at, len); };
-  if (u(2, 2) == 43) bad(name, "TIFF", "is BigTIFF, which sand does not read");
+  if (tiff_version(b) == 43) bad(name, "TIFF", "is BigTIFF, which sand does not read");
   const size_t ifd = u(4, 4);
   if (!b.has(ifd, 2)) bad(name, "TIFF", "points past the end of the file for its first directory");
   const size_t count = u(ifd, 2);
@@ -89,7 +96,7 @@ ImageHeader tiff(const Bytes& b, const std::string& name) {
     (tag == 256 ? w : h) = type == 3 ? u(e + 8, 2) : u(e + 8, 4);
   }
   if (w < 0 || h < 0) bad(name, "TIFF", "has no ImageWidth or ImageLength");
-  return {"TIFF", int(std::min<long long>(w, 0x7fffffff)), int(std::min<long long>(h, 0x7fffffff))};
+  return {"TIFF", to_int(w), to_int(h)};
 }
 
 // OpenEXR: after magic and version, attributes (name\0 type\0 size value) up to an empty name;
@@ -115,7 +122,7 @@ ImageHeader exr(const Bytes& b, const std::string& name) {
       const auto i32 = [&](size_t k) { return static_cast<long long>(static_cast<int32_t>(b.le(at + 4 * k, 4))); };
       const long long w = i32(2) - i32(0) + 1, h = i32(3) - i32(1) + 1;
       if (w < 1 || h < 1) bad(name, "OpenEXR", "dataWindow is empty");
-      return {"OpenEXR", int(std::min<long long>(w, 0x7fffffff)), int(std::min<long long>(h, 0x7fffffff))};
+      return {"OpenEXR", to_int(w), to_int(h)};
     }
     at += size;
   }
@@ -130,8 +137,7 @@ ImageHeader image_header(const unsigned char* data, size_t size, const std::stri
   ImageHeader h;
   if (starts("\x89PNG\r\n\x1a\n", 8)) h = png(b, name);
   else if (starts("\xFF\xD8\xFF", 3)) h = jpeg(b, name);
-  else if (b.has(0, 8) && (starts("II", 2) || starts("MM", 2)) && (b.p[0] == 'I' ? b.le(2, 2) : b.be(2, 2)) >= 42 &&
-           (b.p[0] == 'I' ? b.le(2, 2) : b.be(2, 2)) <= 43)
+  else if (b.has(0, 8) && (starts("II", 2) || starts("MM", 2)) && tiff_version(b) >= 42 && tiff_version(b) <= 43)
     h = tiff(b, name);
   else if (starts("\x76\x2f\x31\x01", 4) && b.has(0, 8)) h = exr(b, name);
   else throw Error(name + ": not a PNG, JPEG, TIFF or OpenEXR image");

@@ -39,8 +39,9 @@
 // 0.7 for the earlier 0.4-1.0; windows a quarter of S apart at input 128 / stride 32, pyramid
 // levels sqrt(2) apart): every object has a level and a cell where its long side is 0.61-0.86 of
 // the window (box_fill / 2^0.25 to box_fill x 2^0.25) and its centre within 1/8 of S, the range
-// the positives cover (train_detector.sh: fill 0.55-0.9, jitter 0.125). A window 1/4 of S off the object gives a box of IoU < 0.5 with it, and so does a
-// window whose object is smaller than 1/4 of it or larger than itself: those are the negatives. The
+// the positives cover (train_detector.sh: fill 0.55-0.9, jitter 0.125). A window 1/4 of S off
+// the object gives a box of IoU < 0.5 with it, and so does a window whose object is smaller than
+// 1/4 of it or larger than itself: those are the negatives. The
 // gap between (fill 0.9-1.6, offset 0.125-0.25) is left unlabelled. Without the parts (before
 // 2026-12-23) the shipped model fired hardest on windows a half to a third of the real objects'
 // size (docs/benchmarks.md, "Stage 1 on real images").

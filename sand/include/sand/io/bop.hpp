@@ -75,6 +75,9 @@ class BopDataset {
 // invalid). Throws sand::Error naming the file if it is missing or not 16-bit single-channel.
 DepthImage read_depth_png(const std::filesystem::path& file, double depth_scale);
 
+// The conversion read_depth_png applies, on a decoded CV_16UC1 image (value x depth_scale = mm).
+DepthImage depth_from_u16(const cv::Mat& raw, double depth_scale);
+
 // A BOP pose (R row-major, t in mm) as T_cam_obj in metres. Throws sand::Error "<what_t> <value>
 // mm is out of range" for a translation a float cannot hold in metres, and "<what_R> is not a
 // rotation" when R^T R differs from I by more than 1e-2 (a corrupt or misread value, not noise).
