@@ -107,6 +107,28 @@ TEST_CASE("class binding: by content, whatever the ids; boxes renamed to the dat
   CHECK(n2.find("skipped: ape (obj_000001.ply)") != std::string::npos);
 }
 
+TEST_CASE("class binding: the classes to decode for given dataset ids, for all, and the errors") {
+  Fixture f;
+  const ClassBinding b = f.bind();
+  // Dataset ids 7 and 3 are the configuration's 101 and 102, in the order asked.
+  CHECK(b.classes_to_decode({3, 7}) == std::vector<int>{102, 101});
+  CHECK(b.classes_to_decode({}) == std::vector<int>{101, 102});
+  // Model 9 has no class; 101 is a training id, not one of the dataset's.
+  for (int id : {9, 101}) {
+    INFO("id ", id);
+    const std::string e = error_of([&] { (void)b.classes_to_decode({7, id}); });
+    CHECK(e.find("object " + std::to_string(id) + " is not a class of the detector") != std::string::npos);
+    CHECK(e.find("--class-map CLASS=" + std::to_string(id)) != std::string::npos);
+  }
+  // Nothing bound: asking for every class is an error, not an empty decode (which decodes all).
+  f.add(7, "abd");
+  f.add(3, "q");
+  const ClassBinding none = f.bind();
+  CHECK(none.obj_ids().empty());
+  CHECK(error_of([&] { (void)none.classes_to_decode({}); }).find("no model is bound to a class of the detector") !=
+        std::string::npos);
+}
+
 TEST_CASE("class binding: --class-map wins over hashes; conflicts and unknown names are errors") {
   Fixture f;
   // By name or by model file name; the map binds over the hash.

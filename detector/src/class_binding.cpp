@@ -202,6 +202,26 @@ std::optional<int> ClassBinding::class_id(int obj_id) const {
   return std::nullopt;
 }
 
+std::vector<int> ClassBinding::classes_to_decode(const std::vector<int>& ids) const {
+  std::vector<int> out;
+  if (ids.empty()) {
+    for (int id : obj_ids()) out.push_back(*class_id(id));
+    if (out.empty())
+      throw Error(folder.string() + ": no model is bound to a class of the detector " + config_file.string() +
+                  " (--class-map CLASS=ID binds one)");
+    return out;
+  }
+  for (int id : ids) {
+    const std::optional<int> c = class_id(id);
+    if (!c)
+      throw Error("object " + std::to_string(id) + " is not a class of the detector " + config_file.string() +
+                  ": no class is bound to model " + std::to_string(id) + " of " + folder.string() + " (--class-map CLASS=" +
+                  std::to_string(id) + " binds one)");
+    out.push_back(*c);
+  }
+  return out;
+}
+
 BoxMap ClassBinding::to_dataset_ids(const BoxMap& by_class) const {
   BoxMap out;
   for (const auto& [cid, list] : by_class) {

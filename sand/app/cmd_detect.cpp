@@ -70,23 +70,6 @@ detector::ClassBinding bind_dataset(const DetectArgs& a, const BopDataset& ds, c
   return b;
 }
 
-// The configuration ids to decode: those bound to --objects (dataset ids), or to every model of the dataset.
-std::vector<int> classes_to_decode(const DetectArgs& a, const detector::ClassBinding& b) {
-  std::vector<int> out;
-  if (a.objects.empty()) {
-    for (int id : b.obj_ids()) out.push_back(*b.class_id(id));
-    if (out.empty()) throw Error(a.dataset + "/models: no model is bound to a class of the detector (see the lines above; --class-map binds them)");
-    return out;
-  }
-  for (int id : a.objects) {
-    const auto c = b.class_id(id);
-    if (!c) throw Error("object " + std::to_string(id) + " is not a class of the detector: no class is bound to model " +
-                        std::to_string(id) + " of " + a.dataset + " (--class-map CLASS=" + std::to_string(id) + " binds one)");
-    out.push_back(*c);
-  }
-  return out;
-}
-
 void run_detect(const DetectArgs& a) {
   if (a.out.empty() && a.heatmaps.empty()) throw Error("nothing to write: give --out boxes.json and/or --heatmaps out.png");
   if (a.dataset.empty() && !a.class_map.empty()) throw Error("--class-map needs --dataset (the models to bind the classes to)");
@@ -101,7 +84,7 @@ void run_detect(const DetectArgs& a) {
   opt.max_box = a.max_box;
   opt.min_peak = a.min_peak;
   opt.decode.top_k = a.top_k;
-  opt.decode.obj_ids = binding ? classes_to_decode(a, *binding) : a.objects;
+  opt.decode.obj_ids = binding ? binding->classes_to_decode(a.objects) : a.objects;
   detector::Detection d = detector::detect(det, image, opt);
   const detector::Pyramid& pyr = d.pyramid;
   const BoxMap& by_class = d.boxes;  // keyed by the configuration's obj_id
@@ -157,7 +140,7 @@ void run_detect_eval(const DetectArgs& a) {
   opt.min_box = a.min_box;
   opt.max_box = a.max_box;
   opt.decode.top_k = std::max(a.top_k, a.recall_k);
-  opt.decode.obj_ids = classes_to_decode(a, binding);
+  opt.decode.obj_ids = binding.classes_to_decode(a.objects);
   BoxEvalOptions eo;
   eo.presence_threshold = a.presence;
   eo.recall_k = a.recall_k;

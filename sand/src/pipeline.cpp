@@ -38,23 +38,13 @@ Stage1 Pipeline::detect(const Frame& frame, const ModelLibrary& models, const st
   opt.min_box = cfg.min_box;
   opt.decode.top_k = cfg.top_k;
   Stage1 s;
+  for (int id : objects)
+    if (!models.has(id)) throw Error("object " + std::to_string(id) + " has no model in " + models.folder().string());
+  opt.decode.obj_ids = binding.classes_to_decode(objects);
+  s.classes = objects.empty() ? binding.obj_ids() : objects;
   if (objects.empty()) {
-    s.classes = binding.obj_ids();
-    if (s.classes.empty())
-      throw Error(model_.string() + ": none of the detector's classes is bound to a model of " + models.folder().string());
-    for (int id : s.classes) opt.decode.obj_ids.push_back(*binding.class_id(id));
     opt.min_peak = cfg.min_peak;
     s.thresholded = true;
-  } else {
-    for (int id : objects) {
-      if (!models.has(id)) throw Error("object " + std::to_string(id) + " has no model in " + models.folder().string());
-      const std::optional<int> c = binding.class_id(id);
-      if (!c)
-        throw Error("object " + std::to_string(id) + " is not a class of the detector " + model_.string() +
-                    " (no class is bound to its model; --class-map CLASS=" + std::to_string(id) + " binds one)");
-      opt.decode.obj_ids.push_back(*c);
-    }
-    s.classes = objects;
   }
   const detector::Detection d = detector::detect(*detector_, frame.rgb, opt);
   s.boxes = binding.to_dataset_ids(d.boxes);

@@ -74,6 +74,11 @@ struct ClassBinding {
   // for a configuration without hashes, of the class with that obj_id even when the dataset has
   // no such model (as before class binding). Empty: no class is.
   std::optional<int> class_id(int obj_id) const;
+  // The configuration obj_ids to decode (DecodeOptions::obj_ids) for the dataset ids `obj_ids`, in
+  // their order (class_id of each); for none, those of every bound class (obj_ids()). Throws
+  // sand::Error for an id no class answers to, naming it and the --class-map that would bind it,
+  // and when `obj_ids` is empty and no class is bound at all.
+  std::vector<int> classes_to_decode(const std::vector<int>& obj_ids) const;
   // Configuration ids to dataset ids: decode_boxes() output keyed as the dataset names objects.
   // Boxes of a class bound to nothing are dropped, except rule-3 classes, which keep their id.
   BoxMap to_dataset_ids(const BoxMap& by_class) const;
