@@ -11,7 +11,6 @@ std::filesystem::path default_detector_model() { return std::filesystem::path(SA
 Pipeline::Pipeline(EstimateConfig config, const std::filesystem::path& detector_model, const ContextOptions& device)
     : estimator_(std::move(config), device),
       detector_(std::make_unique<detector::Detector>(detector_model)),
-      model_(detector_model),
       class_map_(detector::parse_class_map(estimator_.config().detector.class_map)) {}
 
 void Pipeline::set_class_map(std::vector<detector::ClassMapEntry> class_map) {

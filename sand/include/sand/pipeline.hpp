@@ -58,7 +58,6 @@ class Pipeline {
  private:
   Estimator estimator_;
   std::unique_ptr<detector::Detector> detector_;
-  std::filesystem::path model_;
   std::vector<detector::ClassMapEntry> class_map_;
   std::optional<detector::ClassBinding> binding_;  // of bound_folder_ with bound_ids_
   std::filesystem::path bound_folder_;
