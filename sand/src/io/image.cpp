@@ -74,11 +74,11 @@ ImageHeader jpeg(const Bytes& b, const std::string& name) {
   bad(name, "JPEG", "has no frame header (SOF) before the image data");
 }
 
-// TIFF (classic, either byte order): the first IFD's ImageWidth (256) and ImageLength (257),
-// SHORT or LONG. BigTIFF is refused.
 // The 16-bit number after the byte-order mark: 42 classic TIFF, 43 BigTIFF.
 uint32_t tiff_version(const Bytes& b) { return b.p[0] == 'I' ? b.le(2, 2) : b.be(2, 2); }
 
+// TIFF (classic, either byte order): the first IFD's ImageWidth (256) and ImageLength (257),
+// SHORT or LONG. BigTIFF is refused.
 ImageHeader tiff(const Bytes& b, const std::string& name) {
   const bool little = b.p[0] == 'I';
   const auto u = [&](size_t at, int len) { return little ? b.le(at, len) : b.be(at, len); };
