@@ -413,3 +413,89 @@ TEST_CASE("filter: a stopped object explains its pixels away only at or above th
   CHECK(claimed(w + 0.01, nullptr) == 0);
   CHECK(test::gpu().validation_errors() == 0);
 }
+
+TEST_CASE("filter: an estimate whose pixels a later claim explains is scored again on them and reported absent") {
+  // Two queries of the driller, both seeded at its true pose, stop in the same iteration. The
+  // first claims the pixels; the second claimed nothing (they were taken) and fitted the same
+  // pixels. Scored again on the final claims, its inliers are another object's, so it is absent
+  // and says why; the first keeps its weight. Without explaining away both are present.
+  const DrillerScene d;
+  const auto& [K, driller, T] = d;
+  const Synthetic s = synthesize(driller, T, K, 23);
+  FilterParams p = propose_once(8, 1, 16);
+  p.min_iterations = 1;
+  p.tau = 0.0;
+  p.presence_threshold = 1.0;
+  p.claim_threshold = 0.0;
+  const Observation obs{&s.depth, K};
+  std::vector<ObjectQuery> q{{8, 0, {s.box}}, {9, 0, {s.box}}};
+  for (ObjectQuery& o : q) o.seeds.push_back(SeedPose{0, T});
+  const auto run = [&](bool explain) {
+    FilterParams pt = p;
+    pt.explain_away = explain;
+    ParticleFilter pf(test::gpu(), std::span<const Mesh>(&driller, 1), pt);
+    return pf.estimate(obs, q);
+  };
+  const auto alone = run(false);
+  REQUIRE(alone.size() == 2);
+  REQUIRE(alone[0].present);
+  REQUIRE(alone[1].present);
+  REQUIRE(alone[0].best_weight > 1.2);
+  const auto both = run(true);
+  REQUIRE(both.size() == 2);
+  MESSAGE("weights without explaining away ", alone[0].best_weight, ", ", alone[1].best_weight, "; with it ",
+          both[0].best_weight, ", ", both[1].best_weight);
+  CHECK(both[0].present);
+  CHECK(std::abs(both[0].best_weight - alone[0].best_weight) < 1e-3);
+  CHECK(!both[1].present);
+  CHECK(both[1].best_weight < 0.5 * alone[1].best_weight);
+  CHECK(both[1].reason.find("other objects explain") != std::string::npos);
+  CHECK(test::gpu().validation_errors() == 0);
+}
+
+TEST_CASE("filter: with the support explained, nothing is proposed under it, and an object seen only there is absent") {
+  // The driller 0.75 m away, seeded at its true pose. Behind it the frame's largest plane at 1 m:
+  // the driller stands in front of the support and is found. Then a plane at 0.5 m covers the
+  // frame except a window round the driller, which is seen through it: every place its box gives
+  // lies beyond the support (a floor seen past a table's edge), so it is not proposed and the
+  // object is absent with the reason; without explain_support it is found there.
+  const DrillerScene d;
+  const auto& [K, driller, T] = d;
+  const Synthetic s = synthesize(driller, T, K, 29);
+  FilterParams p = propose_once(8, 1, 16);
+  p.presence_threshold = 0.5;
+  p.explain_support = true;
+  const Observation obs{&s.depth, K};
+  std::vector<ObjectQuery> q{{8, 0, {s.box}}};
+  q[0].seeds.push_back(SeedPose{0, T});
+  const auto run = [&](const Observation& o, bool support) {
+    FilterParams pt = p;
+    pt.explain_support = support;
+    ParticleFilter pf(test::gpu(), std::span<const Mesh>(&driller, 1), pt);
+    auto est = pf.estimate(o, q);
+    REQUIRE(est.size() == 1);
+    if (support) REQUIRE(pf.support().found);
+    return est[0];
+  };
+  const ObjectEstimate in_front = run(obs, true);
+  CHECK(in_front.present);
+  CHECK(glm::length(glm::vec3(in_front.T_cam_obj[3] - T[3])) < 1e-3f);
+
+  Synthetic hole = s;
+  std::mt19937 rng(31);
+  std::normal_distribution<float> noise(0.0f, 0.001f);
+  const int m = 20;  // pixels of the far background round the driller's box
+  for (int y = 0; y < K.height; ++y)
+    for (int x = 0; x < K.width; ++x) {
+      const bool window = x >= s.box.xmin - m && x < s.box.xmax + m && y >= s.box.ymin - m && y < s.box.ymax + m;
+      if (!window) hole.depth.depth[static_cast<size_t>(y) * K.width + x] = 0.5f + noise(rng);
+    }
+  const Observation through{&hole.depth, K};
+  const ObjectEstimate below = run(through, true);
+  CHECK_FALSE(below.present);
+  MESSAGE("absent: ", below.reason);
+  CHECK(below.reason.find("below the support plane") != std::string::npos);
+  const ObjectEstimate unexplained = run(through, false);
+  CHECK(unexplained.present);
+  CHECK(test::gpu().validation_errors() == 0);
+}

@@ -115,3 +115,17 @@ TEST_CASE("support plane: none where no plane holds the minimum fraction, and a 
   const DepthImage small{320, 240, std::vector<float>(320 * 240, 1.0f)};
   CHECK_THROWS_AS(find_support_plane(small, K), sand::Error);
 }
+
+TEST_CASE("support plane: a sphere is below it only when all of it lies on the far side") {
+  SupportPlane p;
+  p.found = true;
+  p.normal = glm::dvec3(0.0, 0.0, -1.0);  // a wall 1 m in front of the camera, facing it
+  p.offset = 1.0;
+  CHECK_FALSE(below_support(p, {0.0, 0.0, 0.5}, 0.1));   // in front
+  CHECK_FALSE(below_support(p, {0.0, 0.0, 1.05}, 0.1));  // straddles the plane
+  CHECK_FALSE(below_support(p, {0.3, 0.2, 1.09}, 0.1));  // just reaches it from behind: not all beyond
+  CHECK(below_support(p, {0.3, 0.2, 1.11}, 0.1));
+  CHECK(below_support(p, {0.0, 0.0, 3.0}, 0.1));
+  p.found = false;  // no plane, nothing is below it
+  CHECK_FALSE(below_support(p, {0.0, 0.0, 3.0}, 0.1));
+}

@@ -113,10 +113,33 @@ void ParticleFilter::propose(const Observation& obs, std::span<const ObjectQuery
                       " of " + std::to_string(queries[q].boxes.size()));
         cand[q].push_back(make_particle(seed.T_cam_obj, seed.box, q * M));
       }
+      // Nothing stands under the support (FilterParams::explain_support): candidates whose bounding
+      // sphere lies below the table's plane are not scored, and a query left with none is absent.
+      if (m.support.found) {
+        const gpu::ObjectData& o = m.objects[q * M];
+        const auto below = [&](const gpu::Particle& p) {
+          const glm::vec4 c = particle_pose(p) * glm::vec4(glm::vec3(o.sphere), 1.0f);
+          return below_support(m.support, glm::dvec3(glm::vec3(c)), o.sphere.w);
+        };
+        const bool had = !cand[q].empty();
+        std::erase_if(cand[q], below);
+        if (had && cand[q].empty()) {
+          for (uint32_t s = q * M; s < (q + 1) * M; ++s) {
+            m.absent_reason[s] = "every place its boxes give lies below the support plane (the table)";
+            was_active[s] = 0;
+            m.objects[s].range.z = 0;
+          }
+          takes_part[q] = 0;
+          continue;
+        }
+      }
     }
     most = std::max(most, cand[q].size());
   }
-  if (most == 0) return;
+  if (most == 0) {
+    m.object_buf.write(m.objects.data(), m.objects.size() * sizeof(gpu::ObjectData));
+    return;
+  }
   const auto place = [&](gpu::Particle p, uint32_t s, uint32_t i, std::vector<gpu::Particle>& into) {
     p.meta.x += first_box[s];
     p.meta.y = s;
@@ -203,7 +226,14 @@ std::vector<ObjectEstimate> ParticleFilter::estimate(const Observation& obs, std
       done[q] = 1;
     }
   }
-  if (P.proposals > 0) propose(obs, queries, first_box);
+  if (P.proposals > 0) {
+    propose(obs, queries, first_box);
+    for (uint32_t q = 0; q < n_q; ++q)  // the proposals may find a query nowhere to stand
+      if (!done[q] && !m.absent_reason[q * M].empty()) {
+        out[q].reason = m.absent_reason[q * M];
+        done[q] = 1;
+      }
+  }
   std::vector<double> best_at_stall(n_s, -1.0);  // best weight when the stall window began
   bool restart_from_proposals = false;           // the generation is a fresh proposal: score it, do not resample
   std::vector<uint32_t> stall_start(n_s, 0);
@@ -293,6 +323,36 @@ std::vector<ObjectEstimate> ParticleFilter::estimate(const Observation& obs, std
     if (progress) progress(Progress{k + 1, P.max_iterations, active, best_mean});
     if (active == 0) break;
   }
+  // Explaining away to the end: a query that stopped before a later one claimed pixels it fitted
+  // is scored once more, its pose unchanged, on the final claims, so that no two estimates
+  // explain the same pixels (a wrong model fitted to a found object's surface loses them).
+  std::vector<double> before(n_q, -1.0);
+  if (P.explain_away) {
+    std::vector<gpu::Particle> ps = particles();
+    bool any = false;
+    for (uint32_t s = 0; s < n_s; ++s) m.objects[s].range.z = 0;
+    for (uint32_t q = 0; q < n_q; ++q) {
+      const uint32_t b = best_slot(q);
+      if (best[b] < P.presence_threshold) continue;
+      const gpu::ObjectData& o = m.objects[b];
+      for (uint32_t i = 0; i < o.range.y; ++i) ps[o.range.x + i] = make_particle(pose[b], first_box[b] + box_index[b], b);
+      m.objects[b].range.z = 1;
+      any = true;
+    }
+    if (any) {
+      m.object_buf.write(m.objects.data(), m.objects.size() * sizeof(gpu::ObjectData));
+      set_particles(ps);
+      score();
+      const auto* red = static_cast<const gpu::ObjectReduction*>(m.reductions.mapped());
+      for (uint32_t q = 0; q < n_q; ++q) {
+        const uint32_t b = best_slot(q);
+        if (!m.objects[b].range.z) continue;
+        before[q] = best[b];
+        best[b] = red[b].stats.y;
+        m.objects[b].range.z = 0;
+      }
+    }
+  }
   const RasterOptions ro{P.z_near, P.z_far};
   for (uint32_t q = 0; q < n_q; ++q) {
     ObjectEstimate& e = out[q];
@@ -305,8 +365,12 @@ std::vector<ObjectEstimate> ParticleFilter::estimate(const Observation& obs, std
     e.box_index = box_index[b];
     for (uint32_t s = q * M; s < (q + 1) * M; ++s) e.iterations = std::max(e.iterations, iterations[s]);
     e.present = best[b] >= P.presence_threshold;
-    if (!e.present) e.reason = "best weight " + std::to_string(best[b]) + " is under the presence threshold " +
-                               std::to_string(P.presence_threshold);
+    if (!e.present) {
+      e.reason = "best weight " + std::to_string(best[b]) + " is under the presence threshold " +
+                 std::to_string(P.presence_threshold);
+      if (before[q] >= 0)
+        e.reason += " once the pixels other objects explain are theirs (" + std::to_string(before[q]) + " before)";
+    }
     e.refined_box = footprint_box(m.lods[queries[q].mesh], e.T_cam_obj, m.K, ro, best[b]);
     if (e.box_index < queries[q].boxes.size()) e.box = queries[q].boxes[e.box_index];
   }

@@ -127,6 +127,10 @@ SupportPlane find_support_plane(const DepthImage& depth, const Intrinsics& K, co
   return out;
 }
 
+bool below_support(const SupportPlane& plane, const glm::dvec3& centre, double radius) {
+  return plane.found && glm::dot(plane.normal, centre) + plane.offset + radius < 0.0;
+}
+
 std::vector<uint8_t> support_mask(const DepthImage& depth, const Intrinsics& K, const SupportPlane& plane, double distance) {
   if (!plane.found) return std::vector<uint8_t>(depth.depth.size(), 0);
   return plane_mask(depth, K, Plane{plane.normal, plane.offset}, distance);

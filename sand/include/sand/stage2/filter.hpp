@@ -113,7 +113,10 @@ struct FilterParams {
   // Explaining away: an object that stops with its best weight at or above the presence threshold
   // claims the pixels its estimate explains (ParticleFilter::claim); the objects still searching
   // then count those pixels as occluded, not as inliers, and restart from their best proposals re-scored (their
-  // best so far may have used them).
+  // best so far may have used them). When all have stopped, every query that is present then is scored
+  // once more at its estimate on the final claims, and its presence decided on that weight: one that
+  // stopped before a later claim took the pixels it fitted (a wrong model on a found object's surface)
+  // does not explain them as well.
   bool explain_away = false;
   // ... but only when its best weight is also at least claim_threshold: a weak fit (a wrong model on
   // another object's surface) that stops first must not take that object's pixels from it.
@@ -121,7 +124,10 @@ struct FilterParams {
   // The support explains its pixels: at load() the frame's largest plane (find_support_plane with
   // the filter's epsilon as its distance) claims its pixels for the scene (k_support_claim), so that
   // every object counts samples there as occluded, not as inliers. A model sunk into the table,
-  // one face in the table's plane and the rest hidden under it, is then confirmed nowhere.
+  // one face in the table's plane and the rest hidden under it, is then confirmed nowhere. Nothing
+  // stands under the support either: with proposals > 0, candidates whose bounding sphere lies
+  // wholly on the plane's far side (below_support: the floor or a table leg seen past the table's
+  // edge) are not scored, and a query left without candidates is absent.
   bool explain_support = false;
   // Modes: a query's particles run as `modes` populations of particles / modes each (rounded
   // down). The proposals' seeds are picked greedily by weight, each at least mode_separation_deg
@@ -145,8 +151,8 @@ struct FilterParams {
 // 8 degrees and 1 cm, no tempering; a mode stops after 20 iterations without its best weight
 // rising by 0.01 (tau 3 is out of reach) and is given up after 30 under 0.7 x the presence
 // threshold; an object whose best weight reaches 2 explains away what it found
-// (FilterParams::explain_away, claim_threshold), and the support plane's pixels are the scene's
-// (FilterParams::explain_support). set_search sets
+// (FilterParams::explain_away, claim_threshold), and the support plane's pixels are the scene's,
+// with nothing proposed under it (FilterParams::explain_support). set_search sets
 // exactly these fields (the values and their measurements: filter_init.cpp, docs/benchmarks.md).
 enum class SearchKind { paper, sand };
 void set_search(FilterParams& params, SearchKind kind);

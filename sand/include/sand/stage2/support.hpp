@@ -44,6 +44,12 @@ struct SupportPlane {
 // Throws sand::Error when the depth image does not match the intrinsics' size.
 SupportPlane find_support_plane(const DepthImage& depth, const Intrinsics& K, const SupportParams& params = {});
 
+// Whether a sphere (centre in camera coordinates, radius; metres) lies entirely on the far side of
+// a found plane, i.e. under the table: n . c + d + radius < 0. An object of a tabletop scene stands
+// on the support or on other objects, so a place under it is the floor or a table leg seen past the
+// table's edge (FilterParams::explain_support). False when the plane was not found.
+bool below_support(const SupportPlane& plane, const glm::dvec3& centre, double radius);
+
 // Per pixel (row-major, the depth image's size): 1 where the depth is valid and its back-projected
 // point lies within `distance` of the plane; all 0 when the plane was not found.
 std::vector<uint8_t> support_mask(const DepthImage& depth, const Intrinsics& K, const SupportPlane& plane, double distance);
