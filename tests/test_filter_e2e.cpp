@@ -418,38 +418,43 @@ TEST_CASE("filter: an estimate whose pixels a later claim explains is scored aga
   // Two queries of the driller, both seeded at its true pose, stop in the same iteration. The
   // first claims the pixels; the second claimed nothing (they were taken) and fitted the same
   // pixels. Scored again on the final claims, its inliers are another object's, so it is absent
-  // and says why; the first keeps its weight. Without explaining away both are present.
+  // and says why; the first keeps its weight. Without explaining away both are present. With two
+  // modes every mode's best pose is scored again: the other mode (a rotation at least 30 degrees
+  // away, scored before the claim) must not become the estimate instead.
   const DrillerScene d;
   const auto& [K, driller, T] = d;
   const Synthetic s = synthesize(driller, T, K, 23);
-  FilterParams p = propose_once(8, 1, 16);
-  p.min_iterations = 1;
-  p.tau = 0.0;
-  p.presence_threshold = 1.0;
-  p.claim_threshold = 0.0;
   const Observation obs{&s.depth, K};
   std::vector<ObjectQuery> q{{8, 0, {s.box}}, {9, 0, {s.box}}};
   for (ObjectQuery& o : q) o.seeds.push_back(SeedPose{0, T});
-  const auto run = [&](bool explain) {
-    FilterParams pt = p;
-    pt.explain_away = explain;
-    ParticleFilter pf(test::gpu(), std::span<const Mesh>(&driller, 1), pt);
-    return pf.estimate(obs, q);
-  };
-  const auto alone = run(false);
-  REQUIRE(alone.size() == 2);
-  REQUIRE(alone[0].present);
-  REQUIRE(alone[1].present);
-  REQUIRE(alone[0].best_weight > 1.2);
-  const auto both = run(true);
-  REQUIRE(both.size() == 2);
-  MESSAGE("weights without explaining away ", alone[0].best_weight, ", ", alone[1].best_weight, "; with it ",
-          both[0].best_weight, ", ", both[1].best_weight);
-  CHECK(both[0].present);
-  CHECK(std::abs(both[0].best_weight - alone[0].best_weight) < 1e-3);
-  CHECK(!both[1].present);
-  CHECK(both[1].best_weight < 0.5 * alone[1].best_weight);
-  CHECK(both[1].reason.find("other objects explain") != std::string::npos);
+  for (const uint32_t modes : {1u, 2u}) {
+    CAPTURE(modes);
+    FilterParams p = propose_once(8 * modes, modes, 64);
+    p.min_iterations = 1;
+    p.tau = 0.0;
+    p.presence_threshold = 0.3;
+    p.claim_threshold = 0.0;
+    const auto run = [&](bool explain) {
+      FilterParams pt = p;
+      pt.explain_away = explain;
+      ParticleFilter pf(test::gpu(), std::span<const Mesh>(&driller, 1), pt);
+      return pf.estimate(obs, q);
+    };
+    const auto alone = run(false);
+    REQUIRE(alone.size() == 2);
+    REQUIRE(alone[0].present);
+    REQUIRE(alone[1].present);
+    REQUIRE(alone[0].best_weight > 1.2);
+    const auto both = run(true);
+    REQUIRE(both.size() == 2);
+    MESSAGE("modes ", modes, ": weights without explaining away ", alone[0].best_weight, ", ", alone[1].best_weight,
+            "; with it ", both[0].best_weight, ", ", both[1].best_weight);
+    CHECK(both[0].present);
+    CHECK(std::abs(both[0].best_weight - alone[0].best_weight) < 1e-3);
+    CHECK(!both[1].present);
+    CHECK(both[1].best_weight < p.presence_threshold);
+    CHECK(both[1].reason.find("other objects explain") != std::string::npos);
+  }
   CHECK(test::gpu().validation_errors() == 0);
 }
 

@@ -324,32 +324,34 @@ std::vector<ObjectEstimate> ParticleFilter::estimate(const Observation& obs, std
     if (active == 0) break;
   }
   // Explaining away to the end: a query that stopped before a later one claimed pixels it fitted
-  // is scored once more, its pose unchanged, on the final claims, so that no two estimates
-  // explain the same pixels (a wrong model fitted to a found object's surface loses them).
+  // is scored once more, its poses unchanged, on the final claims, so that no two estimates
+  // explain the same pixels (a wrong model fitted to a found object's surface loses them). Every
+  // mode's best pose is re-scored, and the query's estimate is its best mode on the final claims.
   std::vector<double> before(n_q, -1.0);
   if (P.explain_away) {
     std::vector<gpu::Particle> ps = particles();
     bool any = false;
     for (uint32_t s = 0; s < n_s; ++s) m.objects[s].range.z = 0;
     for (uint32_t q = 0; q < n_q; ++q) {
-      const uint32_t b = best_slot(q);
-      if (best[b] < P.presence_threshold) continue;
-      const gpu::ObjectData& o = m.objects[b];
-      for (uint32_t i = 0; i < o.range.y; ++i) ps[o.range.x + i] = make_particle(pose[b], first_box[b] + box_index[b], b);
-      m.objects[b].range.z = 1;
-      any = true;
+      if (best[best_slot(q)] < P.presence_threshold) continue;
+      before[q] = best[best_slot(q)];
+      for (uint32_t s = q * M; s < (q + 1) * M; ++s) {
+        if (best[s] < 0) continue;  // a mode that never ran
+        const gpu::ObjectData& o = m.objects[s];
+        for (uint32_t i = 0; i < o.range.y; ++i) ps[o.range.x + i] = make_particle(pose[s], first_box[s] + box_index[s], s);
+        m.objects[s].range.z = 1;
+        any = true;
+      }
     }
     if (any) {
       m.object_buf.write(m.objects.data(), m.objects.size() * sizeof(gpu::ObjectData));
       set_particles(ps);
       score();
       const auto* red = static_cast<const gpu::ObjectReduction*>(m.reductions.mapped());
-      for (uint32_t q = 0; q < n_q; ++q) {
-        const uint32_t b = best_slot(q);
-        if (!m.objects[b].range.z) continue;
-        before[q] = best[b];
-        best[b] = red[b].stats.y;
-        m.objects[b].range.z = 0;
+      for (uint32_t s = 0; s < n_s; ++s) {
+        if (!m.objects[s].range.z) continue;
+        best[s] = red[s].stats.y;
+        m.objects[s].range.z = 0;
       }
     }
   }
