@@ -381,6 +381,40 @@ TEST_CASE("filter: a seed pose (ObjectQuery::seeds) competes with the proposal g
   CHECK(test::gpu().validation_errors() == 0);
 }
 
+TEST_CASE("filter: a seed pose registered in one box is scored in every proposal box and keeps the one it explains best") {
+  // The seed comes from a box much wider than the object (as a registration in a loose or
+  // low-ranked detector box does); the query also has the object's tight box. A particle keeps
+  // its box, so a seed scored only where it was registered would start the particles with the
+  // wide box's weight. Scored in both, the true pose in the tight box wins.
+  const DrillerScene d;
+  const auto& [K, driller, T] = d;
+  const Synthetic s = synthesize(driller, T, K, 19);
+  const Box wide{std::max(0.0, s.box.xmin - 80), std::max(0.0, s.box.ymin - 80), std::min<double>(K.width, s.box.xmax + 80),
+                 std::min<double>(K.height, s.box.ymax + 80), 1.0};
+  FilterParams p = propose_once(8, 1, 16);
+  p.proposal_boxes = 2;
+  ParticleFilter pf(test::gpu(), std::span<const Mesh>(&driller, 1), p);
+  const Observation obs{&s.depth, K};
+  std::vector<ObjectQuery> q{{8, 0, {wide, s.box}}};
+  q[0].seeds.push_back(SeedPose{0, T});
+  const auto est = pf.estimate(obs, q);
+  REQUIRE(est.size() == 1);
+  CHECK(est[0].box_index == 1);
+  CHECK(glm::length(glm::vec3(est[0].T_cam_obj[3] - T[3])) < 1e-4f);
+  // The two (pose, box) pairs scored by the same pass: the tight box's is the estimate's weight.
+  std::vector<gpu::Particle> parts = pf.particles();
+  parts[0] = make_particle(T, 0, 0);
+  parts[1] = make_particle(T, 1, 0);
+  pf.set_particles(parts);
+  pf.set_active(0, true);
+  pf.score();
+  const auto sc = pf.scores();
+  MESSAGE("the true pose: W ", sc[0].weight.x, " in the wide box, ", sc[1].weight.x, " in the tight box");
+  CHECK(sc[1].weight.x > sc[0].weight.x + 0.1);
+  CHECK(est[0].best_weight == doctest::Approx(sc[1].weight.x).epsilon(1e-5));
+  CHECK(test::gpu().validation_errors() == 0);
+}
+
 TEST_CASE("filter: a stopped object explains its pixels away only at or above the claim threshold") {
   // The driller seeded at its true pose stops after one iteration (tau 0). It claims its pixels
   // (explain_away) when its best weight reaches FilterParams::claim_threshold, and not below it.

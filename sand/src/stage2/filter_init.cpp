@@ -177,11 +177,12 @@ void set_search(FilterParams& p, SearchKind kind) {
   // pixels are the scene's, not any object's (docs/benchmarks.md, "The support explains its pixels").
   p.claim_threshold = sand ? 2.0 : 0.0;
   p.explain_support = sand;
-  // Two populations of 128 from seeds 30 degrees apart: a half turn of an elongated object (the
+  // Two populations of 128 from seeds 90 degrees apart: a half turn of an elongated object (the
   // hole puncher, the banana end for end) explains the depth about as well as the truth, and one
-  // population commits to whichever proposal scored first (docs/benchmarks.md).
+  // population commits to whichever proposal scored first. At 30 degrees both seeds often fell in
+  // the same half turn's basin (docs/benchmarks.md, "Seeds scored in every box").
   p.modes = sand ? 2 : 1;
-  p.mode_separation_deg = 30.0;
+  p.mode_separation_deg = sand ? 90.0 : paper.mode_separation_deg;
   p.mode_margin = 0.1;
   p.mode_prune_iterations = 10;
   // The first perturbation at the proposals' grid spacing (about 12 degrees for 2048 rotations

@@ -102,17 +102,25 @@ void ParticleFilter::propose(const Observation& obs, std::span<const ObjectQuery
       const uint32_t boxes = std::min<uint32_t>(m.params.proposal_boxes ? m.params.proposal_boxes : UINT32_MAX,
                                                 static_cast<uint32_t>(queries[q].boxes.size()));
       const uint32_t places = std::max<uint32_t>(boxes, 1) * std::max<uint32_t>(m.params.proposal_depths, 1);
-      // The seeds take the place of grid candidates, so that the proposals' renders stay as many.
-      const uint32_t n_seeds = static_cast<uint32_t>(queries[q].seeds.size());
-      const uint32_t grid_n = m.params.proposals > n_seeds ? (m.params.proposals - n_seeds) / places : 0;
-      const std::vector<glm::vec4> grid = so3_grid(std::max<uint32_t>(1, grid_n));
-      cand[q] = proposal_candidates(obs, queries[q], m.lods[queries[q].mesh], q * M, 0, grid, m.params);
+      // A seed pose is scored in each of the proposal boxes as well as its own: the box it was
+      // registered in (a low-confidence box, or one wider than the object) is not always the box
+      // that pose explains best, and a particle keeps its box.
+      const std::vector<uint32_t> proposal_box = top_boxes(queries[q].boxes, m.params.proposal_boxes);
+      std::vector<gpu::Particle> seeded;
       for (const SeedPose& seed : queries[q].seeds) {
         if (seed.box >= queries[q].boxes.size())
           throw Error("object " + std::to_string(queries[q].obj_id) + ": a seed pose names box " + std::to_string(seed.box) +
                       " of " + std::to_string(queries[q].boxes.size()));
-        cand[q].push_back(make_particle(seed.T_cam_obj, seed.box, q * M));
+        seeded.push_back(make_particle(seed.T_cam_obj, seed.box, q * M));
+        for (const uint32_t b : proposal_box)
+          if (b != seed.box) seeded.push_back(make_particle(seed.T_cam_obj, b, q * M));
       }
+      // The seeds take the place of grid candidates, so that the proposals' renders stay as many.
+      const uint32_t n_seeds = static_cast<uint32_t>(seeded.size());
+      const uint32_t grid_n = m.params.proposals > n_seeds ? (m.params.proposals - n_seeds) / places : 0;
+      const std::vector<glm::vec4> grid = so3_grid(std::max<uint32_t>(1, grid_n));
+      cand[q] = proposal_candidates(obs, queries[q], m.lods[queries[q].mesh], q * M, 0, grid, m.params);
+      cand[q].insert(cand[q].end(), seeded.begin(), seeded.end());
       // Nothing stands under the support (FilterParams::explain_support): candidates whose bounding
       // sphere lies below the table's plane are not scored, and a query left with none is absent.
       if (m.support.found) {

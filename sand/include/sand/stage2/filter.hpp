@@ -147,7 +147,8 @@ struct FilterParams {
 // rotations, tempering over 40 iterations, stopping only at tau or the iteration limit. Ours
 // (SPEC 3b): 256 particles started from the best of 4096 proposals over the 8 most confident
 // boxes at two depths each (the 0.25 and 0.5 quantiles of the box's depth), in modes
-// (FilterParams::modes: populations from seeds apart in rotation) with a first perturbation of
+// (FilterParams::modes: two populations from seeds at least 90 degrees apart in rotation; the
+// FPFH seeds scored in every proposal box) with a first perturbation of
 // 8 degrees and 1 cm, no tempering; a mode stops after 20 iterations without its best weight
 // rising by 0.01 (tau 3 is out of reach) and is given up after 30 under 0.7 x the presence
 // threshold; an object whose best weight reaches 2 explains away what it found
@@ -184,9 +185,12 @@ inline constexpr uint32_t k_support_claim = 0xFFFFFFFFu;
 
 // A pose another method proposes for an object (e.g. a global registration of the model to one
 // box's points, sand::Baseline::fit_each): with FilterParams::proposals > 0 it is scored beside
-// the grid's candidates and competes with them for the starting particles on its weight alone.
+// the grid's candidates and competes with them for the starting particles on its weight alone,
+// once in its own box and once in each of the proposal boxes (top_boxes of proposal_boxes): a
+// particle keeps its box, and the box a pose was registered in is not always the one it explains
+// best.
 struct SeedPose {
-  uint32_t box = 0;           // index into the query's boxes (where its particles are scored)
+  uint32_t box = 0;           // index into the query's boxes (where it was found; scored there too)
   glm::mat4 T_cam_obj{1.0f};  // model to camera, metres
 };
 
