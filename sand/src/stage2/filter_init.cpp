@@ -177,11 +177,13 @@ void set_search(FilterParams& p, SearchKind kind) {
   // pixels are the scene's, not any object's (docs/benchmarks.md, "The support explains its pixels").
   p.claim_threshold = sand ? 2.0 : 0.0;
   p.explain_support = sand;
-  // Two populations of 128 from seeds 90 degrees apart: a half turn of an elongated object (the
-  // hole puncher, the banana end for end) explains the depth about as well as the truth, and one
-  // population commits to whichever proposal scored first. At 30 degrees both seeds often fell in
-  // the same half turn's basin (docs/benchmarks.md, "Seeds scored in every box").
-  p.modes = sand ? 2 : 1;
+  // Three populations of 85 from seeds 90 degrees apart: a half turn of an elongated object (the
+  // hole puncher, the banana end for end) or of a box-like one (the potted-meat can, about any of
+  // its three axes) explains the depth about as well as the truth, and one population commits to
+  // whichever proposal scored first. At 30 degrees both of two seeds often fell in the same half
+  // turn's basin; a third population costs no renders (docs/benchmarks.md, "Seeds scored in
+  // every box").
+  p.modes = sand ? 3 : 1;
   p.mode_separation_deg = sand ? 90.0 : paper.mode_separation_deg;
   p.mode_margin = 0.1;
   p.mode_prune_iterations = 10;

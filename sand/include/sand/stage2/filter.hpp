@@ -147,7 +147,7 @@ struct FilterParams {
 // rotations, tempering over 40 iterations, stopping only at tau or the iteration limit. Ours
 // (SPEC 3b): 256 particles started from the best of 4096 proposals over the 8 most confident
 // boxes at two depths each (the 0.25 and 0.5 quantiles of the box's depth), in modes
-// (FilterParams::modes: two populations from seeds at least 90 degrees apart in rotation; the
+// (FilterParams::modes: three populations from seeds at least 90 degrees apart in rotation; the
 // FPFH seeds scored in every proposal box) with a first perturbation of
 // 8 degrees and 1 cm, no tempering; a mode stops after 20 iterations without its best weight
 // rising by 0.01 (tau 3 is out of reach) and is given up after 30 under 0.7 x the presence
