@@ -31,7 +31,8 @@ TEST_CASE("config: presets are the sand defaults, the paper's method, and the pa
   CHECK(p.filter.proposals == 0);
   CHECK(p.filter.modes == 1);
   CHECK(p.filter.noise.sigma_r0_deg == sand::NoiseSchedule{}.sigma_r0_deg);
-  CHECK(s.filter.modes == 2);
+  CHECK(s.filter.modes == 3);  // three populations, their seeds at least 90 degrees apart
+  CHECK(s.filter.mode_separation_deg == 90.0);
   CHECK(s.seeds.fpfh);        // the sand search starts from FPFH seeds as well as the grid
   CHECK_FALSE(p.seeds.fpfh);  // the paper's from uniform rotations only
   CHECK(p.filter.presence_threshold == sand::FilterParams{}.presence_threshold);
