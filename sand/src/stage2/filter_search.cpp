@@ -99,13 +99,12 @@ void ParticleFilter::propose(const Observation& obs, std::span<const ObjectQuery
         }
       }
     } else {
-      const uint32_t boxes = std::min<uint32_t>(m.params.proposal_boxes ? m.params.proposal_boxes : UINT32_MAX,
-                                                static_cast<uint32_t>(queries[q].boxes.size()));
-      const uint32_t places = std::max<uint32_t>(boxes, 1) * std::max<uint32_t>(m.params.proposal_depths, 1);
+      const std::vector<uint32_t> proposal_box = top_boxes(queries[q].boxes, m.params.proposal_boxes);
+      const uint32_t places =
+          std::max<uint32_t>(static_cast<uint32_t>(proposal_box.size()), 1) * std::max<uint32_t>(m.params.proposal_depths, 1);
       // A seed pose is scored in each of the proposal boxes as well as its own: the box it was
       // registered in (a low-confidence box, or one wider than the object) is not always the box
       // that pose explains best, and a particle keeps its box.
-      const std::vector<uint32_t> proposal_box = top_boxes(queries[q].boxes, m.params.proposal_boxes);
       std::vector<gpu::Particle> seeded;
       for (const SeedPose& seed : queries[q].seeds) {
         if (seed.box >= queries[q].boxes.size())
