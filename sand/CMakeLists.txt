@@ -40,7 +40,7 @@ add_library(sand_stage2 STATIC
   src/stage2/pose_scan.cpp
   src/stage2/support.cpp)
 add_library(sand::stage2 ALIAS sand_stage2)
-target_link_libraries(sand_stage2 PUBLIC sand::core PRIVATE opencv_imgproc sand::warnings)
+target_link_libraries(sand_stage2 PUBLIC sand::core PRIVATE sand::symmetry opencv_imgproc sand::warnings)
 
 add_library(sand_eval STATIC
   src/eval/eval.cpp

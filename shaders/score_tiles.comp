@@ -52,7 +52,8 @@ void main() {
     precise float dist2 = diff * diff * (x * x + y * y + 1.0);
     bool compared = r > 0.0 && D > 0.0;
     uint claim = inside_image ? claims[py * W + px] : 0u;
-    bool foreign = claim != 0u && claim != p.meta.y + 1u;  // another object's estimate explains this pixel
+    // another object's estimate explains this pixel (a population of the same query is not another)
+    bool foreign = claim != 0u && (claim - 1u) / max(pc.extra.w, 1u) != p.meta.y / max(pc.extra.w, 1u);
     bool near = compared && dist2 < eps2;
     bool inlier = near && !foreign;
     bool occluded = compared && ((!near && diff > 0.0) || (near && foreign));

@@ -6,6 +6,7 @@
 #include <cmath>
 #include <random>
 
+#include <glm/gtc/matrix_transform.hpp>
 #include <glm/gtc/quaternion.hpp>
 
 #include "sand/engine/error.hpp"
@@ -13,6 +14,7 @@
 #include "sand/io/results.hpp"
 #include "sand/stage2/filter.hpp"
 #include "sand/stage2/filter_reference.hpp"
+#include "sand/symmetry/near_symmetry.hpp"
 #include "test_support.hpp"
 
 using namespace sand;
@@ -412,6 +414,63 @@ TEST_CASE("filter: a seed pose registered in one box is scored in every proposal
   MESSAGE("the true pose: W ", sc[0].weight.x, " in the wide box, ", sc[1].weight.x, " in the tight box");
   CHECK(sc[1].weight.x > sc[0].weight.x + 0.1);
   CHECK(est[0].best_weight == doctest::Approx(sc[1].weight.x).epsilon(1e-5));
+  CHECK(test::gpu().validation_errors() == 0);
+}
+
+TEST_CASE("filter: turned modes search the near-symmetric turn of a stopped pose, and the weight picks the truth") {
+  // Benchmark scene 1 (seed 1, ground-truth boxes): the banana stopped in a half turn at W 2.225
+  // while its true pose scores 2.362; the mug of scene 2 and the potted-meat can of scene 5 the
+  // same (a search failure, not the weight). Here a 10 x 6 x 4 cm box with a 2 cm cube on the
+  // face towards the camera, off centre: the half turn about the box's y axis maps the surface
+  // almost onto itself (the cube goes behind), and the depth tells it from the truth by the cube.
+  // The only seed is that half turn and the proposals hold no rotation near the truth, so both
+  // modes start in the half turn's basin and stop there.
+  Intrinsics K{{1066.778, 1067.487, 312.9869, 241.3109}, 640, 480};
+  Mesh m = test::box_mesh(glm::vec3(0.05f, 0.03f, 0.02f));
+  const Mesh knob = test::box_mesh(glm::vec3(0.01f));
+  const uint32_t base = static_cast<uint32_t>(m.positions.size());
+  for (const glm::vec3& v : knob.positions) m.positions.push_back(v + glm::vec3(0.03f, 0.0f, -0.03f));
+  if (!m.normals.empty()) m.normals.insert(m.normals.end(), knob.normals.begin(), knob.normals.end());
+  for (const uint32_t i : knob.indices) m.indices.push_back(base + i);
+  m.name = "knobbed_box";
+  glm::mat4 T = glm::rotate(glm::mat4(1.0f), glm::radians(120.0f), glm::vec3(0, 0, 1)) *
+                glm::mat4_cast(glm::normalize(glm::quat(0.97f, 0.12f, -0.15f, 0.0f)));
+  T[3] = glm::vec4(0.01f, -0.01f, 0.6f, 1.0f);
+  const Synthetic s = synthesize(m, T, K, 23);
+  const glm::mat4 half = glm::rotate(glm::mat4(1.0f), glm::radians(180.0f), glm::vec3(0, 1, 0));
+  // The model's near-symmetries include that half turn.
+  const std::vector<glm::mat4> turns = symmetry_turns(simplify_mesh(m), 12);
+  bool has_half = false;
+  for (const glm::mat4& t : turns) has_half = has_half || rotation_angle_deg(t, half) < 10.0;
+  REQUIRE(has_half);
+  // The sand search, with 2 modes of 64 particles from 4 proposals.
+  FilterParams p = sand_defaults();
+  p.particles = 128;
+  p.modes = 2;
+  p.proposals = 4;
+  p.proposal_boxes = 1;
+  p.proposal_depths = 1;
+  p.explain_support = false;
+  p.max_iterations = 150;
+  // The seed is exact, so its mode stalls at once; with a faster decay the noise is at its floor
+  // when it stops, as it is on the benchmark's frames, whose modes run 60-150 iterations.
+  p.noise.decay = 0.9;
+  p.seed = 5;
+  std::vector<ObjectQuery> q{{1, 0, {s.box}}};
+  q[0].seeds.push_back(SeedPose{0, T * half});
+  double angle[2] = {0, 0};
+  for (uint32_t on = 0; on < 2; ++on) {
+    p.symmetry_turns = on ? 12 : 0;
+    ParticleFilter pf(test::gpu(), std::span<const Mesh>(&m, 1), p);
+    const auto est = pf.estimate({&s.depth, K}, q);
+    REQUIRE(est.size() == 1);
+    CHECK(est[0].present);
+    angle[on] = rotation_angle_deg(est[0].T_cam_obj, T);
+    MESSAGE("symmetry_turns ", p.symmetry_turns, ": estimate ", angle[on], " degrees from the truth, W ", est[0].best_weight,
+            " after ", est[0].iterations, " iterations");
+  }
+  CHECK(angle[0] > 90.0);  // without turned modes the search stays in the half turn
+  CHECK(angle[1] < 5.0);
   CHECK(test::gpu().validation_errors() == 0);
 }
 

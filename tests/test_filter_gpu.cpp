@@ -55,6 +55,7 @@ struct Case {
   bool sand = false;        // the sand weight with the frame's colour
   bool claim = false;       // object 0's ground-truth pose claims its pixels (explaining away)
   bool support = false;     // the support plane claims its pixels (FilterParams::explain_support)
+  uint32_t modes = 1;       // FilterParams::modes: objects in runs of this many share their claims
 };
 
 // Particles around the ground truth: 1/4 at it within 2 mm / 1 degree, 1/2 within 2 cm / 15
@@ -92,6 +93,8 @@ struct Harness {
     params.tile_size = c.tile;
     params.seed = 0xC0FFEE'0000'0042ull;
     params.explain_support = c.support;
+    params.modes = c.modes;
+    if (c.modes > 1) params.proposals = 64;  // modes need proposals (check_params); load() and score() do not use them
     if (c.zero_weights) params.alpha = params.beta = params.gamma = params.colour_weight = 0.0;
     if (c.sand) {
       params.weight = WeightKind::sand;
@@ -307,5 +310,8 @@ TEST_CASE("filter gpu: one iteration equals the CPU reference on the real frame"
   SUBCASE("the sand weight with object 0's pixels claimed") { run(Case{37, 3, -1, false, 64, true, true}); }
   SUBCASE("the sand weight with the support plane's pixels claimed, and object 0's") {
     run(Case{37, 3, -1, false, 64, true, true, true});
+  }
+  SUBCASE("the sand weight with object 0's pixels claimed, objects 0 and 1 one query's two modes") {
+    run(Case{37, 3, -1, false, 64, true, true, false, 2});
   }
 }

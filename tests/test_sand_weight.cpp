@@ -235,6 +235,20 @@ TEST_CASE("sand weight: pixels another object's estimate explains count as occlu
   const gpu::TileScore own = w.score(1.0f, w.red);
   CHECK(own.n_in == free.n_in);
   CHECK(own.weight.x == free.weight.x);
+  // With two modes, objects 0 and 1 are one query's populations (ParticleFilter::estimate's
+  // layout): object 1's claim is object 0's own (its turned modes must not be explained away by
+  // the pose they test), while object 2's (the next query's first population) is another's.
+  w.params.modes = 2;
+  for (auto& c : w.claims)
+    if (c) c = 2;
+  const gpu::TileScore same_query = w.score(1.0f, w.red);
+  CHECK(same_query.n_in == free.n_in);
+  CHECK(same_query.weight.x == free.weight.x);
+  for (auto& c : w.claims)
+    if (c) c = 3;
+  const gpu::TileScore next_query = w.score(1.0f, w.red);
+  CHECK(next_query.n_in == other.n_in);
+  CHECK(next_query.n_occ == other.n_occ);
 }
 
 TEST_CASE("sand weight: a pose that leaves the image is not confirmed by its few inliers (bug: it scored as fully confirmed)") {

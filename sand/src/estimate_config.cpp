@@ -65,6 +65,7 @@ void visit_filter(P& p, F&& f) {
   f("mode_separation_deg", p.mode_separation_deg);
   f("mode_margin", p.mode_margin);
   f("mode_prune_iterations", p.mode_prune_iterations);
+  f("symmetry_turns", p.symmetry_turns);
 }
 
 json to_json_value(WeightKind w) { return to_string(w); }

@@ -84,7 +84,8 @@ struct FilterPush {
   uvec4 rng;     // seed low, seed high, iteration, atlas columns
   vec4 render;   // atlas width, atlas height (pixels), z_near, z_far (metres)
   uvec4 extra;   // x: resampling sharpness s (integer), y: weight (SAND_WEIGHT_PAPER / SAND_WEIGHT_SAND),
-                 // z: colour compared (1) or not (0), w: unused
+                 // z: colour compared (1) or not (0), w: modes M (>= 1): objects are grouped in runs of M
+                 // (one query's populations, ParticleFilter::estimate), whose claims are their own
   vec4 sand;     // the sand weight: x lambda (violation), y rho (occlusion), z kappa (colour), w cos of the colour angle
 };
 

@@ -11,6 +11,7 @@ struct ParticleFilter::Impl {
   const Context* ctx = nullptr;
   FilterParams params;
   std::vector<Mesh> lods;
+  std::vector<std::shared_ptr<TurnCache>> turns;  // per LOD: its FilterModel's
   std::vector<std::vector<glm::vec4>> albedo;  // per LOD: per-triangle albedo (triangle_albedo)
   std::unique_ptr<TileRenderer> renderer;
   uint32_t capacity = 0;  // particles the buffers hold

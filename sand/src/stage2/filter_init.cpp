@@ -187,6 +187,10 @@ void set_search(FilterParams& p, SearchKind kind) {
   p.mode_separation_deg = sand ? 90.0 : paper.mode_separation_deg;
   p.mode_margin = 0.1;
   p.mode_prune_iterations = 10;
+  // A stopped query's other modes search its best pose's near-symmetric turns: the potted-meat
+  // can, the LM-O can and the banana often stopped in a half turn whose truth scores higher, because
+  // no proposal near the truth outscored the turn's (docs/benchmarks.md, "Turned modes").
+  p.symmetry_turns = sand ? 12 : 0;
   // The first perturbation at the proposals' grid spacing (about 12 degrees for 2048 rotations
   // per place): each population refines its seed instead of jumping off it.
   p.noise.sigma_r0_deg = sand ? 8.0 : paper.noise.sigma_r0_deg;

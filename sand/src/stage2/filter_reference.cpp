@@ -118,12 +118,14 @@ std::span<const glm::vec4> albedo_of(const FilterFrame& f, const gpu::Particle& 
   return f.albedo[mesh];
 }
 
-// Whether pixel (px, py) is claimed by another object than the particle's (FilterFrame::claims).
+// Whether pixel (px, py) is claimed by another object than the particle's (FilterFrame::claims):
+// objects are grouped in runs of params.modes, one query's populations.
 bool foreign_claim(const FilterFrame& f, const gpu::Particle& p, int px, int py) {
   const DepthImage& d = *f.obs.depth;
   if (f.claims.empty() || px < 0 || py < 0 || px >= d.width || py >= d.height) return false;
   const uint32_t c = f.claims[static_cast<size_t>(py) * static_cast<size_t>(d.width) + static_cast<size_t>(px)];
-  return c != 0 && c != p.meta.y + 1;
+  const uint32_t M = std::max<uint32_t>(f.params.modes, 1);
+  return c != 0 && (c - 1) / M != p.meta.y / M;
 }
 
 // The counting rules of score_tiles.comp for one sample mapped to image pixel (px, py).

@@ -245,6 +245,36 @@ std::vector<ObjectEstimate> ParticleFilter::estimate(const Observation& obs, std
   bool restart_from_proposals = false;           // the generation is a fresh proposal: score it, do not resample
   std::vector<uint32_t> stall_start(n_s, 0);
   std::vector<uint32_t> started(n_q, 0);  // iteration of the query's (re)start
+  std::vector<uint8_t> turned(n_q, 0);    // its turned modes have started (FilterParams::symmetry_turns)
+  // Turned modes of query q whose best population is b: the other populations start from b's pose
+  // turned by the model's near-symmetries. False when there is nothing to turn.
+  const auto start_turns = [&](uint32_t q, uint32_t b, uint32_t k) {
+    const std::vector<glm::mat4>& turns = m.turns[queries[q].mesh]->get(m.lods[queries[q].mesh], P.symmetry_turns);
+    if (turns.empty()) return false;
+    std::vector<uint32_t> slots;
+    for (uint32_t s = q * M; s < (q + 1) * M; ++s)
+      if (s != b) slots.push_back(s);
+    std::vector<gpu::Particle> ps = particles();
+    bool any = false;
+    for (size_t j = 0; j < slots.size(); ++j) {
+      std::vector<glm::mat4> mine;
+      for (size_t i = j; i < turns.size(); i += slots.size()) mine.push_back(turns[i]);
+      if (mine.empty()) continue;
+      const uint32_t s = slots[j];
+      const gpu::ObjectData& o = m.objects[s];
+      for (uint32_t i = 0; i < o.range.y; ++i)
+        ps[o.range.x + i] = make_particle(pose[b] * mine[i % mine.size()], first_box[s] + box_index[b], s);
+      m.objects[s].range.z = 1;
+      best[s] = -1.0;
+      best_at_stall[s] = -1.0;
+      stall_start[s] = k + 1;
+      any = true;
+    }
+    if (!any) return false;
+    set_particles(ps);
+    started[q] = k + 1;
+    return true;
+  };
   const auto best_slot = [&](uint32_t q) {
     uint32_t b = q * M;
     for (uint32_t s = q * M + 1; s < (q + 1) * M; ++s)
@@ -305,15 +335,24 @@ std::vector<ObjectEstimate> ParticleFilter::estimate(const Observation& obs, std
         ++active;
         continue;
       }
-      done[q] = 1;
       const uint32_t b = best_slot(q);
-      if (P.explain_away && best[b] >= P.presence_threshold && best[b] >= P.claim_threshold && claim(b, pose[b]) > 0)
-        claimed = true;
+      const bool can_claim = P.explain_away && best[b] >= P.presence_threshold && best[b] >= P.claim_threshold;
+      if (can_claim && claim(b, pose[b]) > 0) claimed = true;
+      // Its turned modes, once: they see the query's claim as their own.
+      if (P.symmetry_turns > 0 && M > 1 && !turned[q] && best[b] >= P.presence_threshold) {
+        turned[q] = 1;
+        if (start_turns(q, b, k)) {
+          restart_from_proposals = true;  // the turned generation is scored before it is resampled
+          ++active;
+          continue;
+        }
+      }
+      done[q] = 1;
     }
     if (claimed && active > 0) {
       // What the others saw of the claimed pixels is explained: their search starts again on the rest.
       for (uint32_t q = 0; q < n_q; ++q) {
-        if (done[q]) continue;
+        if (done[q] || turned[q]) continue;  // turned modes run on, as a stopped query's pose stays
         started[q] = k + 1;
         for (uint32_t s = q * M; s < (q + 1) * M; ++s) {
           best[s] = -1.0;
@@ -322,7 +361,16 @@ std::vector<ObjectEstimate> ParticleFilter::estimate(const Observation& obs, std
         }
       }
       if (P.proposals > 0) {
+        // Turned modes are not proposed again: held out of the proposal, then running on.
+        std::vector<uint32_t> held;
+        for (uint32_t q = 0; q < n_q; ++q)
+          for (uint32_t s = q * M; turned[q] && !done[q] && s < (q + 1) * M; ++s)
+            if (m.objects[s].range.z) {
+              held.push_back(s);
+              m.objects[s].range.z = 0;
+            }
         propose(obs, queries, first_box, true);  // writes the objects' buffer before it scores
+        for (const uint32_t s : held) m.objects[s].range.z = 1;
         restart_from_proposals = true;
       }
     }

@@ -7,6 +7,7 @@
 #include <cmath>
 
 #include "sand/engine/error.hpp"
+#include "sand/symmetry/near_symmetry.hpp"
 
 namespace sand {
 
@@ -142,7 +143,7 @@ gpu::FilterPush ParticleFilter::Impl::push(uint32_t iteration) const {
   const vk::Extent2D ext = renderer->atlas_extent();
   p.render = glm::vec4(static_cast<float>(ext.width), static_cast<float>(ext.height), params.z_near, params.z_far);
   p.extra = glm::uvec4(params.sharpness_at(iteration), params.weight == WeightKind::sand ? SAND_WEIGHT_SAND : SAND_WEIGHT_PAPER,
-                       colour_pass() ? 1u : 0u, 0u);
+                       colour_pass() ? 1u : 0u, std::max<uint32_t>(params.modes, 1));
   p.sand = sand_push(params);
   return p;
 }
@@ -265,6 +266,25 @@ FilterModel make_filter_model(const Mesh& mesh, size_t lod_triangles) {
   return m;
 }
 
+std::vector<glm::mat4> symmetry_turns(const Mesh& lod, uint32_t count) {
+  std::vector<glm::mat4> out;
+  if (count == 0) return out;
+  NearSymmetryParams sp;
+  sp.max_count = count;
+  for (const NearSymmetry& s : near_symmetries(lod, sp)) out.push_back(s.M);
+  return out;
+}
+
+const std::vector<glm::mat4>& TurnCache::get(const Mesh& lod, uint32_t count) {
+  const std::lock_guard<std::mutex> lock(mutex_);
+  if (!found_ || count_ != count) {
+    turns_ = symmetry_turns(lod, count);
+    count_ = count;
+    found_ = true;
+  }
+  return turns_;
+}
+
 ParticleFilter::ParticleFilter(const Context& ctx, std::span<const Mesh> meshes, const FilterParams& params)
     : ParticleFilter(ctx, std::span<const FilterModel>(checked_models(meshes, params)), params) {}
 
@@ -285,6 +305,7 @@ ParticleFilter::ParticleFilter(const Context& ctx, std::span<const FilterModel> 
       throw Error("model '" + model.lod.name + "': " + std::to_string(model.albedo.size()) + " albedo entries for " +
                   std::to_string(model.lod.triangle_count()) + " triangles");
     m.lods.push_back(model.lod);
+    m.turns.push_back(model.turns ? model.turns : std::make_shared<TurnCache>());
     m.albedo.push_back(model.albedo);
   }
   m.create_pipelines();

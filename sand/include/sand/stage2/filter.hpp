@@ -9,6 +9,8 @@
 // Units: metres, pixels, radians inside; parameters given in degrees say so.
 #include <cstdint>
 #include <functional>
+#include <memory>
+#include <mutex>
 #include <span>
 #include <string>
 #include <vector>
@@ -141,6 +143,14 @@ struct FilterParams {
   double mode_separation_deg = 30.0;
   double mode_margin = 0.1;
   uint32_t mode_prune_iterations = 10;
+  // Turned modes: when all of a query's populations have stopped with a best weight of at least
+  // presence_threshold, its other modes - 1 populations start again from the best pose turned by
+  // the model's near-symmetries (near_symmetries of the LOD, at most symmetry_turns of them, dealt
+  // round-robin over those populations, each population's particles cycling its turns), while the
+  // best population keeps its pose. They run and stop as modes do (stall, mode_margin), and the
+  // query's estimate is again its best population: a pose whose half turn explains the depth about
+  // as well is searched in both, and the weight decides. 0 = off (the paper's search).
+  uint32_t symmetry_turns = 0;
 };
 
 // The two searches. The paper's (FilterParams{}): 625 particles from uniformly random
@@ -228,9 +238,30 @@ glm::vec4 sand_push(const FilterParams& params);
 // A model as the filter renders it: the mesh's level of detail (simplify_mesh with a budget of
 // lod_triangles) and that LOD's per-triangle albedo (triangle_albedo). Throws sand::Error for a
 // mesh without triangles. sand::Estimator keeps these per model file for the frames of a run.
+// The turns FilterParams::symmetry_turns tries for a LOD: the rigid motions M (model frame) of its
+// near_symmetries (sand/symmetry/near_symmetry.hpp, at most `count`), so that T M is the pose
+// confusable with T. Empty for count 0.
+std::vector<glm::mat4> symmetry_turns(const Mesh& lod, uint32_t count);
+
+// A model's symmetry_turns, found the first time a search asks for them (0.3-0.8 s a model) and
+// kept for later asks with the same count. Thread-safe.
+class TurnCache {
+ public:
+  const std::vector<glm::mat4>& get(const Mesh& lod, uint32_t count);
+
+ private:
+  std::mutex mutex_;
+  bool found_ = false;
+  uint32_t count_ = 0;
+  std::vector<glm::mat4> turns_;
+};
+
 struct FilterModel {
   Mesh lod;
   std::vector<glm::vec4> albedo;
+  // Shared by copies of the model (sand::Estimator keeps a run's models), so a run finds each
+  // model's turns once, and only for models whose search reaches its turned modes.
+  std::shared_ptr<TurnCache> turns = std::make_shared<TurnCache>();
 };
 FilterModel make_filter_model(const Mesh& mesh, size_t lod_triangles);
 
@@ -272,7 +303,9 @@ class ParticleFilter {
   // Explaining away: per pixel of the loaded frame, 0, 1 + the object whose estimate explains
   // it, or k_support_claim (the support plane's, FilterParams::explain_support). claim(o, T)
   // gives object o every unclaimed pixel where its LOD at pose T is within epsilon of the
-  // observed depth (returns how many); other objects' samples there count as occluded.
+  // observed depth (returns how many); other objects' samples there count as occluded. Objects
+  // are grouped in runs of params.modes (estimate()'s layout: one query's populations), and a
+  // claim is not foreign to the objects of its own group.
   const std::vector<uint32_t>& claims() const;
   const SupportPlane& support() const;  // the loaded frame's (found = false without explain_support)
   uint32_t claim(uint32_t object, const glm::mat4& T_cam_obj);  // its triangle ids (1 + index in the LOD, 0 = empty)

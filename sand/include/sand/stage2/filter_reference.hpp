@@ -29,7 +29,9 @@
 //       evaluated in this order without fused multiply-add: GLSL `precise`)
 //   n_r += r > 0;  n_b += in_box and D > 0;  n_in += inlier;  n_in_box += inlier and in_box
 //   compared = r > 0 and D > 0;  near = the inlier test above;  foreign = claims[p] is neither 0 nor
-//       1 + the particle's object (explaining away: another object's estimate is there);
+//       1 + an object of the particle's group (explaining away: another object's estimate is there;
+//       objects are grouped in runs of M = max(params.modes, 1), one query's populations in
+//       ParticleFilter::estimate: claim c is foreign when (c - 1) / M != object / M);
 //       inlier = near and not foreign;  n_occ += compared and ((not near and r - D > 0: the observed
 //       surface is in front) or (near and foreign));  n_viol += compared and not near and r - D < 0
 //       (the sensor saw beyond the hypothesis's surface: a free-space violation); D = 0 counts in neither.
