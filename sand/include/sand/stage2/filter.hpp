@@ -235,16 +235,14 @@ struct Observation {
 // cosine of colour_angle_deg, as floats.
 glm::vec4 sand_push(const FilterParams& params);
 
-// A model as the filter renders it: the mesh's level of detail (simplify_mesh with a budget of
-// lod_triangles) and that LOD's per-triangle albedo (triangle_albedo). Throws sand::Error for a
-// mesh without triangles. sand::Estimator keeps these per model file for the frames of a run.
 // The turns FilterParams::symmetry_turns tries for a LOD: the rigid motions M (model frame) of its
 // near_symmetries (sand/symmetry/near_symmetry.hpp, at most `count`), so that T M is the pose
 // confusable with T. Empty for count 0.
 std::vector<glm::mat4> symmetry_turns(const Mesh& lod, uint32_t count);
 
 // A model's symmetry_turns, found the first time a search asks for them (0.3-0.8 s a model) and
-// kept for later asks with the same count. Thread-safe.
+// kept for later asks with the same count (the reference stays valid until an ask with another
+// count). Thread-safe.
 class TurnCache {
  public:
   const std::vector<glm::mat4>& get(const Mesh& lod, uint32_t count);
@@ -256,6 +254,9 @@ class TurnCache {
   std::vector<glm::mat4> turns_;
 };
 
+// A model as the filter renders it: the mesh's level of detail (simplify_mesh with a budget of
+// lod_triangles) and that LOD's per-triangle albedo (triangle_albedo). Throws sand::Error for a
+// mesh without triangles. sand::Estimator keeps these per model file for the frames of a run.
 struct FilterModel {
   Mesh lod;
   std::vector<glm::vec4> albedo;
