@@ -246,8 +246,8 @@ std::vector<ObjectEstimate> ParticleFilter::estimate(const Observation& obs, std
   std::vector<uint32_t> stall_start(n_s, 0);
   std::vector<uint32_t> started(n_q, 0);  // iteration of the query's (re)start
   std::vector<uint8_t> turned(n_q, 0);    // its turned modes have started (FilterParams::symmetry_turns)
-  // Turned modes of query q whose best population is b: the other populations start from b's pose
-  // turned by the model's near-symmetries. False when there is nothing to turn.
+  // Turned modes of query q whose best population is b: the other populations (M > 1) start from
+  // b's pose turned by the model's near-symmetries. False when the model has none.
   const auto start_turns = [&](uint32_t q, uint32_t b, uint32_t k) {
     const std::vector<glm::mat4>& turns = m.turns[queries[q].mesh]->get(m.lods[queries[q].mesh], P.symmetry_turns);
     if (turns.empty()) return false;
@@ -255,7 +255,6 @@ std::vector<ObjectEstimate> ParticleFilter::estimate(const Observation& obs, std
     for (uint32_t s = q * M; s < (q + 1) * M; ++s)
       if (s != b) slots.push_back(s);
     std::vector<gpu::Particle> ps = particles();
-    bool any = false;
     for (size_t j = 0; j < slots.size(); ++j) {
       std::vector<glm::mat4> mine;
       for (size_t i = j; i < turns.size(); i += slots.size()) mine.push_back(turns[i]);
@@ -268,9 +267,7 @@ std::vector<ObjectEstimate> ParticleFilter::estimate(const Observation& obs, std
       best[s] = -1.0;
       best_at_stall[s] = -1.0;
       stall_start[s] = k + 1;
-      any = true;
     }
-    if (!any) return false;
     set_particles(ps);
     started[q] = k + 1;
     return true;
@@ -363,12 +360,14 @@ std::vector<ObjectEstimate> ParticleFilter::estimate(const Observation& obs, std
       if (P.proposals > 0) {
         // Turned modes are not proposed again: held out of the proposal, then running on.
         std::vector<uint32_t> held;
-        for (uint32_t q = 0; q < n_q; ++q)
-          for (uint32_t s = q * M; turned[q] && !done[q] && s < (q + 1) * M; ++s)
+        for (uint32_t q = 0; q < n_q; ++q) {
+          if (!turned[q] || done[q]) continue;
+          for (uint32_t s = q * M; s < (q + 1) * M; ++s)
             if (m.objects[s].range.z) {
               held.push_back(s);
               m.objects[s].range.z = 0;
             }
+        }
         propose(obs, queries, first_box, true);  // writes the objects' buffer before it scores
         for (const uint32_t s : held) m.objects[s].range.z = 1;
         restart_from_proposals = true;
