@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 #include <random>
+#include <set>
 
 #include <glm/gtc/matrix_transform.hpp>
 #include <glm/gtc/quaternion.hpp>
@@ -67,6 +68,49 @@ FilterParams propose_once(uint32_t particles, uint32_t modes, uint32_t proposals
   p.max_iterations = 1;
   return p;
 }
+
+// A 10 x 6 x 4 cm box with a 2 cm cube on the face towards the camera, off centre, 0.6 m away:
+// the half turn about the box's y axis maps the surface almost onto itself (the cube goes
+// behind), and the depth tells it from the truth by the cube.
+struct KnobbedBoxScene {
+  Intrinsics K{{1066.778, 1067.487, 312.9869, 241.3109}, 640, 480};
+  Mesh m = mesh();
+  glm::mat4 T = pose();
+  Synthetic s = synthesize(m, T, K, 23);
+  glm::mat4 half = glm::rotate(glm::mat4(1.0f), glm::radians(180.0f), glm::vec3(0, 1, 0));
+  static Mesh mesh() {
+    Mesh m = test::box_mesh(glm::vec3(0.05f, 0.03f, 0.02f));
+    const Mesh knob = test::box_mesh(glm::vec3(0.01f));
+    const uint32_t base = static_cast<uint32_t>(m.positions.size());
+    for (const glm::vec3& v : knob.positions) m.positions.push_back(v + glm::vec3(0.03f, 0.0f, -0.03f));
+    if (!m.normals.empty()) m.normals.insert(m.normals.end(), knob.normals.begin(), knob.normals.end());
+    for (const uint32_t i : knob.indices) m.indices.push_back(base + i);
+    m.name = "knobbed_box";
+    return m;
+  }
+  static glm::mat4 pose() {
+    glm::mat4 T = glm::rotate(glm::mat4(1.0f), glm::radians(120.0f), glm::vec3(0, 0, 1)) *
+                  glm::mat4_cast(glm::normalize(glm::quat(0.97f, 0.12f, -0.15f, 0.0f)));
+    T[3] = glm::vec4(0.01f, -0.01f, 0.6f, 1.0f);
+    return T;
+  }
+  // The sand search, with 2 modes of 64 particles from 4 proposals.
+  static FilterParams params() {
+    FilterParams p = sand_defaults();
+    p.particles = 128;
+    p.modes = 2;
+    p.proposals = 4;
+    p.proposal_boxes = 1;
+    p.proposal_depths = 1;
+    p.explain_support = false;
+    p.max_iterations = 150;
+    // The seed is exact, so its mode stalls at once; with a faster decay the noise is at its floor
+    // when it stops, as it is on the benchmark's frames, whose modes run 60-150 iterations.
+    p.noise.decay = 0.9;
+    p.seed = 5;
+    return p;
+  }
+};
 
 }  // namespace
 
@@ -417,7 +461,7 @@ TEST_CASE("filter: a seed pose registered in one box is scored in every proposal
   CHECK(test::gpu().validation_errors() == 0);
 }
 
-TEST_CASE("filter: turned modes search the near-symmetric turn of a stopped pose, and the weight picks the truth") {
+TEST_CASE("filter: turned modes search the near-symmetric turn of a stopped pose, and it replaces the pose only by more than turn_margin") {
   // Benchmark scene 1 (seed 1, ground-truth boxes): the banana stopped in a half turn at W 2.225
   // while its true pose scores 2.362; the mug of scene 2 and the potted-meat can of scene 5 the
   // same (a search failure, not the weight). Here a 10 x 6 x 4 cm box with a 2 cm cube on the
@@ -425,52 +469,80 @@ TEST_CASE("filter: turned modes search the near-symmetric turn of a stopped pose
   // almost onto itself (the cube goes behind), and the depth tells it from the truth by the cube.
   // The only seed is that half turn and the proposals hold no rotation near the truth, so both
   // modes start in the half turn's basin and stop there.
-  Intrinsics K{{1066.778, 1067.487, 312.9869, 241.3109}, 640, 480};
-  Mesh m = test::box_mesh(glm::vec3(0.05f, 0.03f, 0.02f));
-  const Mesh knob = test::box_mesh(glm::vec3(0.01f));
-  const uint32_t base = static_cast<uint32_t>(m.positions.size());
-  for (const glm::vec3& v : knob.positions) m.positions.push_back(v + glm::vec3(0.03f, 0.0f, -0.03f));
-  if (!m.normals.empty()) m.normals.insert(m.normals.end(), knob.normals.begin(), knob.normals.end());
-  for (const uint32_t i : knob.indices) m.indices.push_back(base + i);
-  m.name = "knobbed_box";
-  glm::mat4 T = glm::rotate(glm::mat4(1.0f), glm::radians(120.0f), glm::vec3(0, 0, 1)) *
-                glm::mat4_cast(glm::normalize(glm::quat(0.97f, 0.12f, -0.15f, 0.0f)));
-  T[3] = glm::vec4(0.01f, -0.01f, 0.6f, 1.0f);
-  const Synthetic s = synthesize(m, T, K, 23);
-  const glm::mat4 half = glm::rotate(glm::mat4(1.0f), glm::radians(180.0f), glm::vec3(0, 1, 0));
+  const KnobbedBoxScene ks;
+  const auto& [K, m, T, s, half] = ks;
   // The model's near-symmetries include that half turn.
   const std::vector<glm::mat4> turns = symmetry_turns(simplify_mesh(m), 12);
   bool has_half = false;
   for (const glm::mat4& t : turns) has_half = has_half || rotation_angle_deg(t, half) < 10.0;
   REQUIRE(has_half);
-  // The sand search, with 2 modes of 64 particles from 4 proposals.
-  FilterParams p = sand_defaults();
-  p.particles = 128;
-  p.modes = 2;
-  p.proposals = 4;
-  p.proposal_boxes = 1;
-  p.proposal_depths = 1;
-  p.explain_support = false;
-  p.max_iterations = 150;
-  // The seed is exact, so its mode stalls at once; with a faster decay the noise is at its floor
-  // when it stops, as it is on the benchmark's frames, whose modes run 60-150 iterations.
-  p.noise.decay = 0.9;
-  p.seed = 5;
+  FilterParams p = KnobbedBoxScene::params();
   std::vector<ObjectQuery> q{{1, 0, {s.box}}};
   q[0].seeds.push_back(SeedPose{0, T * half});
-  double angle[2] = {0, 0};
-  for (uint32_t on = 0; on < 2; ++on) {
-    p.symmetry_turns = on ? 12 : 0;
+  const auto run = [&](uint32_t n_turns, double margin, double* weight) {
+    p.symmetry_turns = n_turns;
+    p.turn_margin = margin;
     ParticleFilter pf(test::gpu(), std::span<const Mesh>(&m, 1), p);
     const auto est = pf.estimate({&s.depth, K}, q);
     REQUIRE(est.size() == 1);
     CHECK(est[0].present);
-    angle[on] = rotation_angle_deg(est[0].T_cam_obj, T);
-    MESSAGE("symmetry_turns ", p.symmetry_turns, ": estimate ", angle[on], " degrees from the truth, W ", est[0].best_weight,
-            " after ", est[0].iterations, " iterations");
-  }
-  CHECK(angle[0] > 90.0);  // without turned modes the search stays in the half turn
-  CHECK(angle[1] < 5.0);
+    const double angle = rotation_angle_deg(est[0].T_cam_obj, T);
+    MESSAGE("symmetry_turns ", n_turns, ", turn_margin ", margin, ": estimate ", angle, " degrees from the truth, W ",
+            est[0].best_weight, " after ", est[0].iterations, " iterations");
+    *weight = est[0].best_weight;
+    return angle;
+  };
+  double w_half = 0, w_turned = 0, w_kept = 0;
+  CHECK(run(0, 0.0, &w_half) > 90.0);  // without turned modes the search stays in the half turn
+  CHECK(run(12, sand_defaults().turn_margin, &w_turned) < 5.0);
+  // The knob is worth more than the default margin; a margin above what it is worth keeps the
+  // half turn the search found (a tie, for that margin), and its weight.
+  const double gain = w_turned - w_half;
+  CHECK(gain > sand_defaults().turn_margin);
+  CHECK(run(12, gain + 0.05, &w_kept) > 90.0);
+  CHECK(w_kept == doctest::Approx(w_half).epsilon(0.01));
+  CHECK(test::gpu().validation_errors() == 0);
+}
+
+TEST_CASE("filter: a turned mode that wins claims its pixels without restarting the other searches") {
+  // The knobbed box seeded only with its half turn, and a second query of the same model in a box
+  // of bare background on the left, which is still searching when the box's turned mode wins.
+  // The winner claims what the true pose explains beyond the half turn's claim; that pose moved
+  // within the box's own footprint, so the other search runs on. With a margin that keeps the half
+  // turn there is no second claim: the other query must come out the same either way (a restart
+  // would reset its stall window and re-score its proposals).
+  const KnobbedBoxScene ks;
+  const auto& [K, m, T, s, half] = ks;
+  REQUIRE(s.box.xmin > 200);
+  FilterParams p = KnobbedBoxScene::params();
+  // The bare box first: its slots, and so its random numbers, are the same in both runs.
+  std::vector<ObjectQuery> q{{2, 0, {Box{40, 150, 190, 330, 1.0}}}, {1, 0, {s.box}}};
+  q[1].seeds.push_back(SeedPose{0, T * half});
+  const auto run = [&](double margin, size_t* box_slots) {
+    p.turn_margin = margin;
+    ParticleFilter pf(test::gpu(), std::span<const Mesh>(&m, 1), p);
+    auto est = pf.estimate({&s.depth, K}, q);
+    REQUIRE(est.size() == 2);
+    std::set<uint32_t> ids;  // the box's slots that claimed pixels (claims hold 1 + slot)
+    for (const uint32_t c : pf.claims())
+      if (c > p.modes && c <= 2 * p.modes) ids.insert(c);
+    *box_slots = ids.size();
+    MESSAGE("turn_margin ", margin, ": the box ", rotation_angle_deg(est[1].T_cam_obj, T), " degrees off after ",
+            est[1].iterations, " iterations, claims by ", ids.size(), " of its modes; the other query W ", est[0].best_weight,
+            " after ", est[0].iterations);
+    return est;
+  };
+  size_t won_slots = 0, kept_slots = 0;
+  const auto won = run(sand_defaults().turn_margin, &won_slots);
+  const auto kept = run(10.0, &kept_slots);
+  REQUIRE(rotation_angle_deg(won[1].T_cam_obj, T) < 5.0);
+  REQUIRE(rotation_angle_deg(kept[1].T_cam_obj, T) > 90.0);
+  REQUIRE(won_slots == 2);   // the half turn's claim, then the winner's
+  REQUIRE(kept_slots == 1);
+  REQUIRE(won[0].iterations > won[1].iterations);  // still searching when the winner claimed
+  CHECK(won[0].iterations == kept[0].iterations);
+  CHECK(won[0].best_weight == doctest::Approx(kept[0].best_weight).epsilon(1e-6));
+  CHECK(rotation_angle_deg(won[0].T_cam_obj, kept[0].T_cam_obj) < 1e-3);
   CHECK(test::gpu().validation_errors() == 0);
 }
 

@@ -3,6 +3,7 @@
 // CSV / JSON, an overlay PNG, and a table per object with ADD / ADD-S against ground truth when
 // there is some. The pipeline is the library's (sand/estimator.hpp, sand/pipeline.hpp); this file
 // parses the flags into its configuration, finds the frame and the boxes, and prints.
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <map>
@@ -22,6 +23,19 @@
 namespace sand::app {
 
 namespace {
+// --search's help, from the presets themselves so that it cannot go stale.
+std::string search_help() {
+  const FilterParams s = sand_defaults(), p{};
+  const auto n = [](double v) { return std::to_string(static_cast<long long>(std::lround(v))); };
+  return "sand (default): each object's " + n(s.particles) + " particles start from the best of " + n(s.proposals) +
+         " candidate poses (rotations at its " + n(s.proposal_boxes) + " most confident boxes, " + n(s.proposal_depths) +
+         " depths each) as " + n(s.modes) + " populations seeded at least " + n(s.mode_separation_deg) +
+         " degrees apart, each stopping when its best weight stops rising; once an object is found, its other "
+         "populations search its pose's near-symmetric turns (up to " + n(s.symmetry_turns) +
+         "), and a turn replaces the pose only if its weight is more than " + std::to_string(s.turn_margin).substr(0, 4) +
+         " higher (SPEC 3b). paper: " + n(p.particles) + " particles of uniformly random rotation, " + n(p.max_iterations) +
+         " iterations (SPEC 3a)";
+}
 
 namespace fs = std::filesystem;
 
@@ -200,7 +214,7 @@ void register_estimate(CLI::App& app) {
   static const std::map<std::string, WeightKind> weights{{"paper", WeightKind::paper}, {"sand", WeightKind::sand}};
   cmd->add_option("--weight", flags->weight, "sand (default): a hypothesis also loses where the camera sees through it and wins where its colour agrees, occluded samples count for little (SPEC 3b). paper: the paper's eq. 9, depth inliers only (SPEC 3a)")->transform(CLI::CheckedTransformer(weights, CLI::ignore_case))->group(g);
   static const std::map<std::string, SearchKind> searches{{"paper", SearchKind::paper}, {"sand", SearchKind::sand}};
-  cmd->add_option("--search", flags->search, "sand (default): each object's 256 particles start from the best of 4096 candidate poses (rotations at its 8 most confident boxes, two depths each) as two populations seeded 30 degrees apart, each stopping when its best weight stops rising (SPEC 3b). paper: 625 particles of uniformly random rotation, 200 iterations (SPEC 3a)")->transform(CLI::CheckedTransformer(searches, CLI::ignore_case))->group(g);
+  cmd->add_option("--search", flags->search, search_help())->transform(CLI::CheckedTransformer(searches, CLI::ignore_case))->group(g);
   cmd->add_option("--particles", flags->particles, "Particles per object (default: 256 with --search sand, 625 with paper)")->group(g);
   cmd->add_option("--presence", flags->presence, "An object whose best weight is under this is reported absent (default: 1.6 with --weight sand; 0.6 with paper, 2 with paper and --boxes detector)")->group(g);
   cmd->add_option("--config", flags->config, "JSON file of parameters: {\"filter\": {...}, \"detector\": {...}, \"box_noise\": {...}}, the keys --print-config prints (any subset; sand/estimate_config.hpp). Applied over the --weight/--search preset; the flags above win over it")->group(g);

@@ -246,6 +246,8 @@ std::vector<ObjectEstimate> ParticleFilter::estimate(const Observation& obs, std
   std::vector<uint32_t> stall_start(n_s, 0);
   std::vector<uint32_t> started(n_q, 0);  // iteration of the query's (re)start
   std::vector<uint8_t> turned(n_q, 0);    // its turned modes have started (FilterParams::symmetry_turns)
+  constexpr uint32_t k_none = std::numeric_limits<uint32_t>::max();
+  std::vector<uint32_t> incumbent(n_q, k_none);  // the population whose pose the turned modes test
   // Turned modes of query q whose best population is b: the other populations (M > 1) start from
   // b's pose turned by the model's near-symmetries. False when the model has none.
   const auto start_turns = [&](uint32_t q, uint32_t b, uint32_t k) {
@@ -270,12 +272,17 @@ std::vector<ObjectEstimate> ParticleFilter::estimate(const Observation& obs, std
     }
     set_particles(ps);
     started[q] = k + 1;
+    incumbent[q] = b;
     return true;
   };
+  // The query's best population; once its turned modes run, one of them must beat the pose it
+  // tests by more than turn_margin.
   const auto best_slot = [&](uint32_t q) {
     uint32_t b = q * M;
     for (uint32_t s = q * M + 1; s < (q + 1) * M; ++s)
       if (best[s] > best[b]) b = s;
+    const uint32_t i = incumbent[q];
+    if (i != k_none && b != i && best[b] <= best[i] + P.turn_margin) b = i;
     return b;
   };
   for (uint32_t k = 0; k < P.max_iterations; ++k) {
@@ -299,7 +306,9 @@ std::vector<ObjectEstimate> ParticleFilter::estimate(const Observation& obs, std
         best_at_stall[s] = best[s];
         stall_start[s] = k;
       }
-      const bool stalled = P.stall_iterations > 0 && k - stall_start[s] >= P.stall_iterations;
+      // Turned modes start from a stopped pose's turns: they settle sooner.
+      const uint32_t window = turned[q] ? P.turn_stall_iterations : P.stall_iterations;
+      const bool stalled = window > 0 && k - stall_start[s] >= window;
       // Counted from the query's (re)start: a claim restarts the others' search (explaining away).
       const bool hopeless = P.give_up_iterations > 0 && k + 1 >= started[q] + P.give_up_iterations &&
                             best[s] < P.give_up_fraction * P.presence_threshold;
@@ -334,7 +343,9 @@ std::vector<ObjectEstimate> ParticleFilter::estimate(const Observation& obs, std
       }
       const uint32_t b = best_slot(q);
       const bool can_claim = P.explain_away && best[b] >= P.presence_threshold && best[b] >= P.claim_threshold;
-      if (can_claim && claim(b, pose[b]) > 0) claimed = true;
+      // A turned mode that won claims what its pose explains beyond the first claim, without
+      // restarting the others: the pose moved within the query's own footprint.
+      if (can_claim && claim(b, pose[b]) > 0 && !turned[q]) claimed = true;
       // Its turned modes, once: they see the query's claim as their own.
       if (P.symmetry_turns > 0 && M > 1 && !turned[q] && best[b] >= P.presence_threshold) {
         turned[q] = 1;
