@@ -464,10 +464,8 @@ TEST_CASE("filter: a seed pose registered in one box is scored in every proposal
 TEST_CASE("filter: turned modes search the near-symmetric turn of a stopped pose, and it replaces the pose only by more than turn_margin") {
   // Benchmark scene 1 (seed 1, ground-truth boxes): the banana stopped in a half turn at W 2.225
   // while its true pose scores 2.362; the mug of scene 2 and the potted-meat can of scene 5 the
-  // same (a search failure, not the weight). Here a 10 x 6 x 4 cm box with a 2 cm cube on the
-  // face towards the camera, off centre: the half turn about the box's y axis maps the surface
-  // almost onto itself (the cube goes behind), and the depth tells it from the truth by the cube.
-  // The only seed is that half turn and the proposals hold no rotation near the truth, so both
+  // same (a search failure, not the weight). Here the knobbed box (KnobbedBoxScene), whose half
+  // turn the depth tells from the truth only by the knob. The only seed is that half turn and the proposals hold no rotation near the truth, so both
   // modes start in the half turn's basin and stop there.
   const KnobbedBoxScene ks;
   const auto& [K, m, T, s, half] = ks;
