@@ -461,7 +461,7 @@ TEST_CASE("filter: a seed pose registered in one box is scored in every proposal
   CHECK(test::gpu().validation_errors() == 0);
 }
 
-TEST_CASE("filter: turned modes search the near-symmetric turn of a stopped pose, and it replaces the pose only by more than turn_margin") {
+TEST_CASE("filter: turned modes search the near-symmetric turn of a stopped pose, and the weight decides") {
   // Benchmark scene 1 (seed 1, ground-truth boxes): the banana stopped in a half turn at W 2.225
   // while its true pose scores 2.362; the mug of scene 2 and the potted-meat can of scene 5 the
   // same (a search failure, not the weight). Here the knobbed box (KnobbedBoxScene), whose half
@@ -477,28 +477,23 @@ TEST_CASE("filter: turned modes search the near-symmetric turn of a stopped pose
   FilterParams p = KnobbedBoxScene::params();
   std::vector<ObjectQuery> q{{1, 0, {s.box}}};
   q[0].seeds.push_back(SeedPose{0, T * half});
-  const auto run = [&](uint32_t n_turns, double margin, double* weight) {
+  const auto run = [&](uint32_t n_turns, double* weight) {
     p.symmetry_turns = n_turns;
-    p.turn_margin = margin;
     ParticleFilter pf(test::gpu(), std::span<const Mesh>(&m, 1), p);
     const auto est = pf.estimate({&s.depth, K}, q);
     REQUIRE(est.size() == 1);
     CHECK(est[0].present);
     const double angle = rotation_angle_deg(est[0].T_cam_obj, T);
-    MESSAGE("symmetry_turns ", n_turns, ", turn_margin ", margin, ": estimate ", angle, " degrees from the truth, W ",
+    MESSAGE("symmetry_turns ", n_turns, ": estimate ", angle, " degrees from the truth, W ",
             est[0].best_weight, " after ", est[0].iterations, " iterations");
     *weight = est[0].best_weight;
     return angle;
   };
-  double w_half = 0, w_turned = 0, w_kept = 0;
-  CHECK(run(0, 0.0, &w_half) > 90.0);  // without turned modes the search stays in the half turn
-  CHECK(run(12, sand_defaults().turn_margin, &w_turned) < 5.0);
-  // The knob is worth more than the default margin; a margin above what it is worth keeps the
-  // half turn the search found (a tie, for that margin), and its weight.
-  const double gain = w_turned - w_half;
-  CHECK(gain > sand_defaults().turn_margin);
-  CHECK(run(12, gain + 0.05, &w_kept) > 90.0);
-  CHECK(w_kept == doctest::Approx(w_half).epsilon(0.01));
+  double w_half = 0, w_turned = 0;
+  CHECK(run(0, &w_half) > 90.0);  // without turned modes the search stays in the half turn
+  CHECK(run(sand_defaults().symmetry_turns, &w_turned) < 5.0);
+  // The turn won because the knob is worth more weight, not by a tie.
+  CHECK(w_turned > w_half + 0.02);
   CHECK(test::gpu().validation_errors() == 0);
 }
 
@@ -506,18 +501,21 @@ TEST_CASE("filter: a turned mode that wins claims its pixels without restarting 
   // The knobbed box seeded only with its half turn, and a second query of the same model in a box
   // of bare background on the left, which is still searching when the box's turned mode wins.
   // The winner claims what the true pose explains beyond the half turn's claim; that pose moved
-  // within the box's own footprint, so the other search runs on. With a margin that keeps the half
-  // turn there is no second claim: the other query must come out the same either way (a restart
-  // would reset its stall window and re-score its proposals).
+  // within the box's own footprint, so the other search runs on. Without turned modes there is no
+  // second claim: the other query must come out the same either way (a restart would reset its
+  // stall window and re-score its proposals). The presence threshold lies between the other
+  // query's best weight (about 1.97: the model fits the bare plane) and the half turn's (about
+  // 2.07), so that the other query never starts turned modes of its own.
   const KnobbedBoxScene ks;
   const auto& [K, m, T, s, half] = ks;
   REQUIRE(s.box.xmin > 200);
   FilterParams p = KnobbedBoxScene::params();
+  p.presence_threshold = 2.02;
   // The bare box first: its slots, and so its random numbers, are the same in both runs.
   std::vector<ObjectQuery> q{{2, 0, {Box{40, 150, 190, 330, 1.0}}}, {1, 0, {s.box}}};
   q[1].seeds.push_back(SeedPose{0, T * half});
-  const auto run = [&](double margin, size_t* box_slots) {
-    p.turn_margin = margin;
+  const auto run = [&](uint32_t n_turns, size_t* box_slots) {
+    p.symmetry_turns = n_turns;
     ParticleFilter pf(test::gpu(), std::span<const Mesh>(&m, 1), p);
     auto est = pf.estimate({&s.depth, K}, q);
     REQUIRE(est.size() == 2);
@@ -525,18 +523,20 @@ TEST_CASE("filter: a turned mode that wins claims its pixels without restarting 
     for (const uint32_t c : pf.claims())
       if (c > p.modes && c <= 2 * p.modes) ids.insert(c);
     *box_slots = ids.size();
-    MESSAGE("turn_margin ", margin, ": the box ", rotation_angle_deg(est[1].T_cam_obj, T), " degrees off after ",
+    MESSAGE("symmetry_turns ", n_turns, ": the box ", rotation_angle_deg(est[1].T_cam_obj, T), " degrees off after ",
             est[1].iterations, " iterations, claims by ", ids.size(), " of its modes; the other query W ", est[0].best_weight,
             " after ", est[0].iterations);
     return est;
   };
   size_t won_slots = 0, kept_slots = 0;
-  const auto won = run(sand_defaults().turn_margin, &won_slots);
-  const auto kept = run(10.0, &kept_slots);
+  const auto won = run(sand_defaults().symmetry_turns, &won_slots);
+  const auto kept = run(0, &kept_slots);
   REQUIRE(rotation_angle_deg(won[1].T_cam_obj, T) < 5.0);
   REQUIRE(rotation_angle_deg(kept[1].T_cam_obj, T) > 90.0);
   REQUIRE(won_slots == 2);   // the half turn's claim, then the winner's
   REQUIRE(kept_slots == 1);
+  REQUIRE(!won[0].present);
+  REQUIRE(won[1].present);
   REQUIRE(won[0].iterations > won[1].iterations);  // still searching when the winner claimed
   CHECK(won[0].iterations == kept[0].iterations);
   CHECK(won[0].best_weight == doctest::Approx(kept[0].best_weight).epsilon(1e-6));

@@ -32,8 +32,7 @@ std::string search_help() {
          " depths each) as " + n(s.modes) + " populations seeded at least " + n(s.mode_separation_deg) +
          " degrees apart, each stopping when its best weight stops rising; once an object is found, its other "
          "populations search its pose's near-symmetric turns (up to " + n(s.symmetry_turns) +
-         "), and a turn replaces the pose only if its weight is more than " + std::to_string(s.turn_margin).substr(0, 4) +
-         " higher (SPEC 3b). paper: " + n(p.particles) + " particles of uniformly random rotation, " + n(p.max_iterations) +
+         ") and the weight decides between them (SPEC 3b). paper: " + n(p.particles) + " particles of uniformly random rotation, " + n(p.max_iterations) +
          " iterations (SPEC 3a)";
 }
 

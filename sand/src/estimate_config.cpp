@@ -66,7 +66,6 @@ void visit_filter(P& p, F&& f) {
   f("mode_margin", p.mode_margin);
   f("mode_prune_iterations", p.mode_prune_iterations);
   f("symmetry_turns", p.symmetry_turns);
-  f("turn_margin", p.turn_margin);
   f("turn_stall_iterations", p.turn_stall_iterations);
 }
 
@@ -244,7 +243,6 @@ void validate(const EstimateConfig& c) {
   need(p.modes == 1 || p.proposals > 0, "filter.modes above 1 needs filter.proposals > 0 (modes start from the proposals)");
   need(p.mode_separation_deg >= 0 && p.mode_separation_deg <= 180, "filter.mode_separation_deg must be 0-180 degrees" + got(p.mode_separation_deg));
   need(p.mode_margin >= 0, "filter.mode_margin must be >= 0" + got(p.mode_margin));
-  need(p.turn_margin >= 0, "filter.turn_margin must be >= 0" + got(p.turn_margin));
   need(p.give_up_fraction >= 0, "filter.give_up_fraction must be >= 0" + got(p.give_up_fraction));
   need(std::isfinite(p.claim_threshold), "filter.claim_threshold must be finite (a weight)" + got(p.claim_threshold));
   // The weight's coefficients (the filter checks them again when it is built, naming no field).

@@ -191,11 +191,9 @@ void set_search(FilterParams& p, SearchKind kind) {
   // can, the LM-O can and the banana often stopped in a half turn whose truth scores higher, because
   // no proposal near the truth outscored the turn's (docs/benchmarks.md, "Turned modes").
   p.symmetry_turns = sand ? 12 : 0;
-  // A turn must beat the pose it tests by more than the weight's noise (the mug's turns about its
-  // axis tie within 0.02 when the handle is hidden): a tie-break, level on validation (185 of 220
-  // with it, 184 without). Turned populations start refined, so half the stall window settles
-  // them; with the winner's claim restarting no other search, the demo frame 25.3 -> 19.5 s.
-  p.turn_margin = sand ? 0.02 : 0.0;
+  // Turned populations start refined, so half the stall window settles them; with the winner's
+  // claim restarting no other search, the demo frame 25.3 -> 19.5 s. (A margin a turn had to win
+  // by, 0.02, measured level on 395 validation instances and was deleted: docs/benchmarks.md.)
   p.turn_stall_iterations = sand ? 10 : 0;
   // The first perturbation at the proposals' grid spacing (about 12 degrees for 2048 rotations
   // per place): each population refines its seed instead of jumping off it.

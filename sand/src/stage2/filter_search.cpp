@@ -246,8 +246,6 @@ std::vector<ObjectEstimate> ParticleFilter::estimate(const Observation& obs, std
   std::vector<uint32_t> stall_start(n_s, 0);
   std::vector<uint32_t> started(n_q, 0);  // iteration of the query's (re)start
   std::vector<uint8_t> turned(n_q, 0);    // its turned modes have started (FilterParams::symmetry_turns)
-  constexpr uint32_t k_none = std::numeric_limits<uint32_t>::max();
-  std::vector<uint32_t> incumbent(n_q, k_none);  // the population whose pose the turned modes test
   // Turned modes of query q whose best population is b: the other populations (M > 1) start from
   // b's pose turned by the model's near-symmetries. False when the model has none.
   const auto start_turns = [&](uint32_t q, uint32_t b, uint32_t k) {
@@ -272,17 +270,13 @@ std::vector<ObjectEstimate> ParticleFilter::estimate(const Observation& obs, std
     }
     set_particles(ps);
     started[q] = k + 1;
-    incumbent[q] = b;
     return true;
   };
-  // The query's best population; once its turned modes run, one of them must beat the pose it
-  // tests by more than turn_margin.
+  // The query's best population (its turned modes included, once they run).
   const auto best_slot = [&](uint32_t q) {
     uint32_t b = q * M;
     for (uint32_t s = q * M + 1; s < (q + 1) * M; ++s)
       if (best[s] > best[b]) b = s;
-    const uint32_t i = incumbent[q];
-    if (i != k_none && b != i && best[b] <= best[i] + P.turn_margin) b = i;
     return b;
   };
   for (uint32_t k = 0; k < P.max_iterations; ++k) {

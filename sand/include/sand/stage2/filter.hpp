@@ -149,14 +149,11 @@ struct FilterParams {
   // round-robin over those populations, each population's particles cycling its turns), while the
   // best population keeps its pose. They run and stop as modes do (stall, mode_margin), and the
   // query's estimate is again its best population: a pose whose half turn explains the depth about
-  // as well is searched in both, and the weight decides. 0 = off (the paper's search). A turned
-  // population replaces the pose it tests only when its best weight is more than turn_margin
-  // higher (the weight's noise: a tie keeps the pose the search found), in the claim and the estimate.
+  // as well is searched in both, and the weight decides. 0 = off (the paper's search).
   // Turned populations start from a stopped pose's turns, so they stall after turn_stall_iterations
   // instead of stall_iterations (0 = never). A turned mode that wins claims the pixels its pose
   // explains beyond the query's first claim, without restarting the other queries' searches.
   uint32_t symmetry_turns = 0;
-  double turn_margin = 0.0;
   uint32_t turn_stall_iterations = 0;
 };
 
@@ -172,7 +169,7 @@ struct FilterParams {
 // (FilterParams::explain_away, claim_threshold), and the support plane's pixels are the scene's,
 // with nothing proposed under it (FilterParams::explain_support); a found object's other
 // populations then search its pose's near-symmetric turns (symmetry_turns 12, stalling after 10
-// iterations), and a turn replaces the pose only by a weight more than turn_margin 0.02 higher.
+// iterations), and a turn with a higher weight replaces the pose.
 // set_search sets
 // exactly these fields (the values and their measurements: filter_init.cpp, docs/benchmarks.md).
 enum class SearchKind { paper, sand };
