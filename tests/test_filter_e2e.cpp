@@ -465,8 +465,9 @@ TEST_CASE("filter: turned modes search the near-symmetric turn of a stopped pose
   // Benchmark scene 1 (seed 1, ground-truth boxes): the banana stopped in a half turn at W 2.225
   // while its true pose scores 2.362; the mug of scene 2 and the potted-meat can of scene 5 the
   // same (a search failure, not the weight). Here the knobbed box (KnobbedBoxScene), whose half
-  // turn the depth tells from the truth only by the knob. The only seed is that half turn and the proposals hold no rotation near the truth, so both
-  // modes start in the half turn's basin and stop there.
+  // turn the depth tells from the truth only by the knob. The only seed is that half turn and the
+  // proposals hold no rotation near the truth, so both modes start in the half turn's basin and
+  // stop there.
   const KnobbedBoxScene ks;
   const auto& [K, m, T, s, half] = ks;
   // The model's near-symmetries include that half turn.
