@@ -701,6 +701,8 @@ TEST_CASE("detector: the shipped configuration records tools/train_detector.sh's
   CHECK(gen.at("scene_fraction").get<double>() == doctest::Approx(num("scene_fraction")));
   CHECK(gen.at("photo_fraction").get<double>() == doctest::Approx(num("photo_fraction")));
   CHECK(gen.at("patch_fraction").get<double>() == doctest::Approx(num("patch_fraction")));
+  CHECK(gen.at("print_fraction").get<double>() == doctest::Approx(num("print_fraction")));
+  CHECK(cal.at("generator").at("print_fraction") == gen.at("print_fraction"));
   CHECK(gen.at("fill").at(0).get<double>() == doctest::Approx(num("fill_min")));
   CHECK(gen.at("fill").at(1).get<double>() == doctest::Approx(num("fill_max")));
   CHECK(gen.at("centre_jitter").get<double>() == doctest::Approx(num("jitter")));
