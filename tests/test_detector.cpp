@@ -900,7 +900,7 @@ TEST_CASE("make-train-data --print-fraction: models without colours wear prints,
     const auto [inside, outside] = changed(cls);
     CAPTURE(cls);
     MESSAGE("class " << cls << ": pixels changed by the prints, " << inside << " of the box, " << outside << " outside it");
-    CHECK(inside > 0.15);
+    CHECK(inside > 0.1);  // white cube 0.12, red box 0.39 (no whole-photograph prints since the second recipe)
     CHECK(outside < 0.01);
   }
   // The mug (class 2, images 16-31) has a texture: never printed.

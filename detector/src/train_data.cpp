@@ -382,23 +382,19 @@ std::vector<glm::vec2> planar_uvs(const Mesh& m) {
 }
 
 // A printed surface (TrainDataOptions::print_fraction) for a model of base colour `base` (linear
-// RGB): a kPrintSide square texture of that colour (in a fifth of them a photograph or a
-// procedural texture instead) under 0-4 blocks of other colours (a third of them white, as
-// packaging often is), 3-40 lines of text in OpenCV's Hershey fonts, 4-28 px high, dark, white or
-// coloured, and with photographs in 40 % of them a picture blended into a block.
+// RGB): a kPrintSide square texture of that colour under 0-4 blocks of other colours (a third of
+// them white, as packaging often is), 3-40 lines of text in OpenCV's Hershey fonts, 4-28 px high,
+// dark, white or coloured, and with photographs in 40 % of them a picture blended into a block.
+// The base colour stays the ground: with a fifth of the prints a whole photograph or procedural
+// texture instead (the first recipe tried, docs/benchmarks.md), the mustard bottle's class fired
+// at c 0.63 on the carpet of real frame 1.
 constexpr int kPrintSide = 256;
 
 Texture print_texture(const glm::vec4& base, Rng& rng, cv::RNG& cvrng, const std::vector<cv::Mat>& photos) {
   const int N = kPrintSide;
   const auto srgb = [](float l) { return 255.0f * linear_to_srgb(l); };
   const cv::Vec3f base_bgr(srgb(base.b), srgb(base.g), srgb(base.r));
-  cv::Mat t;
-  if (rng.chance(0.2)) {
-    t = !photos.empty() && rng.chance(0.5) ? photo_crop(photos[static_cast<size_t>(rng.uniform_int(0, static_cast<int>(photos.size()) - 1))], N, rng)
-                                           : background(N, rng, cvrng);
-  } else {
-    t = cv::Mat(N, N, CV_32FC3, cv::Scalar(base_bgr[0], base_bgr[1], base_bgr[2]));
-  }
+  cv::Mat t(N, N, CV_32FC3, cv::Scalar(base_bgr[0], base_bgr[1], base_bgr[2]));
   const auto colour = [&]() -> cv::Scalar {
     const double kind = rng.uniform();
     if (kind < 0.35) { const double v = rng.uniform(0, 60); return {v, v, v}; }         // dark ink

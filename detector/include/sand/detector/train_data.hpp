@@ -19,7 +19,8 @@
 // A positive: the object at a uniform random rotation, 0.5-1.5 m away, the camera's focal length
 // and principal point set so that its projected box has its long side f x S, f ~ U[fill_min,
 // fill_max], centred on the crop centre within +- centre_jitter x S; random ambient and 1-2
-// directional lights of random colour, the object's colours scaled by U[0.8, 1.2] per channel,
+// directional lights of random colour, the object's colours scaled by U[0.8, 1.2] per channel
+// (a model without colours of its own printed instead in print_fraction of the images),
 // Blinn-Phong highlights (from the rendered depth's normals) on half of them; 0-3 other objects as
 // clutter behind it and, with probability 0.35 each, in front of it partly occluding it; with
 // probability patch_fraction an elliptic patch of photograph (or procedural texture) occluding
