@@ -701,6 +701,8 @@ TEST_CASE("detector: the shipped configuration records tools/train_detector.sh's
   CHECK(gen.at("scene_fraction").get<double>() == doctest::Approx(num("scene_fraction")));
   CHECK(gen.at("photo_fraction").get<double>() == doctest::Approx(num("photo_fraction")));
   CHECK(gen.at("patch_fraction").get<double>() == doctest::Approx(num("patch_fraction")));
+  CHECK(gen.at("print_fraction").get<double>() == doctest::Approx(num("print_fraction")));
+  CHECK(cal.at("generator").at("print_fraction") == gen.at("print_fraction"));
   CHECK(gen.at("fill").at(0).get<double>() == doctest::Approx(num("fill_min")));
   CHECK(gen.at("fill").at(1).get<double>() == doctest::Approx(num("fill_max")));
   CHECK(gen.at("centre_jitter").get<double>() == doctest::Approx(num("jitter")));
@@ -805,4 +807,113 @@ TEST_CASE("make-train-data --photos: backgrounds from photographs and GIMP patte
   CHECK(meta.at("photo_fraction").get<double>() == 1.0);
   o.photos = {dir / "photos" / "notes.png"};
   CHECK_THROWS_WITH_AS(make_train_data(o, dir / "c"), doctest::Contains("cannot read the photograph"), sand::Error);
+}
+
+// Prints on models without colours of their own (print_fraction): the prints draw from a stream
+// of their own, so with and without them every box in labels.csv is the same and an image
+// differs only in the object's pixels. On a green photograph backdrop (no clutter, no patches),
+// the flat red gelatin box and a white cube PLY without uvs or colours (planar uvs) change in a
+// large share of their boxes' pixels and hardly outside them; the gelatin box shows colours its
+// red cannot give under any light of the generator (bright and unsaturated, or blue) only when
+// printed; the textured mug is never printed (its images are byte for byte the same); the classes
+// are marked in dataset.json; 0 and 1 bound the option.
+TEST_CASE("make-train-data --print-fraction: models without colours wear prints, textured ones never") {
+  const fs::path dir = sand::test::temp_dir("det_prints");
+  fs::create_directories(dir / "models");
+  fs::copy_file(sand::test::assets() / "ycbv-real" / "models" / "obj_000008.glb", dir / "models" / "obj_000008.glb");
+  fs::copy_file(sand::test::assets() / "ycbv-real" / "models" / "obj_000014.glb", dir / "models" / "obj_000014.glb");
+  {  // a 60 x 100 x 140 mm box, outward counter-clockwise faces, no normals, colours or uvs
+    std::ofstream ply(dir / "models" / "obj_000030.ply");
+    ply << "ply\nformat ascii 1.0\nelement vertex 8\nproperty float x\nproperty float y\nproperty float z\n"
+           "element face 12\nproperty list uchar int vertex_indices\nend_header\n";
+    for (int i = 0; i < 8; ++i) ply << (i & 1 ? 30 : -30) << ' ' << (i & 2 ? 50 : -50) << ' ' << (i & 4 ? 70 : -70) << '\n';
+    const int f[12][3] = {{0, 2, 3}, {0, 3, 1}, {4, 5, 7}, {4, 7, 6}, {0, 1, 5}, {0, 5, 4},
+                          {2, 6, 7}, {2, 7, 3}, {0, 4, 6}, {0, 6, 2}, {1, 3, 7}, {1, 7, 5}};
+    for (const auto& t : f) ply << "3 " << t[0] << ' ' << t[1] << ' ' << t[2] << '\n';
+  }
+  REQUIRE(cv::imwrite((dir / "green.png").string(), cv::Mat(300, 400, CV_8UC3, cv::Scalar(50, 170, 40))));
+  TrainDataOptions o;
+  o.objects = find_train_objects({dir / "models"}, {});
+  REQUIRE(o.objects.size() == 3u);  // 8 gelatin box, 14 mug, 30 cube
+  o.per_class = 16;
+  o.background = 0;
+  o.size = 64;
+  o.clutter_max = 0;
+  o.patch_fraction = 0;
+  o.photos = {dir / "green.png"};
+  o.photo_fraction = 1.0;
+  make_train_data(o, dir / "plain");
+  o.print_fraction = 1.0;
+  make_train_data(o, dir / "printed");
+  // The gelatin box (class 1): the mean share of a positive's box pixels that are bright and
+  // either unsaturated or blue.
+  const auto odd_share = [&](const fs::path& data) {
+    double sum = 0;
+    int n = 0;
+    for (const auto& f : label_rows(slurp(data / "labels.csv"))) {
+      if (std::stoi(f.at(1)) != 1) continue;
+      const cv::Mat im = cv::imread((data / f[0]).string(), cv::IMREAD_COLOR);
+      const cv::Rect box(std::stoi(f[4]), std::stoi(f[5]), std::stoi(f[6]) - std::stoi(f[4]), std::stoi(f[7]) - std::stoi(f[5]));
+      int odd = 0;
+      for (int y = box.y; y < box.y + box.height; ++y)
+        for (int x = box.x; x < box.x + box.width; ++x) {
+          const cv::Vec3b p = im.at<cv::Vec3b>(y, x);  // BGR
+          const int mx = std::max({p[0], p[1], p[2]}), mn = std::min({p[0], p[1], p[2]});
+          const bool green = p[1] == mx && p[1] > p[0] + 30 && p[1] > p[2] + 30;
+          odd += mx > 120 && !green && (mx - mn < 60 || p[0] == mx);
+        }
+      sum += static_cast<double>(odd) / box.area();
+      ++n;
+    }
+    REQUIRE(n == 16);
+    return sum / n;
+  };
+  const double plain = odd_share(dir / "plain"), printed = odd_share(dir / "printed");
+  MESSAGE("gelatin box, box pixels bright and unsaturated or blue: " << plain << " plain, " << printed << " printed");
+  CHECK(printed > 3 * plain);
+  CHECK(printed > 0.05);
+  CHECK(slurp(dir / "plain" / "labels.csv") == slurp(dir / "printed" / "labels.csv"));
+  // Per class, the mean share of pixels that change by more than 40 in a channel, inside the box
+  // and outside it grown by 6 px (blur and JPEG blocks reach a little beyond the object).
+  const auto changed = [&](int cls) {
+    double inside = 0, outside = 0;
+    for (const auto& f : label_rows(slurp(dir / "plain" / "labels.csv"))) {
+      if (std::stoi(f.at(1)) != cls) continue;
+      const cv::Mat a = cv::imread((dir / "plain" / f[0]).string(), cv::IMREAD_COLOR);
+      const cv::Mat b = cv::imread((dir / "printed" / f[0]).string(), cv::IMREAD_COLOR);
+      const cv::Rect box(std::stoi(f[4]), std::stoi(f[5]), std::stoi(f[6]) - std::stoi(f[4]), std::stoi(f[7]) - std::stoi(f[5]));
+      const cv::Rect grown = cv::Rect(box.x - 6, box.y - 6, box.width + 12, box.height + 12) & cv::Rect(0, 0, a.cols, a.rows);
+      int in = 0, out = 0;
+      for (int y = 0; y < a.rows; ++y)
+        for (int x = 0; x < a.cols; ++x) {
+          const cv::Vec3b p = a.at<cv::Vec3b>(y, x), q = b.at<cv::Vec3b>(y, x);
+          const bool c = std::max({std::abs(p[0] - q[0]), std::abs(p[1] - q[1]), std::abs(p[2] - q[2])}) > 40;
+          in += c && box.contains({x, y});
+          out += c && !grown.contains({x, y});
+        }
+      inside += static_cast<double>(in) / box.area() / 16;
+      outside += static_cast<double>(out) / static_cast<double>(static_cast<int>(a.total()) - grown.area()) / 16;
+    }
+    return std::pair{inside, outside};
+  };
+  for (const int cls : {1, 3}) {
+    const auto [inside, outside] = changed(cls);
+    CAPTURE(cls);
+    MESSAGE("class " << cls << ": pixels changed by the prints, " << inside << " of the box, " << outside << " outside it");
+    CHECK(inside > 0.1);  // white cube 0.12, red box 0.39 (no whole-photograph prints since the second recipe)
+    CHECK(outside < 0.01);
+  }
+  // The mug (class 2, images 16-31) has a texture: never printed.
+  for (int i = 16; i < 32; ++i) {
+    const std::string im = "images/" + bop_id6(i) + ".png";
+    CHECK(slurp(dir / "plain" / im) == slurp(dir / "printed" / im));
+  }
+  const nlohmann::json meta = nlohmann::json::parse(slurp(dir / "printed" / "dataset.json"));
+  CHECK(meta.at("print_fraction").get<double>() == 1.0);
+  CHECK(meta.at("classes").at(0).at("printed") == true);
+  CHECK(meta.at("classes").at(1).at("printed") == false);
+  CHECK(meta.at("classes").at(2).at("printed") == true);
+  CHECK(nlohmann::json::parse(slurp(dir / "plain" / "dataset.json")).at("classes").at(0).at("printed") == false);
+  o.print_fraction = 1.5;
+  CHECK_THROWS_WITH_AS(make_train_data(o, dir / "bad"), doctest::Contains("print_fraction"), sand::Error);
 }

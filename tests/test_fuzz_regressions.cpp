@@ -82,6 +82,10 @@ std::map<std::string, std::function<Case(const fs::path&)>> cases() {
       // 32-bit pixels: the decoder allocated 3.9 GB before reading any of them.
       {"image/tiff_14850x65281.png", direct([](const fs::path& p) { (void)sand::read_depth_png(p, 0.1); },
                                             "TIFF image of 14850 x 65281 pixels is larger than sand reads")},
+      // A TIFF whose directory gives ImageLength twice, 65281 then 1: the size check read the
+      // last, libtiff the first, and the decoder allocated 3.9 GB again.
+      {"image/tiff_image_length_twice.png", direct([](const fs::path& p) { (void)sand::read_depth_png(p, 0.1); },
+                                                   "TIFF header gives ImageLength twice")},
       // An OpenEXR header whose attribute name holds a newline: the message quoted it as it was.
       {"image/exr_attribute_newline.png", direct([](const fs::path& p) { (void)sand::read_depth_png(p, 0.1); },
                                                  "OpenEXR header attribute \"????\" runs past the end of the file")},

@@ -358,6 +358,98 @@ cv::Mat photo_crop(const cv::Mat& photo, int S, Rng& rng) {
   return f;
 }
 
+// --- prints on models without colours -------------------------------------------------------
+
+// True when the mesh has no colours of its own: no texture (or no uvs to sample one) and no
+// vertex colours, so that what it looks like is a single base colour (the bundled gelatin box and
+// mustard bottle), while the real object is printed.
+bool uncoloured(const Mesh& m) {
+  return (!m.base_color_texture || m.uvs.empty()) && m.colors.empty();
+}
+
+// Uvs for a mesh without any: each vertex projected along the bounding box's shortest axis onto
+// the other two, normalised to [0, 1] (a print then shows on the two large faces of a box and
+// smeared along the sides).
+std::vector<glm::vec2> planar_uvs(const Mesh& m) {
+  glm::vec3 lo(1e30f), hi(-1e30f);
+  for (const glm::vec3& p : m.positions) lo = glm::min(lo, p), hi = glm::max(hi, p);
+  const glm::vec3 e = glm::max(hi - lo, glm::vec3(1e-9f));
+  const int k = e.x <= e.y && e.x <= e.z ? 0 : (e.y <= e.z ? 1 : 2), a = (k + 1) % 3, b = (k + 2) % 3;
+  std::vector<glm::vec2> uv;
+  uv.reserve(m.positions.size());
+  for (const glm::vec3& p : m.positions) uv.emplace_back((p[a] - lo[a]) / e[a], (p[b] - lo[b]) / e[b]);
+  return uv;
+}
+
+// A printed surface (TrainDataOptions::print_fraction) for a model of base colour `base` (linear
+// RGB): a kPrintSide square texture of that colour under 0-4 blocks of other colours (a third of
+// them white, as packaging often is), 3-40 lines of text in OpenCV's Hershey fonts, 4-28 px high,
+// dark, white or coloured, and with photographs in 40 % of them a picture blended into a block.
+// The base colour stays the ground: with a fifth of the prints a whole photograph or procedural
+// texture instead (the first recipe tried, docs/benchmarks.md), the mustard bottle's class fired
+// at c 0.63 on the carpet of real frame 1.
+constexpr int kPrintSide = 256;
+
+Texture print_texture(const glm::vec4& base, Rng& rng, cv::RNG& cvrng, const std::vector<cv::Mat>& photos) {
+  const int N = kPrintSide;
+  const auto srgb = [](float l) { return 255.0f * linear_to_srgb(l); };
+  const cv::Vec3f base_bgr(srgb(base.b), srgb(base.g), srgb(base.r));
+  cv::Mat t(N, N, CV_32FC3, cv::Scalar(base_bgr[0], base_bgr[1], base_bgr[2]));
+  const auto colour = [&]() -> cv::Scalar {
+    const double kind = rng.uniform();
+    if (kind < 0.35) { const double v = rng.uniform(0, 60); return {v, v, v}; }         // dark ink
+    if (kind < 0.6) { const double v = rng.uniform(215, 255); return {v, v, v}; }       // white
+    if (kind < 0.75) return {base_bgr[0], base_bgr[1], base_bgr[2]};                    // the base colour
+    const cv::Vec3f c = random_colour(rng);
+    return {c[0], c[1], c[2]};
+  };
+  const auto rect = [&] {
+    const int w = static_cast<int>(rng.uniform(0.1, 0.9) * N), h = static_cast<int>(rng.uniform(0.1, 0.9) * N);
+    const int x = rng.uniform_int(0, N - w), y = rng.uniform_int(0, N - h);
+    return cv::Rect(x, y, w, h);
+  };
+  const int blocks = rng.uniform_int(0, 4);
+  for (int i = 0; i < blocks; ++i) {
+    const cv::Scalar c = rng.chance(1.0 / 3) ? cv::Scalar(245, 245, 245) : colour();
+    cv::rectangle(t, rect(), c, cv::FILLED);
+  }
+  if (!photos.empty() && rng.chance(0.4)) {
+    const cv::Rect r = rect();
+    const cv::Mat pic = photo_crop(photos[static_cast<size_t>(rng.uniform_int(0, static_cast<int>(photos.size()) - 1))], N, rng);
+    const double a = rng.uniform(0.5, 1.0);
+    cv::Mat roi = t(r), part;
+    cv::resize(pic, part, r.size(), 0, 0, cv::INTER_AREA);
+    cv::addWeighted(roi, 1 - a, part, a, 0, roi);
+  }
+  static constexpr const char kChars[] = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789 %.,-/";
+  const int lines = rng.uniform_int(3, 40);
+  const int fonts[] = {cv::FONT_HERSHEY_SIMPLEX, cv::FONT_HERSHEY_PLAIN, cv::FONT_HERSHEY_DUPLEX, cv::FONT_HERSHEY_COMPLEX,
+                       cv::FONT_HERSHEY_TRIPLEX, cv::FONT_HERSHEY_SCRIPT_SIMPLEX};
+  for (int i = 0; i < lines; ++i) {
+    std::string text(static_cast<size_t>(rng.uniform_int(2, 24)), ' ');
+    for (char& ch : text) ch = kChars[rng.uniform_int(0, static_cast<int>(sizeof kChars) - 2)];
+    const int font = fonts[rng.uniform_int(0, 5)];
+    const double height = rng.uniform(4, 28);
+    const double scale = height / 22.0;  // Hershey capitals are about 22 px high at scale 1
+    const int thick = std::max(1, static_cast<int>(std::lround(scale * rng.uniform(1, 3))));
+    cv::putText(t, text, cv::Point(rng.uniform_int(-N / 4, N - 8), rng.uniform_int(8, N + 8)), font, scale, colour(), thick, cv::LINE_AA);
+  }
+  cv::Mat grain(N, N, CV_32FC3);
+  cvrng.fill(grain, cv::RNG::NORMAL, 0.0, rng.uniform(0, 8));
+  t += grain;
+  Texture tex;
+  tex.width = tex.height = N;
+  tex.rgba.resize(static_cast<size_t>(N) * N * 4);
+  for (int y = 0; y < N; ++y)
+    for (int x = 0; x < N; ++x) {
+      const cv::Vec3f& c = t.at<cv::Vec3f>(y, x);
+      uint8_t* o = &tex.rgba[(static_cast<size_t>(y) * N + x) * 4];
+      for (int k = 0; k < 3; ++k) o[k] = cv::saturate_cast<uint8_t>(c[2 - k]);
+      o[3] = 255;
+    }
+  return tex;
+}
+
 // --- one image --------------------------------------------------------------------------------
 
 struct Placed {
@@ -630,6 +722,20 @@ Label Generator::make(int i, int cls, cv::Mat& bgr) {
     meshes_[m].base_color_factor = models_[m].mesh.base_color_factor;
     for (int c = 0; c < 3; ++c) meshes_[m].base_color_factor[c] *= static_cast<float>(rng.uniform(0.8, 1.2));
   }
+  // Models without colours of their own are printed in print_fraction of the images, drawn from
+  // a stream of their own: the poses, lights, backgrounds and camera are those without prints.
+  Rng print_rng(mix64(o_.seed ^ mix64(static_cast<uint64_t>(i) + 1) ^ 0x7072696e74ull));  // "print"
+  cv::RNG print_cvrng(print_rng.next());
+  for (size_t m = 0; m < models_.size(); ++m) {
+    if (!uncoloured(models_[m].mesh)) continue;
+    meshes_[m].base_color_texture.reset();
+    meshes_[m].uvs = models_[m].mesh.uvs;
+    if (!print_rng.chance(o_.print_fraction)) continue;
+    meshes_[m].base_color_texture = print_texture(meshes_[m].base_color_factor, print_rng, print_cvrng, photos_);
+    if (meshes_[m].uvs.empty()) meshes_[m].uvs = planar_uvs(meshes_[m]);
+    const float gain = static_cast<float>(print_rng.uniform(0.8, 1.2));
+    meshes_[m].base_color_factor = glm::vec4(gain, gain, gain, 1.0f);
+  }
   const Lighting light = random_lighting(rng);
   Intrinsics K;
   K.width = K.height = o_.size;
@@ -782,8 +888,11 @@ void make_train_data(const TrainDataOptions& o, const fs::path& out,
     m.sphere = bounding_sphere(m.mesh);
     models.push_back(std::move(m));
   }
-  if (!(o.photo_fraction >= 0 && o.photo_fraction <= 1) || !(o.patch_fraction >= 0 && o.patch_fraction <= 1))
-    throw Error("training data: photo_fraction and patch_fraction must be in [0, 1]");
+  if (!(o.photo_fraction >= 0 && o.photo_fraction <= 1) || !(o.patch_fraction >= 0 && o.patch_fraction <= 1) ||
+      !(o.print_fraction >= 0 && o.print_fraction <= 1))
+    throw Error("training data: photo_fraction, patch_fraction and print_fraction must be in [0, 1]");
+  std::vector<bool> printed;
+  for (const Model& m : models) printed.push_back(o.print_fraction > 0 && uncoloured(m.mesh));
   std::vector<cv::Mat> photos;
   for (const fs::path& f : o.photos) photos.push_back(read_photo(f));
   Generator gen(o, std::move(models), std::move(photos));
@@ -825,6 +934,7 @@ void make_train_data(const TrainDataOptions& o, const fs::path& out,
   j["renderer"] = "cpu_render_color";
   j["photo_fraction"] = o.photos.empty() ? 0.0 : o.photo_fraction;
   j["patch_fraction"] = o.patch_fraction;
+  j["print_fraction"] = o.print_fraction;
   for (const fs::path& f : o.photos) j["photos"].push_back(f.string());
   if (!o.scenes.empty()) {
     j["scenes"] = o.scenes.string();  // as given (train_detector.sh gives a path relative to its run folder)
@@ -832,7 +942,8 @@ void make_train_data(const TrainDataOptions& o, const fs::path& out,
   }
   for (int k = 0; k < K; ++k)
     j["classes"].push_back({{"index", k + 1}, {"obj_id", o.objects[static_cast<size_t>(k)].obj_id},
-                            {"name", o.objects[static_cast<size_t>(k)].name}, {"model", o.objects[static_cast<size_t>(k)].model.string()}});
+                            {"name", o.objects[static_cast<size_t>(k)].name}, {"model", o.objects[static_cast<size_t>(k)].model.string()},
+                            {"printed", static_cast<bool>(printed[static_cast<size_t>(k)])}});
   std::ofstream(out / "dataset.json") << j.dump(1) << "\n";
 }
 

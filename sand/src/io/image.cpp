@@ -78,7 +78,7 @@ ImageHeader jpeg(const Bytes& b, const std::string& name) {
 uint32_t tiff_version(const Bytes& b) { return b.p[0] == 'I' ? b.le(2, 2) : b.be(2, 2); }
 
 // TIFF (classic, either byte order): the first IFD's ImageWidth (256) and ImageLength (257),
-// SHORT or LONG. BigTIFF is refused.
+// SHORT or LONG, each given once. BigTIFF is refused.
 ImageHeader tiff(const Bytes& b, const std::string& name) {
   const bool little = b.p[0] == 'I';
   const auto u = [&](size_t at, int len) { return little ? b.le(at, len) : b.be(at, len); };
@@ -93,7 +93,11 @@ ImageHeader tiff(const Bytes& b, const std::string& name) {
     const uint32_t tag = u(e, 2), type = u(e + 2, 2);
     if (tag != 256 && tag != 257) continue;
     if (u(e + 4, 4) != 1 || (type != 3 && type != 4)) bad(name, "TIFF", "has an image size that is not one SHORT or LONG");
-    (tag == 256 ? w : h) = type == 3 ? u(e + 8, 2) : u(e + 8, 4);
+    // libtiff keeps the first of a repeated tag and ignores the rest: a second ImageLength of 1
+    // would pass the size check here while the decoder allocates for the first.
+    long long& v = tag == 256 ? w : h;
+    if (v >= 0) bad(name, "TIFF", std::string("gives ") + (tag == 256 ? "ImageWidth" : "ImageLength") + " twice");
+    v = type == 3 ? u(e + 8, 2) : u(e + 8, 4);
   }
   if (w < 0 || h < 0) bad(name, "TIFF", "has no ImageWidth or ImageLength");
   return {"TIFF", to_int(w), to_int(h)};
