@@ -703,6 +703,8 @@ TEST_CASE("detector: the shipped configuration records tools/train_detector.sh's
   CHECK(gen.at("patch_fraction").get<double>() == doctest::Approx(num("patch_fraction")));
   CHECK(gen.at("print_fraction").get<double>() == doctest::Approx(num("print_fraction")));
   CHECK(cal.at("generator").at("print_fraction") == gen.at("print_fraction"));
+  CHECK(gen.at("decoy_fraction").get<double>() == doctest::Approx(num("decoy_fraction")));
+  CHECK(cal.at("generator").at("decoy_fraction") == gen.at("decoy_fraction"));
   CHECK(gen.at("fill").at(0).get<double>() == doctest::Approx(num("fill_min")));
   CHECK(gen.at("fill").at(1).get<double>() == doctest::Approx(num("fill_max")));
   CHECK(gen.at("centre_jitter").get<double>() == doctest::Approx(num("jitter")));
@@ -916,4 +918,92 @@ TEST_CASE("make-train-data --print-fraction: models without colours wear prints,
   CHECK(nlohmann::json::parse(slurp(dir / "plain" / "dataset.json")).at("classes").at(0).at("printed") == false);
   o.print_fraction = 1.5;
   CHECK_THROWS_WITH_AS(make_train_data(o, dir / "bad"), doctest::Contains("print_fraction"), sand::Error);
+}
+
+// Printed decoys (decoy_fraction): boxes and bottles of no class, drawn from a stream of their
+// own. With decoy_fraction 1 every rendered background holds one, placed as a positive would be
+// (its fill in the positives' range), labelled background (class 0, no box) with source "decoy",
+// and it covers a large share of the crop's centre, which the same images without decoys do not
+// (on a flat green backdrop, no patches; the plain ones hold near misses). With decoy_fraction 0.5 the
+// backgrounds that are not decoys are byte for byte those without the option, every positive's
+// class and obj_id is unchanged, some positives' clutter is a decoy (their images differ), and
+// about half of the backgrounds are decoys; 0 and 1 bound the option.
+TEST_CASE("make-train-data --decoy-fraction: printed objects of no class as backgrounds and clutter") {
+  const fs::path dir = sand::test::temp_dir("det_decoys");
+  fs::create_directories(dir / "models");
+  fs::copy_file(sand::test::assets() / "ycbv-real" / "models" / "obj_000008.glb", dir / "models" / "obj_000008.glb");
+  fs::copy_file(sand::test::assets() / "ycbv-real" / "models" / "obj_000014.glb", dir / "models" / "obj_000014.glb");
+  REQUIRE(cv::imwrite((dir / "green.png").string(), cv::Mat(300, 400, CV_8UC3, cv::Scalar(50, 170, 40))));
+  TrainDataOptions o;
+  o.objects = find_train_objects({dir / "models"}, {});
+  REQUIRE(o.objects.size() == 2u);
+  o.per_class = 0;
+  o.background = 24;
+  o.size = 64;
+  o.clutter_max = 0;
+  o.patch_fraction = 0;
+  o.photos = {dir / "green.png"};
+  o.photo_fraction = 1.0;
+  make_train_data(o, dir / "plain");
+  o.decoy_fraction = 1.0;
+  make_train_data(o, dir / "decoys");
+  // The share of the crop's central half (16..48) that is not the green backdrop.
+  const auto centre_share = [&](const fs::path& file) {
+    const cv::Mat im = cv::imread(file.string(), cv::IMREAD_COLOR);
+    int n = 0;
+    for (int y = 16; y < 48; ++y)
+      for (int x = 16; x < 48; ++x) {
+        const cv::Vec3b p = im.at<cv::Vec3b>(y, x);
+        n += !(p[1] > p[0] + 40 && p[1] > p[2] + 40);
+      }
+    return n / 1024.0;
+  };
+  double plain = 0, decoys = 0;
+  const auto rows = label_rows(slurp(dir / "decoys" / "labels.csv"));
+  REQUIRE(rows.size() == 24u);
+  for (const auto& f : rows) {
+    CAPTURE(f[0]);
+    CHECK(f[1] == "0");
+    CHECK(f[2] == "0");
+    CHECK(f[4] == "-1");
+    CHECK(f[10] == "decoy");
+    CHECK(std::stod(f[9]) >= o.fill_min);
+    CHECK(std::stod(f[9]) <= o.fill_max);
+    plain += centre_share(dir / "plain" / f[0]) / 24;
+    decoys += centre_share(dir / "decoys" / f[0]) / 24;
+  }
+  MESSAGE("share of the crop centre off the backdrop: " << plain << " plain, " << decoys << " with decoys");
+  CHECK(decoys > 0.25);
+  CHECK(decoys > plain + 0.15);  // 0.56 against 0.28 (near misses and camera effects in the plain ones)
+  CHECK(nlohmann::json::parse(slurp(dir / "decoys" / "dataset.json")).at("decoy_fraction").get<double>() == 1.0);
+
+  o.per_class = 12;
+  o.background = 40;
+  o.clutter_max = 3;
+  o.decoy_fraction = 0;
+  make_train_data(o, dir / "plain_mixed");
+  o.decoy_fraction = 0.5;
+  make_train_data(o, dir / "mixed");
+  const auto a = label_rows(slurp(dir / "plain_mixed" / "labels.csv")), b = label_rows(slurp(dir / "mixed" / "labels.csv"));
+  REQUIRE(a.size() == b.size());
+  int decoy_backgrounds = 0, positives_changed = 0;
+  for (size_t k = 0; k < a.size(); ++k) {
+    CAPTURE(a[k][0]);
+    CHECK(a[k][1] == b[k][1]);
+    CHECK(a[k][2] == b[k][2]);
+    CHECK(a[k][10] == "render");
+    const bool same = slurp(dir / "plain_mixed" / a[k][0]) == slurp(dir / "mixed" / b[k][0]);
+    if (b[k][1] == "0") {
+      if (b[k][10] == "decoy") ++decoy_backgrounds;
+      else CHECK(same);
+    } else {
+      positives_changed += !same;
+    }
+  }
+  MESSAGE(decoy_backgrounds << " of 40 backgrounds are decoys; " << positives_changed << " of 24 positives have a decoy among their clutter");
+  CHECK(decoy_backgrounds >= 12);
+  CHECK(decoy_backgrounds <= 28);
+  CHECK(positives_changed >= 3);
+  o.decoy_fraction = -0.1;
+  CHECK_THROWS_WITH_AS(make_train_data(o, dir / "bad"), doctest::Contains("decoy_fraction"), sand::Error);
 }

@@ -450,6 +450,104 @@ Texture print_texture(const glm::vec4& base, Rng& rng, cv::RNG& cvrng, const std
   return tex;
 }
 
+// --- printed decoys: boxes and bottles of no class ----------------------------------------------
+
+// A closed box of sides a x b x c (metres) centred on the origin, 4 vertices per face so that each
+// face shows the whole print (uvs 0-1), counter-clockwise seen from outside, no normals (the
+// renderer's face normals are the box's).
+Mesh decoy_box(double a, double b, double c) {
+  Mesh m;
+  m.name = "decoy_box";
+  const glm::vec3 h(static_cast<float>(a / 2), static_cast<float>(b / 2), static_cast<float>(c / 2));
+  for (int axis = 0; axis < 3; ++axis)
+    for (const float sgn : {1.0f, -1.0f}) {
+      const int u = (axis + 1) % 3, v = (axis + 2) % 3;
+      const uint32_t base = static_cast<uint32_t>(m.positions.size());
+      const glm::vec2 corners[4] = {{-1, -1}, {1, -1}, {1, 1}, {-1, 1}};
+      for (const glm::vec2& q : corners) {
+        glm::vec3 p(0.0f);
+        p[axis] = sgn * h[axis];
+        // Seen from outside along +axis, (u, v) is counter-clockwise; along -axis mirror u.
+        p[u] = sgn * q.x * h[u];
+        p[v] = q.y * h[v];
+        m.positions.push_back(p);
+        m.uvs.emplace_back(0.5f * (q.x + 1), 0.5f * (1 - q.y));
+      }
+      for (const uint32_t k : {0u, 1u, 2u, 0u, 2u, 3u}) m.indices.push_back(base + k);
+    }
+  return m;
+}
+
+// A closed solid of revolution about z through the profile (z, r) (z rising, r > 0), kDecoySides
+// sides: the side wears the print once around (u = angle, v = height), each cap a disc of it.
+constexpr int kDecoySides = 32;
+
+Mesh decoy_revolution(const std::vector<glm::dvec2>& profile) {
+  Mesh m;
+  m.name = "decoy_bottle";
+  const int n = kDecoySides;
+  const double z0 = profile.front().x, z1 = profile.back().x;
+  for (size_t i = 0; i < profile.size(); ++i)
+    for (int j = 0; j <= n; ++j) {
+      const double th = 6.283185307179586 * j / n;
+      m.positions.emplace_back(profile[i].y * std::cos(th), profile[i].y * std::sin(th), profile[i].x);
+      m.uvs.emplace_back(static_cast<float>(j) / n, static_cast<float>((z1 - profile[i].x) / (z1 - z0)));
+    }
+  const auto at = [&](size_t i, int j) { return static_cast<uint32_t>(i * (n + 1) + static_cast<size_t>(j)); };
+  for (size_t i = 0; i + 1 < profile.size(); ++i)
+    for (int j = 0; j < n; ++j)
+      for (const uint32_t k : {at(i, j), at(i, j + 1), at(i + 1, j + 1), at(i, j), at(i + 1, j + 1), at(i + 1, j)})
+        m.indices.push_back(k);
+  for (const bool top : {false, true}) {
+    const size_t ring = top ? profile.size() - 1 : 0;
+    const double z = profile[ring].x, r = profile[ring].y;
+    const uint32_t centre = static_cast<uint32_t>(m.positions.size());
+    m.positions.emplace_back(0.0f, 0.0f, static_cast<float>(z));
+    m.uvs.emplace_back(0.5f, 0.5f);
+    for (int j = 0; j <= n; ++j) {
+      const double th = 6.283185307179586 * j / n;
+      m.positions.emplace_back(r * std::cos(th), r * std::sin(th), z);
+      m.uvs.emplace_back(static_cast<float>(0.5 + 0.5 * std::cos(th)), static_cast<float>(0.5 + 0.5 * std::sin(th)));
+    }
+    for (int j = 0; j < n; ++j) {
+      const uint32_t a = centre + 1 + static_cast<uint32_t>(j), b = a + 1;
+      for (const uint32_t k : top ? std::array<uint32_t, 3>{centre, a, b} : std::array<uint32_t, 3>{centre, b, a})
+        m.indices.push_back(k);
+    }
+  }
+  return m;
+}
+
+// A printed decoy (TrainDataOptions::decoy_fraction): half of them a box of sides 3-25 cm
+// (log-uniform each), half a solid of revolution 6-25 cm tall: a can (one radius), a cup (top and
+// bottom radii apart) or a bottle (a body, a shoulder and a neck 0.25-0.6 of the body's radius),
+// body radius 2-6 cm. It wears print_texture on a random base colour, like the printed models.
+Mesh decoy_mesh(Rng& rng, cv::RNG& cvrng, const std::vector<cv::Mat>& photos) {
+  const auto logu = [&](double a, double b) { return std::exp(rng.uniform(std::log(a), std::log(b))); };
+  Mesh m;
+  if (rng.chance(0.5)) {
+    m = decoy_box(logu(0.03, 0.25), logu(0.03, 0.25), logu(0.03, 0.25));
+  } else {
+    const double h = rng.uniform(0.06, 0.25), r = rng.uniform(0.02, 0.06), kind = rng.uniform();
+    std::vector<glm::dvec2> profile;
+    if (kind < 1.0 / 3) {
+      profile = {{0, r}, {h, r}};
+    } else if (kind < 2.0 / 3) {
+      profile = {{0, r * rng.uniform(0.6, 1.0)}, {h, r}};
+    } else {
+      const double neck = r * rng.uniform(0.25, 0.6), body = h * rng.uniform(0.45, 0.7), shoulder = rng.uniform(0.1, 0.25) * h;
+      profile = {{0, r}, {body, r}, {std::min(body + shoulder, 0.92 * h), neck}, {h, neck}};
+    }
+    m = decoy_revolution(profile);
+  }
+  const cv::Vec3f c = random_colour(rng);
+  const glm::vec4 base(srgb_to_linear(c[2] / 255.0f), srgb_to_linear(c[1] / 255.0f), srgb_to_linear(c[0] / 255.0f), 1.0f);
+  m.base_color_texture = print_texture(base, rng, cvrng, photos);
+  const float gain = static_cast<float>(rng.uniform(0.8, 1.2));
+  m.base_color_factor = glm::vec4(gain, gain, gain, 1.0f);
+  return m;
+}
+
 // --- one image --------------------------------------------------------------------------------
 
 struct Placed {
@@ -469,6 +567,7 @@ struct Label {
   int cls = 0, obj_id = 0, bin = -1;
   int xmin = -1, ymin = -1, xmax = -1, ymax = -1;
   double visib = 0, fill = 0;
+  bool decoy = false;  // a background image whose centre holds a printed decoy
 };
 
 class Generator {
@@ -476,6 +575,8 @@ class Generator {
   Generator(const TrainDataOptions& o, std::vector<Model> models, std::vector<cv::Mat> photos)
       : o_(o), models_(std::move(models)), photos_(std::move(photos)) {
     for (const Model& m : models_) meshes_.push_back(m.mesh);
+    // The decoy's slot, after the classes (decoy_index()); its mesh is made anew per image.
+    if (o_.decoy_fraction > 0) meshes_.push_back(decoy_box(0.1, 0.1, 0.1));
   }
 
   // Renders image `i` of class `cls` (0 = background) into `bgr`; returns its label.
@@ -486,6 +587,21 @@ class Generator {
   std::vector<Model> models_;
   std::vector<Mesh> meshes_;  // colour factors jittered per image
   std::vector<cv::Mat> photos_;
+  // Printed decoys (decoy_fraction): the image's stream for them, and its decoy once made.
+  Rng decoy_rng_{0};
+  std::optional<Model> decoy_;
+  uint32_t decoy_index() const { return static_cast<uint32_t>(models_.size()); }
+  bool decoy_chance() { return o_.decoy_fraction > 0 && decoy_rng_.chance(o_.decoy_fraction); }
+  const Model& decoy() {
+    if (!decoy_) {
+      cv::RNG cvrng(decoy_rng_.next());
+      Model d{decoy_mesh(decoy_rng_, cvrng, photos_), {}};
+      d.sphere = bounding_sphere(d.mesh);
+      meshes_[decoy_index()] = d.mesh;
+      decoy_ = std::move(d);
+    }
+    return *decoy_;
+  }
 
   ColorImage render(const Intrinsics& K, const std::vector<Placed>& objs, const Lighting& light) {
     std::vector<SceneObject> so;
@@ -512,7 +628,8 @@ void Generator::clutter(Rng& rng, const Intrinsics& K, double z0, double r0, glm
   for (int k = 0; k < n; ++k) {
     int m = rng.uniform_int(0, static_cast<int>(models_.size()) - 1);
     if (models_.size() > 1 && m == exclude) m = (m + 1) % static_cast<int>(models_.size());
-    const Model& mod = models_[static_cast<size_t>(m)];
+    if (decoy_chance()) m = static_cast<int>(decoy_index());  // the printed decoy instead
+    const Model& mod = m == static_cast<int>(decoy_index()) ? decoy() : models_[static_cast<size_t>(m)];
     const double rc = mod.sphere.radius;
     const bool front = rng.chance(0.35) && z0 - r0 - rc > 0.2 + rc;
     double z = 0;
@@ -736,12 +853,39 @@ Label Generator::make(int i, int cls, cv::Mat& bgr) {
     const float gain = static_cast<float>(print_rng.uniform(0.8, 1.2));
     meshes_[m].base_color_factor = glm::vec4(gain, gain, gain, 1.0f);
   }
+  // Printed decoys from a stream of their own too; without them (decoy_fraction 0) nothing draws
+  // from it, and the images are those of before the option.
+  decoy_rng_ = Rng(mix64(o_.seed ^ mix64(static_cast<uint64_t>(i) + 1) ^ 0x6465636f79ull));  // "decoy"
+  decoy_.reset();
   const Lighting light = random_lighting(rng);
   Intrinsics K;
   K.width = K.height = o_.size;
   Label lab;
   lab.cls = cls;
   std::vector<Placed> objs;
+  if (cls == 0 && decoy_chance()) {
+    // A printed decoy placed as a positive would be (distance, fill, centre jitter), alone: a
+    // window must not fire on a print that is none of the classes.
+    const Model& d = decoy();
+    const double z0 = rng.uniform(0.5, 1.5);
+    const glm::mat4 T0 = pose(d, random_rotation(rng), {0, 0, z0});
+    const glm::dvec4 nb = normalised_box(d, T0);
+    const double fill = rng.uniform(o_.fill_min, o_.fill_max);
+    const double F = fill * S / std::max(nb.z - nb.x, nb.w - nb.y);
+    const glm::dvec2 centre(S / 2 + rng.uniform(-1, 1) * o_.centre_jitter * S, S / 2 + rng.uniform(-1, 1) * o_.centre_jitter * S);
+    K.cam = {F, F, centre.x - 0.5 - F * 0.5 * (nb.x + nb.z), centre.y - 0.5 - F * 0.5 * (nb.y + nb.w)};
+    objs.push_back({decoy_index(), T0, false});
+    const ColorImage img = render(K, objs, light);
+    std::optional<Patch> p;
+    if (rng.chance(o_.patch_fraction)) {
+      const double h = 0.5 * fill * S;
+      p = patch(rng, cvrng, {centre.x - h, centre.y - h, centre.x + h, centre.y + h});
+    }
+    finish(rng, cvrng, img, K, light, p ? &*p : nullptr, bgr);
+    lab.fill = fill;
+    lab.decoy = true;
+    return lab;
+  }
   if (cls == 0) {
     K.cam = {S * rng.uniform(1.0, 2.5), 0, S / 2 - 0.5, S / 2 - 0.5};
     K.cam.fy = K.cam.fx;
@@ -889,8 +1033,8 @@ void make_train_data(const TrainDataOptions& o, const fs::path& out,
     models.push_back(std::move(m));
   }
   if (!(o.photo_fraction >= 0 && o.photo_fraction <= 1) || !(o.patch_fraction >= 0 && o.patch_fraction <= 1) ||
-      !(o.print_fraction >= 0 && o.print_fraction <= 1))
-    throw Error("training data: photo_fraction, patch_fraction and print_fraction must be in [0, 1]");
+      !(o.print_fraction >= 0 && o.print_fraction <= 1) || !(o.decoy_fraction >= 0 && o.decoy_fraction <= 1))
+    throw Error("training data: photo_fraction, patch_fraction, print_fraction and decoy_fraction must be in [0, 1]");
   std::vector<bool> printed;
   for (const Model& m : models) printed.push_back(o.print_fraction > 0 && uncoloured(m.mesh));
   std::vector<cv::Mat> photos;
@@ -914,7 +1058,7 @@ void make_train_data(const TrainDataOptions& o, const fs::path& out,
     if (!cv::imwrite((out / file).string(), bgr)) throw Error((out / file).string() + ": cannot write");
     char line[256];
     std::snprintf(line, sizeof line, "%s,%d,%d,%d,%d,%d,%d,%d,%.4f,%.4f,%s,%d\n", file.c_str(), lab.cls, lab.obj_id, lab.bin,
-                  lab.xmin, lab.ymin, lab.xmax, lab.ymax, lab.visib, lab.fill, lab.scene ? "scene" : "render",
+                  lab.xmin, lab.ymin, lab.xmax, lab.ymax, lab.visib, lab.fill, lab.scene ? "scene" : lab.decoy ? "decoy" : "render",
                   lab.scene ? lab.scene_id : -1);
     csv << line;
     if (progress) progress({i + 1, total});
@@ -935,6 +1079,7 @@ void make_train_data(const TrainDataOptions& o, const fs::path& out,
   j["photo_fraction"] = o.photos.empty() ? 0.0 : o.photo_fraction;
   j["patch_fraction"] = o.patch_fraction;
   j["print_fraction"] = o.print_fraction;
+  j["decoy_fraction"] = o.decoy_fraction;
   for (const fs::path& f : o.photos) j["photos"].push_back(f.string());
   if (!o.scenes.empty()) {
     j["scenes"] = o.scenes.string();  // as given (train_detector.sh gives a path relative to its run folder)

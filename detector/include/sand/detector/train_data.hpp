@@ -6,13 +6,14 @@
 //   DIR/dataset.json  {"generator", "size", "seed", "classes": [{"index", "obj_id", "name",
 //                      "model", "printed"}], "aspect_log2_centres", "fill": [min, max],
 //                      "centre_jitter", "per_class", "background", "images", "photo_fraction",
-//                      "patch_fraction", "print_fraction", ...}
+//                      "patch_fraction", "print_fraction", "decoy_fraction", ...}
 //   DIR/labels.csv    file,class,obj_id,aspect_bin,xmin,ymin,xmax,ymax,visib_fract,fill,source,scene
 //                     (class 0 = background, then obj_id = 0, aspect_bin = -1, box = -1; the box
 //                     is the main object's VISIBLE box in the box convention of sand/core/box.hpp,
 //                     pixel i inside when xmin <= i < xmax; fill = long side / S (of a
-//                     background: of its largest near-miss object, 0 if none); source = render
-//                     or scene, see `scenes` below; scene = the scene id a scene crop
+//                     background: of its largest near-miss object or its decoy, 0 if none); source =
+//                     render, decoy (a background holding a printed decoy, `decoy_fraction`
+//                     below) or scene, see `scenes` below; scene = the scene id a scene crop
 //                     was cut from, -1 for a rendered one: train.py holds out whole scenes)
 //   DIR/images/NNNNNN.png  8-bit sRGB colour
 //
@@ -127,6 +128,15 @@ struct TrainDataOptions {
   // print_fraction (0: the images of before the option). Such classes are marked "printed" in
   // dataset.json.
   double print_fraction = 0;
+  // Printed decoys: boxes (sides 3-25 cm) and solids of revolution (cans, cups, bottles 6-25 cm
+  // tall) that are none of the classes, wearing the same kind of print on a random base colour
+  // (decoy_mesh in train_data.cpp). In decoy_fraction of the rendered background images one
+  // stands alone where a positive would (distance, fill, centre jitter), and each clutter object
+  // of a rendered image is one with probability decoy_fraction: a print alone is then no evidence
+  // of a printed class (with prints but no decoys, the absent mustard bottle's class fired at c
+  // 0.63-0.69 on real clutter, docs/benchmarks.md). Drawn from a stream of their own; 0: the
+  // images of before the option.
+  double decoy_fraction = 0;
 };
 
 // The photographs at each place in turn: an image file itself, or every .jpg, .jpeg, .png and
