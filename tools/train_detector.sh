@@ -3,9 +3,7 @@
 # object set (the 14 real models: YCB-V ids 5 8 9 10 14 21, LM-O ids 101..112): renders the
 # training crops with `sand make-train-data` (35 % of the positives cropped from 300 synthetic
 # scenes of `sand make-scenes --seed 2`, a seed the benchmark (seed 1) and the tests do not use;
-# backgrounds and occluding patches from photographs, the models without colours of their own
-# printed in 3/4 of the rendered crops, printed boxes and bottles of no class among the
-# backgrounds and clutter), a held-out calibration set (another seed,
+# backgrounds and occluding patches from photographs), a held-out calibration set (another seed,
 # other photographs), then trains and calibrates with detector/train/train.py on the CPU
 # (Debian's /usr/bin/python3 with python3-torch). Deterministic given the seeds and the same torch
 # build. The JSON records the recipe below, the commit, the data folders (relative to the run
@@ -28,7 +26,7 @@ out=${1:-$root/assets/detector/sand_fcn.onnx}
 # "provenance" -> "recipe" against these lines; change both together by retraining) ---
 seed=1 size=128 per_class=2000 background=9000 width=0.125 epochs=12
 fill_min=0.55 fill_max=0.9 jitter=0.125
-scene_seed=2 scenes=300 scene_fraction=0.35 photo_fraction=0.7 patch_fraction=0.3 print_fraction=0.75 decoy_fraction=0.4
+scene_seed=2 scenes=300 scene_fraction=0.35 photo_fraction=0.7 patch_fraction=0.3
 calib_seed=7 calib_per_class=150 calib_background=1500
 # --- end recipe ---
 # Photographs (Debian packages, installed by tools/deps.sh --train; assets/ATTRIBUTION.md): the
@@ -60,15 +58,14 @@ echo "== sand make-train-data: $per_class crops per class ($scene_fraction of th
 "$build/sand/sand" make-train-data --out train_data --per-class "$per_class" --background "$background" \
   --size "$size" --seed "$seed" --scenes scenes --scene-fraction "$scene_fraction" \
   --fill-min "$fill_min" --fill-max "$fill_max" --jitter "$jitter" \
-  --photos "${train_photos[@]}" --photo-fraction "$photo_fraction" --patch-fraction "$patch_fraction" \
-  --print-fraction "$print_fraction" --decoy-fraction "$decoy_fraction"
+  --photos "${train_photos[@]}" --photo-fraction "$photo_fraction" --patch-fraction "$patch_fraction"
 echo "== sand make-train-data (calibration, held out): $calib_per_class per class + $calib_background backgrounds, seed $calib_seed, other photographs -> $run/calib_data"
 "$build/sand/sand" make-train-data --out calib_data --per-class "$calib_per_class" --background "$calib_background" \
   --size "$size" --seed "$calib_seed" --fill-min "$fill_min" --fill-max "$fill_max" --jitter "$jitter" --photos "${calib_photos[@]}" --photo-fraction "$photo_fraction" \
-  --patch-fraction "$patch_fraction" --print-fraction "$print_fraction" --decoy-fraction "$decoy_fraction" --quiet
-recipe=$(printf '{"seed": "%s", "size": "%s", "per_class": "%s", "background": "%s", "width": "%s", "epochs": "%s", "fill_min": "%s", "fill_max": "%s", "jitter": "%s", "scene_seed": "%s", "scenes": "%s", "scene_fraction": "%s", "photo_fraction": "%s", "patch_fraction": "%s", "print_fraction": "%s", "decoy_fraction": "%s", "calib_seed": "%s", "calib_per_class": "%s", "calib_background": "%s"}' \
+  --patch-fraction "$patch_fraction" --quiet
+recipe=$(printf '{"seed": "%s", "size": "%s", "per_class": "%s", "background": "%s", "width": "%s", "epochs": "%s", "fill_min": "%s", "fill_max": "%s", "jitter": "%s", "scene_seed": "%s", "scenes": "%s", "scene_fraction": "%s", "photo_fraction": "%s", "patch_fraction": "%s", "calib_seed": "%s", "calib_per_class": "%s", "calib_background": "%s"}' \
   "$seed" "$size" "$per_class" "$background" "$width" "$epochs" "$fill_min" "$fill_max" "$jitter" "$scene_seed" "$scenes" "$scene_fraction" \
-  "$photo_fraction" "$patch_fraction" "$print_fraction" "$decoy_fraction" "$calib_seed" "$calib_per_class" "$calib_background")
+  "$photo_fraction" "$patch_fraction" "$calib_seed" "$calib_per_class" "$calib_background")
 echo "== train.py: width $width, $epochs epochs, AdamW, calibrated on calib_data -> $out"
 /usr/bin/python3 "$root/detector/train/train.py" --data train_data --calib calib_data --out "$out" --width "$width" \
   --epochs "$epochs" --optimizer adam --dropout 0.1 --seed "$seed" --threads "${SAND_TRAIN_THREADS:-$(nproc)}" \

@@ -358,196 +358,6 @@ cv::Mat photo_crop(const cv::Mat& photo, int S, Rng& rng) {
   return f;
 }
 
-// --- prints on models without colours -------------------------------------------------------
-
-// True when the mesh has no colours of its own: no texture (or no uvs to sample one) and no
-// vertex colours, so that what it looks like is a single base colour (the bundled gelatin box and
-// mustard bottle), while the real object is printed.
-bool uncoloured(const Mesh& m) {
-  return (!m.base_color_texture || m.uvs.empty()) && m.colors.empty();
-}
-
-// Uvs for a mesh without any: each vertex projected along the bounding box's shortest axis onto
-// the other two, normalised to [0, 1] (a print then shows on the two large faces of a box and
-// smeared along the sides).
-std::vector<glm::vec2> planar_uvs(const Mesh& m) {
-  glm::vec3 lo(1e30f), hi(-1e30f);
-  for (const glm::vec3& p : m.positions) lo = glm::min(lo, p), hi = glm::max(hi, p);
-  const glm::vec3 e = glm::max(hi - lo, glm::vec3(1e-9f));
-  const int k = e.x <= e.y && e.x <= e.z ? 0 : (e.y <= e.z ? 1 : 2), a = (k + 1) % 3, b = (k + 2) % 3;
-  std::vector<glm::vec2> uv;
-  uv.reserve(m.positions.size());
-  for (const glm::vec3& p : m.positions) uv.emplace_back((p[a] - lo[a]) / e[a], (p[b] - lo[b]) / e[b]);
-  return uv;
-}
-
-// A printed surface (TrainDataOptions::print_fraction) for a model of base colour `base` (linear
-// RGB): a kPrintSide square texture of that colour under 0-4 blocks of other colours (a third of
-// them white, as packaging often is), 3-40 lines of text in OpenCV's Hershey fonts, 4-28 px high,
-// dark, white or coloured, and with photographs in 40 % of them a picture blended into a block.
-// The base colour stays the ground: with a fifth of the prints a whole photograph or procedural
-// texture instead (the first recipe tried, docs/benchmarks.md), the mustard bottle's class fired
-// at c 0.63 on the carpet of real frame 1.
-constexpr int kPrintSide = 256;
-
-Texture print_texture(const glm::vec4& base, Rng& rng, cv::RNG& cvrng, const std::vector<cv::Mat>& photos) {
-  const int N = kPrintSide;
-  const auto srgb = [](float l) { return 255.0f * linear_to_srgb(l); };
-  const cv::Vec3f base_bgr(srgb(base.b), srgb(base.g), srgb(base.r));
-  cv::Mat t(N, N, CV_32FC3, cv::Scalar(base_bgr[0], base_bgr[1], base_bgr[2]));
-  const auto colour = [&]() -> cv::Scalar {
-    const double kind = rng.uniform();
-    if (kind < 0.35) { const double v = rng.uniform(0, 60); return {v, v, v}; }         // dark ink
-    if (kind < 0.6) { const double v = rng.uniform(215, 255); return {v, v, v}; }       // white
-    if (kind < 0.75) return {base_bgr[0], base_bgr[1], base_bgr[2]};                    // the base colour
-    const cv::Vec3f c = random_colour(rng);
-    return {c[0], c[1], c[2]};
-  };
-  const auto rect = [&] {
-    const int w = static_cast<int>(rng.uniform(0.1, 0.9) * N), h = static_cast<int>(rng.uniform(0.1, 0.9) * N);
-    const int x = rng.uniform_int(0, N - w), y = rng.uniform_int(0, N - h);
-    return cv::Rect(x, y, w, h);
-  };
-  const int blocks = rng.uniform_int(0, 4);
-  for (int i = 0; i < blocks; ++i) {
-    const cv::Scalar c = rng.chance(1.0 / 3) ? cv::Scalar(245, 245, 245) : colour();
-    cv::rectangle(t, rect(), c, cv::FILLED);
-  }
-  if (!photos.empty() && rng.chance(0.4)) {
-    const cv::Rect r = rect();
-    const cv::Mat pic = photo_crop(photos[static_cast<size_t>(rng.uniform_int(0, static_cast<int>(photos.size()) - 1))], N, rng);
-    const double a = rng.uniform(0.5, 1.0);
-    cv::Mat roi = t(r), part;
-    cv::resize(pic, part, r.size(), 0, 0, cv::INTER_AREA);
-    cv::addWeighted(roi, 1 - a, part, a, 0, roi);
-  }
-  static constexpr const char kChars[] = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789 %.,-/";
-  const int lines = rng.uniform_int(3, 40);
-  const int fonts[] = {cv::FONT_HERSHEY_SIMPLEX, cv::FONT_HERSHEY_PLAIN, cv::FONT_HERSHEY_DUPLEX, cv::FONT_HERSHEY_COMPLEX,
-                       cv::FONT_HERSHEY_TRIPLEX, cv::FONT_HERSHEY_SCRIPT_SIMPLEX};
-  for (int i = 0; i < lines; ++i) {
-    std::string text(static_cast<size_t>(rng.uniform_int(2, 24)), ' ');
-    for (char& ch : text) ch = kChars[rng.uniform_int(0, static_cast<int>(sizeof kChars) - 2)];
-    const int font = fonts[rng.uniform_int(0, 5)];
-    const double height = rng.uniform(4, 28);
-    const double scale = height / 22.0;  // Hershey capitals are about 22 px high at scale 1
-    const int thick = std::max(1, static_cast<int>(std::lround(scale * rng.uniform(1, 3))));
-    cv::putText(t, text, cv::Point(rng.uniform_int(-N / 4, N - 8), rng.uniform_int(8, N + 8)), font, scale, colour(), thick, cv::LINE_AA);
-  }
-  cv::Mat grain(N, N, CV_32FC3);
-  cvrng.fill(grain, cv::RNG::NORMAL, 0.0, rng.uniform(0, 8));
-  t += grain;
-  Texture tex;
-  tex.width = tex.height = N;
-  tex.rgba.resize(static_cast<size_t>(N) * N * 4);
-  for (int y = 0; y < N; ++y)
-    for (int x = 0; x < N; ++x) {
-      const cv::Vec3f& c = t.at<cv::Vec3f>(y, x);
-      uint8_t* o = &tex.rgba[(static_cast<size_t>(y) * N + x) * 4];
-      for (int k = 0; k < 3; ++k) o[k] = cv::saturate_cast<uint8_t>(c[2 - k]);
-      o[3] = 255;
-    }
-  return tex;
-}
-
-// --- printed decoys: boxes and bottles of no class ----------------------------------------------
-
-// A closed box of sides a x b x c (metres) centred on the origin, 4 vertices per face so that each
-// face shows the whole print (uvs 0-1), counter-clockwise seen from outside, no normals (the
-// renderer's face normals are the box's).
-Mesh decoy_box(double a, double b, double c) {
-  Mesh m;
-  m.name = "decoy_box";
-  const glm::vec3 h(static_cast<float>(a / 2), static_cast<float>(b / 2), static_cast<float>(c / 2));
-  for (int axis = 0; axis < 3; ++axis)
-    for (const float sgn : {1.0f, -1.0f}) {
-      const int u = (axis + 1) % 3, v = (axis + 2) % 3;
-      const uint32_t base = static_cast<uint32_t>(m.positions.size());
-      const glm::vec2 corners[4] = {{-1, -1}, {1, -1}, {1, 1}, {-1, 1}};
-      for (const glm::vec2& q : corners) {
-        glm::vec3 p(0.0f);
-        p[axis] = sgn * h[axis];
-        // Seen from outside along +axis, (u, v) is counter-clockwise; along -axis mirror u.
-        p[u] = sgn * q.x * h[u];
-        p[v] = q.y * h[v];
-        m.positions.push_back(p);
-        m.uvs.emplace_back(0.5f * (q.x + 1), 0.5f * (1 - q.y));
-      }
-      for (const uint32_t k : {0u, 1u, 2u, 0u, 2u, 3u}) m.indices.push_back(base + k);
-    }
-  return m;
-}
-
-// A closed solid of revolution about z through the profile (z, r) (z rising, r > 0), kDecoySides
-// sides: the side wears the print once around (u = angle, v = height), each cap a disc of it.
-constexpr int kDecoySides = 32;
-
-Mesh decoy_revolution(const std::vector<glm::dvec2>& profile) {
-  Mesh m;
-  m.name = "decoy_bottle";
-  const int n = kDecoySides;
-  const double z0 = profile.front().x, z1 = profile.back().x;
-  for (size_t i = 0; i < profile.size(); ++i)
-    for (int j = 0; j <= n; ++j) {
-      const double th = 6.283185307179586 * j / n;
-      m.positions.emplace_back(profile[i].y * std::cos(th), profile[i].y * std::sin(th), profile[i].x);
-      m.uvs.emplace_back(static_cast<float>(j) / n, static_cast<float>((z1 - profile[i].x) / (z1 - z0)));
-    }
-  const auto at = [&](size_t i, int j) { return static_cast<uint32_t>(i * (n + 1) + static_cast<size_t>(j)); };
-  for (size_t i = 0; i + 1 < profile.size(); ++i)
-    for (int j = 0; j < n; ++j)
-      for (const uint32_t k : {at(i, j), at(i, j + 1), at(i + 1, j + 1), at(i, j), at(i + 1, j + 1), at(i + 1, j)})
-        m.indices.push_back(k);
-  for (const bool top : {false, true}) {
-    const size_t ring = top ? profile.size() - 1 : 0;
-    const double z = profile[ring].x, r = profile[ring].y;
-    const uint32_t centre = static_cast<uint32_t>(m.positions.size());
-    m.positions.emplace_back(0.0f, 0.0f, static_cast<float>(z));
-    m.uvs.emplace_back(0.5f, 0.5f);
-    for (int j = 0; j <= n; ++j) {
-      const double th = 6.283185307179586 * j / n;
-      m.positions.emplace_back(r * std::cos(th), r * std::sin(th), z);
-      m.uvs.emplace_back(static_cast<float>(0.5 + 0.5 * std::cos(th)), static_cast<float>(0.5 + 0.5 * std::sin(th)));
-    }
-    for (int j = 0; j < n; ++j) {
-      const uint32_t a = centre + 1 + static_cast<uint32_t>(j), b = a + 1;
-      for (const uint32_t k : top ? std::array<uint32_t, 3>{centre, a, b} : std::array<uint32_t, 3>{centre, b, a})
-        m.indices.push_back(k);
-    }
-  }
-  return m;
-}
-
-// A printed decoy (TrainDataOptions::decoy_fraction): half of them a box of sides 3-25 cm
-// (log-uniform each), half a solid of revolution 6-25 cm tall: a can (one radius), a cup (top and
-// bottom radii apart) or a bottle (a body, a shoulder and a neck 0.25-0.6 of the body's radius),
-// body radius 2-6 cm. It wears print_texture on a random base colour, like the printed models.
-Mesh decoy_mesh(Rng& rng, cv::RNG& cvrng, const std::vector<cv::Mat>& photos) {
-  const auto logu = [&](double a, double b) { return std::exp(rng.uniform(std::log(a), std::log(b))); };
-  Mesh m;
-  if (rng.chance(0.5)) {
-    m = decoy_box(logu(0.03, 0.25), logu(0.03, 0.25), logu(0.03, 0.25));
-  } else {
-    const double h = rng.uniform(0.06, 0.25), r = rng.uniform(0.02, 0.06), kind = rng.uniform();
-    std::vector<glm::dvec2> profile;
-    if (kind < 1.0 / 3) {
-      profile = {{0, r}, {h, r}};
-    } else if (kind < 2.0 / 3) {
-      profile = {{0, r * rng.uniform(0.6, 1.0)}, {h, r}};
-    } else {
-      const double neck = r * rng.uniform(0.25, 0.6), body = h * rng.uniform(0.45, 0.7), shoulder = rng.uniform(0.1, 0.25) * h;
-      profile = {{0, r}, {body, r}, {std::min(body + shoulder, 0.92 * h), neck}, {h, neck}};
-    }
-    m = decoy_revolution(profile);
-  }
-  const cv::Vec3f c = random_colour(rng);
-  const glm::vec4 base(srgb_to_linear(c[2] / 255.0f), srgb_to_linear(c[1] / 255.0f), srgb_to_linear(c[0] / 255.0f), 1.0f);
-  m.base_color_texture = print_texture(base, rng, cvrng, photos);
-  const float gain = static_cast<float>(rng.uniform(0.8, 1.2));
-  m.base_color_factor = glm::vec4(gain, gain, gain, 1.0f);
-  return m;
-}
-
 // --- one image --------------------------------------------------------------------------------
 
 struct Placed {
@@ -567,7 +377,6 @@ struct Label {
   int cls = 0, obj_id = 0, bin = -1;
   int xmin = -1, ymin = -1, xmax = -1, ymax = -1;
   double visib = 0, fill = 0;
-  bool decoy = false;  // a background image whose centre holds a printed decoy
 };
 
 class Generator {
@@ -575,8 +384,6 @@ class Generator {
   Generator(const TrainDataOptions& o, std::vector<Model> models, std::vector<cv::Mat> photos)
       : o_(o), models_(std::move(models)), photos_(std::move(photos)) {
     for (const Model& m : models_) meshes_.push_back(m.mesh);
-    // The decoy's slot, after the classes (decoy_index()); its mesh is made anew per image.
-    if (o_.decoy_fraction > 0) meshes_.push_back(decoy_box(0.1, 0.1, 0.1));
   }
 
   // Renders image `i` of class `cls` (0 = background) into `bgr`; returns its label.
@@ -587,21 +394,6 @@ class Generator {
   std::vector<Model> models_;
   std::vector<Mesh> meshes_;  // colour factors jittered per image
   std::vector<cv::Mat> photos_;
-  // Printed decoys (decoy_fraction): the image's stream for them, and its decoy once made.
-  Rng decoy_rng_{0};
-  std::optional<Model> decoy_;
-  uint32_t decoy_index() const { return static_cast<uint32_t>(models_.size()); }
-  bool decoy_chance() { return o_.decoy_fraction > 0 && decoy_rng_.chance(o_.decoy_fraction); }
-  const Model& decoy() {
-    if (!decoy_) {
-      cv::RNG cvrng(decoy_rng_.next());
-      Model d{decoy_mesh(decoy_rng_, cvrng, photos_), {}};
-      d.sphere = bounding_sphere(d.mesh);
-      meshes_[decoy_index()] = d.mesh;
-      decoy_ = std::move(d);
-    }
-    return *decoy_;
-  }
 
   ColorImage render(const Intrinsics& K, const std::vector<Placed>& objs, const Lighting& light) {
     std::vector<SceneObject> so;
@@ -628,8 +420,7 @@ void Generator::clutter(Rng& rng, const Intrinsics& K, double z0, double r0, glm
   for (int k = 0; k < n; ++k) {
     int m = rng.uniform_int(0, static_cast<int>(models_.size()) - 1);
     if (models_.size() > 1 && m == exclude) m = (m + 1) % static_cast<int>(models_.size());
-    if (decoy_chance()) m = static_cast<int>(decoy_index());  // the printed decoy instead
-    const Model& mod = m == static_cast<int>(decoy_index()) ? decoy() : models_[static_cast<size_t>(m)];
+    const Model& mod = models_[static_cast<size_t>(m)];
     const double rc = mod.sphere.radius;
     const bool front = rng.chance(0.35) && z0 - r0 - rc > 0.2 + rc;
     double z = 0;
@@ -839,53 +630,12 @@ Label Generator::make(int i, int cls, cv::Mat& bgr) {
     meshes_[m].base_color_factor = models_[m].mesh.base_color_factor;
     for (int c = 0; c < 3; ++c) meshes_[m].base_color_factor[c] *= static_cast<float>(rng.uniform(0.8, 1.2));
   }
-  // Models without colours of their own are printed in print_fraction of the images, drawn from
-  // a stream of their own: the poses, lights, backgrounds and camera are those without prints.
-  Rng print_rng(mix64(o_.seed ^ mix64(static_cast<uint64_t>(i) + 1) ^ 0x7072696e74ull));  // "print"
-  cv::RNG print_cvrng(print_rng.next());
-  for (size_t m = 0; m < models_.size(); ++m) {
-    if (!uncoloured(models_[m].mesh)) continue;
-    meshes_[m].base_color_texture.reset();
-    meshes_[m].uvs = models_[m].mesh.uvs;
-    if (!print_rng.chance(o_.print_fraction)) continue;
-    meshes_[m].base_color_texture = print_texture(meshes_[m].base_color_factor, print_rng, print_cvrng, photos_);
-    if (meshes_[m].uvs.empty()) meshes_[m].uvs = planar_uvs(meshes_[m]);
-    const float gain = static_cast<float>(print_rng.uniform(0.8, 1.2));
-    meshes_[m].base_color_factor = glm::vec4(gain, gain, gain, 1.0f);
-  }
-  // Printed decoys from a stream of their own too; without them (decoy_fraction 0) nothing draws
-  // from it, and the images are those of before the option.
-  decoy_rng_ = Rng(mix64(o_.seed ^ mix64(static_cast<uint64_t>(i) + 1) ^ 0x6465636f79ull));  // "decoy"
-  decoy_.reset();
   const Lighting light = random_lighting(rng);
   Intrinsics K;
   K.width = K.height = o_.size;
   Label lab;
   lab.cls = cls;
   std::vector<Placed> objs;
-  if (cls == 0 && decoy_chance()) {
-    // A printed decoy placed as a positive would be (distance, fill, centre jitter), alone: a
-    // window must not fire on a print that is none of the classes.
-    const Model& d = decoy();
-    const double z0 = rng.uniform(0.5, 1.5);
-    const glm::mat4 T0 = pose(d, random_rotation(rng), {0, 0, z0});
-    const glm::dvec4 nb = normalised_box(d, T0);
-    const double fill = rng.uniform(o_.fill_min, o_.fill_max);
-    const double F = fill * S / std::max(nb.z - nb.x, nb.w - nb.y);
-    const glm::dvec2 centre(S / 2 + rng.uniform(-1, 1) * o_.centre_jitter * S, S / 2 + rng.uniform(-1, 1) * o_.centre_jitter * S);
-    K.cam = {F, F, centre.x - 0.5 - F * 0.5 * (nb.x + nb.z), centre.y - 0.5 - F * 0.5 * (nb.y + nb.w)};
-    objs.push_back({decoy_index(), T0, false});
-    const ColorImage img = render(K, objs, light);
-    std::optional<Patch> p;
-    if (rng.chance(o_.patch_fraction)) {
-      const double h = 0.5 * fill * S;
-      p = patch(rng, cvrng, {centre.x - h, centre.y - h, centre.x + h, centre.y + h});
-    }
-    finish(rng, cvrng, img, K, light, p ? &*p : nullptr, bgr);
-    lab.fill = fill;
-    lab.decoy = true;
-    return lab;
-  }
   if (cls == 0) {
     K.cam = {S * rng.uniform(1.0, 2.5), 0, S / 2 - 0.5, S / 2 - 0.5};
     K.cam.fy = K.cam.fx;
@@ -1032,11 +782,8 @@ void make_train_data(const TrainDataOptions& o, const fs::path& out,
     m.sphere = bounding_sphere(m.mesh);
     models.push_back(std::move(m));
   }
-  if (!(o.photo_fraction >= 0 && o.photo_fraction <= 1) || !(o.patch_fraction >= 0 && o.patch_fraction <= 1) ||
-      !(o.print_fraction >= 0 && o.print_fraction <= 1) || !(o.decoy_fraction >= 0 && o.decoy_fraction <= 1))
-    throw Error("training data: photo_fraction, patch_fraction, print_fraction and decoy_fraction must be in [0, 1]");
-  std::vector<bool> printed;
-  for (const Model& m : models) printed.push_back(o.print_fraction > 0 && uncoloured(m.mesh));
+  if (!(o.photo_fraction >= 0 && o.photo_fraction <= 1) || !(o.patch_fraction >= 0 && o.patch_fraction <= 1))
+    throw Error("training data: photo_fraction and patch_fraction must be in [0, 1]");
   std::vector<cv::Mat> photos;
   for (const fs::path& f : o.photos) photos.push_back(read_photo(f));
   Generator gen(o, std::move(models), std::move(photos));
@@ -1058,7 +805,7 @@ void make_train_data(const TrainDataOptions& o, const fs::path& out,
     if (!cv::imwrite((out / file).string(), bgr)) throw Error((out / file).string() + ": cannot write");
     char line[256];
     std::snprintf(line, sizeof line, "%s,%d,%d,%d,%d,%d,%d,%d,%.4f,%.4f,%s,%d\n", file.c_str(), lab.cls, lab.obj_id, lab.bin,
-                  lab.xmin, lab.ymin, lab.xmax, lab.ymax, lab.visib, lab.fill, lab.scene ? "scene" : lab.decoy ? "decoy" : "render",
+                  lab.xmin, lab.ymin, lab.xmax, lab.ymax, lab.visib, lab.fill, lab.scene ? "scene" : "render",
                   lab.scene ? lab.scene_id : -1);
     csv << line;
     if (progress) progress({i + 1, total});
@@ -1078,8 +825,6 @@ void make_train_data(const TrainDataOptions& o, const fs::path& out,
   j["renderer"] = "cpu_render_color";
   j["photo_fraction"] = o.photos.empty() ? 0.0 : o.photo_fraction;
   j["patch_fraction"] = o.patch_fraction;
-  j["print_fraction"] = o.print_fraction;
-  j["decoy_fraction"] = o.decoy_fraction;
   for (const fs::path& f : o.photos) j["photos"].push_back(f.string());
   if (!o.scenes.empty()) {
     j["scenes"] = o.scenes.string();  // as given (train_detector.sh gives a path relative to its run folder)
@@ -1087,8 +832,7 @@ void make_train_data(const TrainDataOptions& o, const fs::path& out,
   }
   for (int k = 0; k < K; ++k)
     j["classes"].push_back({{"index", k + 1}, {"obj_id", o.objects[static_cast<size_t>(k)].obj_id},
-                            {"name", o.objects[static_cast<size_t>(k)].name}, {"model", o.objects[static_cast<size_t>(k)].model.string()},
-                            {"printed", static_cast<bool>(printed[static_cast<size_t>(k)])}});
+                            {"name", o.objects[static_cast<size_t>(k)].name}, {"model", o.objects[static_cast<size_t>(k)].model.string()}});
   std::ofstream(out / "dataset.json") << j.dump(1) << "\n";
 }
 

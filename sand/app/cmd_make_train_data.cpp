@@ -81,8 +81,6 @@ void register_make_train_data(CLI::App& app) {
   cmd->add_option("--photos", a->photos, "Photographs (image files, or folders searched recursively for .jpg .jpeg .png and GIMP .pat textures) for backgrounds and occluding patches, e.g. /usr/share/backgrounds/mate (repeatable; default none: procedural backgrounds only)");
   cmd->add_option("--photo-fraction", a->options.photo_fraction, "With --photos: the fraction of backgrounds that are photograph crops (the rest procedural)")->capture_default_str();
   cmd->add_option("--patch-fraction", a->options.patch_fraction, "The fraction of images with an elliptic textured patch occluding the object (or the background image); the object keeps 60 % of its pixels")->capture_default_str();
-  cmd->add_option("--print-fraction", a->options.print_fraction, "The fraction of rendered images in which each model without colours of its own (no texture, no vertex colours) wears a random print (its colour under blocks of colour, text and a picture), so that its class is learned from the shape; 0 = never")->capture_default_str();
-  cmd->add_option("--decoy-fraction", a->options.decoy_fraction, "The fraction of rendered backgrounds that hold, where an object would be, a printed box or bottle of no class (and the chance that each clutter object of a rendered image is one), so that a print alone is no evidence of a class; 0 = none")->capture_default_str();
   cmd->add_flag("--quiet", a->quiet, "No progress line on stderr");
   cmd->callback([a] { run_make_train_data(*a); });
 }

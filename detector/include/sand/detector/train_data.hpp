@@ -4,24 +4,21 @@
 // as a detection window expects (background), in the layout detector/train/train.py reads:
 //
 //   DIR/dataset.json  {"generator", "size", "seed", "classes": [{"index", "obj_id", "name",
-//                      "model", "printed"}], "aspect_log2_centres", "fill": [min, max],
-//                      "centre_jitter", "per_class", "background", "images", "photo_fraction",
-//                      "patch_fraction", "print_fraction", "decoy_fraction", ...}
+//                      "model"}], "aspect_log2_centres", "fill": [min, max], "centre_jitter",
+//                      "per_class", "background", "images"}
 //   DIR/labels.csv    file,class,obj_id,aspect_bin,xmin,ymin,xmax,ymax,visib_fract,fill,source,scene
 //                     (class 0 = background, then obj_id = 0, aspect_bin = -1, box = -1; the box
 //                     is the main object's VISIBLE box in the box convention of sand/core/box.hpp,
 //                     pixel i inside when xmin <= i < xmax; fill = long side / S (of a
-//                     background: of its largest near-miss object or its decoy, 0 if none); source =
-//                     render, decoy (a background holding a printed decoy, `decoy_fraction`
-//                     below) or scene, see `scenes` below; scene = the scene id a scene crop
+//                     background: of its largest near-miss object, 0 if none); source = render
+//                     or scene, see `scenes` below; scene = the scene id a scene crop
 //                     was cut from, -1 for a rendered one: train.py holds out whole scenes)
 //   DIR/images/NNNNNN.png  8-bit sRGB colour
 //
 // A positive: the object at a uniform random rotation, 0.5-1.5 m away, the camera's focal length
 // and principal point set so that its projected box has its long side f x S, f ~ U[fill_min,
 // fill_max], centred on the crop centre within +- centre_jitter x S; random ambient and 1-2
-// directional lights of random colour, the object's colours scaled by U[0.8, 1.2] per channel
-// (a model without colours of its own printed instead in print_fraction of the images),
+// directional lights of random colour, the object's colours scaled by U[0.8, 1.2] per channel,
 // Blinn-Phong highlights (from the rendered depth's normals) on half of them; 0-3 other objects as
 // clutter behind it and, with probability 0.35 each, in front of it partly occluding it; with
 // probability patch_fraction an elliptic patch of photograph (or procedural texture) occluding
@@ -118,25 +115,6 @@ struct TrainDataOptions {
   std::vector<std::filesystem::path> photos;
   double photo_fraction = 0.7;  // of the backgrounds, when there are photos
   double patch_fraction = 0.3;  // of the images, an occluding textured patch
-  // Of the rendered images, the fraction in which each model without colours of its own (no
-  // texture, no vertex colours: the bundled gelatin box and mustard bottle, one flat colour each
-  // while the real objects are printed boxes and bottles) wears a random print on its uvs (planar
-  // uvs where it has none): its base colour under blocks of colour, lines of text and, with
-  // photographs, a picture (print_texture in train_data.cpp). Its class is then learned from the
-  // shape rather than from a colour the real object does not have. The prints are drawn from a
-  // stream of their own, so an image's poses, lights, backgrounds and camera do not depend on
-  // print_fraction (0: the images of before the option). Such classes are marked "printed" in
-  // dataset.json.
-  double print_fraction = 0;
-  // Printed decoys: boxes (sides 3-25 cm) and solids of revolution (cans, cups, bottles 6-25 cm
-  // tall) that are none of the classes, wearing the same kind of print on a random base colour
-  // (decoy_mesh in train_data.cpp). In decoy_fraction of the rendered background images one
-  // stands alone where a positive would (distance, fill, centre jitter), and each clutter object
-  // of a rendered image is one with probability decoy_fraction: a print alone is then no evidence
-  // of a printed class (with prints but no decoys, the absent mustard bottle's class fired at c
-  // 0.63-0.69 on real clutter, docs/benchmarks.md). Drawn from a stream of their own; 0: the
-  // images of before the option.
-  double decoy_fraction = 0;
 };
 
 // The photographs at each place in turn: an image file itself, or every .jpg, .jpeg, .png and
