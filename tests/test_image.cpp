@@ -148,6 +148,17 @@ TEST_CASE("image: other formats, truncated headers, missing files and folders ar
   }
   std::string exr = encoded(".exr", cv::Mat(23, 37, CV_32FC1, cv::Scalar::all(1)));
   CHECK(header_error(exr.substr(0, 12)).find("OpenEXR header ends inside") != std::string::npos);
+  // A second dataWindow (OpenEXR keeps the last of a repeated attribute): refused, whatever the
+  // first one says.
+  {
+    const std::string key("dataWindow\0box2i\0", 17);
+    const size_t at = exr.find(key);
+    REQUIRE(at != std::string::npos);
+    std::string twice = exr;
+    twice.insert(at + key.size() + 4 + 16, exr.substr(at, key.size() + 4 + 16));
+    CHECK(header_of(exr).width == 37);
+    CHECK(header_error(twice).find("OpenEXR header gives dataWindow twice") != std::string::npos);
+  }
   const fs::path dir = sand::test::temp_dir("image_errors");
   CHECK(error_of([&] { (void)sand::read_image(dir / "none.png", cv::IMREAD_COLOR); }) == (dir / "none.png").string() + ": no such file");
   CHECK(error_of([&] { (void)sand::read_image(dir, cv::IMREAD_COLOR); }).find("is a folder, not an image") != std::string::npos);

@@ -5,6 +5,7 @@
 #include <cstring>
 #include <fstream>
 #include <iterator>
+#include <optional>
 #include <vector>
 
 #include <opencv2/imgcodecs.hpp>
@@ -104,7 +105,9 @@ ImageHeader tiff(const Bytes& b, const std::string& name) {
 }
 
 // OpenEXR: after magic and version, attributes (name\0 type\0 size value) up to an empty name;
-// "dataWindow" (box2i: xMin, yMin, xMax, yMax, little-endian int32) gives the size.
+// "dataWindow" (box2i: xMin, yMin, xMax, yMax, little-endian int32), given once, gives the size.
+// Every attribute is read: OpenEXR keeps the last of a repeated attribute, so a second
+// dataWindow would be the size the decoder allocates for (as a repeated TIFF tag, above).
 ImageHeader exr(const Bytes& b, const std::string& name) {
   size_t at = 8;
   const auto cstr = [&](size_t& pos) {
@@ -113,6 +116,7 @@ ImageHeader exr(const Bytes& b, const std::string& name) {
     if (pos >= b.n) bad(name, "OpenEXR", "ends inside an attribute name");
     return std::string(reinterpret_cast<const char*>(b.p + start), pos++ - start);
   };
+  std::optional<ImageHeader> found;
   while (true) {
     const std::string attr = cstr(at);
     if (attr.empty()) break;
@@ -122,15 +126,17 @@ ImageHeader exr(const Bytes& b, const std::string& name) {
     at += 4;
     if (!b.has(at, size)) bad(name, "OpenEXR", "attribute \"" + printable(attr) + "\" runs past the end of the file");
     if (attr == "dataWindow") {
+      if (found) bad(name, "OpenEXR", "gives dataWindow twice");
       if (type != "box2i" || size != 16) bad(name, "OpenEXR", "dataWindow is not a box2i");
       const auto i32 = [&](size_t k) { return static_cast<long long>(static_cast<int32_t>(b.le(at + 4 * k, 4))); };
       const long long w = i32(2) - i32(0) + 1, h = i32(3) - i32(1) + 1;
       if (w < 1 || h < 1) bad(name, "OpenEXR", "dataWindow is empty");
-      return {"OpenEXR", to_int(w), to_int(h)};
+      found = ImageHeader{"OpenEXR", to_int(w), to_int(h)};
     }
     at += size;
   }
-  bad(name, "OpenEXR", "has no dataWindow");
+  if (!found) bad(name, "OpenEXR", "has no dataWindow");
+  return *found;
 }
 
 }  // namespace
