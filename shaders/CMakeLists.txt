@@ -1,5 +1,6 @@
 sand_add_shaders(TARGET sand_shaders SOURCES
   render_depth.vert
+  render_ids.vert
   render_color.vert
   render_color.frag
   render_ids.frag

@@ -329,3 +329,35 @@ TEST_CASE("tile renderer: closedness decides culling per mesh") {
   }
   CHECK(test::gpu().validation_errors() == 0);
 }
+
+TEST_CASE("tile renderer: every triangle leads with a vertex of its own (provoking_layout)") {
+  // The real LODs, and four triangles on three vertices (a double-sided sheet twice over), where
+  // the triangles that start with an earlier one's first vertex need a copy of it.
+  Mesh sheet;
+  sheet.positions = {{0, 0, 0}, {0.05f, 0, 0}, {0, 0.05f, 0}};
+  sheet.indices = {0, 1, 2, 0, 2, 1, 1, 2, 0, 2, 1, 0};
+  std::vector<Mesh> meshes = lod_meshes();
+  meshes.push_back(sheet);
+  for (const Mesh& mesh : meshes) {
+    CAPTURE(mesh.name);
+    const ProvokingMesh p = provoking_layout(mesh);
+    REQUIRE(p.indices.size() == mesh.indices.size());
+    REQUIRE(p.triangle_ids.size() == p.positions.size());
+    REQUIRE(p.positions.size() >= mesh.positions.size());
+    std::vector<int> leads(p.positions.size(), 0);
+    for (size_t t = 0; t < mesh.triangle_count(); ++t) {
+      const uint32_t* a = &mesh.indices[3 * t];
+      const uint32_t* b = &p.indices[3 * t];
+      for (int r = 0; r < 3; ++r) CHECK(p.positions[b[r]] == mesh.positions[a[r]]);  // the same corners, in order
+      CHECK(b[1] == a[1]);
+      CHECK(b[2] == a[2]);
+      CHECK(p.triangle_ids[b[0]] == t + 1);  // the first vertex names this triangle ...
+      ++leads[b[0]];
+    }
+    for (int n : leads) CHECK(n <= 1);  // ... and leads no other
+    MESSAGE(mesh.name, ": ", mesh.triangle_count(), " triangles, ", mesh.positions.size(), " vertices -> ",
+            p.positions.size());
+  }
+  const ProvokingMesh f = provoking_layout(sheet);
+  CHECK(f.positions.size() == 4);  // 0, 1, 2 lead triangles 0, 2, 3; triangle 1 starts with 0 too: a copy
+}

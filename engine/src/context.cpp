@@ -225,9 +225,6 @@ Context::Context(const ContextOptions& options) : options_(options), counters_(s
   feats.shaderClipDistance = VK_TRUE;
   // 64-bit integers make the filter's resampling prefix sums exact; enabled where available.
   feats.shaderInt64 = physical_.getFeatures().shaderInt64;
-  // gl_PrimitiveID in a fragment shader (the tile renderer's triangle ids) needs geometryShader.
-  feats.geometryShader = physical_.getFeatures().geometryShader;
-  geometry_shader_ = feats.geometryShader == VK_TRUE;
   vk::DeviceCreateInfo dinfo{{}, qinfo, {}, {}, &feats};
   device_ = std::make_unique<vk::raii::Device>(physical_, dinfo);
   queue_ = std::make_unique<vk::raii::Queue>(*device_, queue_family_, 0);

@@ -27,12 +27,19 @@ struct MeshRange {
   uint32_t first_index = 0, index_count = 0;
   int32_t vertex_offset = 0;
 };
+
+// The meshes in one vertex and index buffer; with triangle ids also their provoking layout's ids.
+struct Geometry {
+  Buffer vertices, triangle_ids, indices;
+  std::vector<MeshRange> ranges;
+};
 }  // namespace
 
 struct TileRenderer::Impl {
   const Context* ctx = nullptr;
-  Buffer vertices, indices, instances, tiles;
-  std::vector<MeshRange> ranges;
+  Buffer instances, tiles;
+  Geometry geometry;      // the meshes as given (the depth-only pass)
+  Geometry id_geometry;   // with primitive_ids: their provoking layouts (the pass with triangle ids)
   Image atlas;
   Image ids;  // with primitive_ids: the triangle-id atlas (colour attachment 0)
   bool with_ids = false;
@@ -65,26 +72,84 @@ uint32_t TileRenderer::capacity(const Context& ctx, uint32_t T, uint32_t max_dim
 
 namespace {
 
-void upload_meshes(const Context& ctx, std::span<const Mesh> meshes, TileRenderer::Impl& m) {
-  size_t nv = 0, ni = 0;
-  for (size_t i = 0; i < meshes.size(); ++i) {
+void check_meshes(std::span<const Mesh> meshes) {
+  if (meshes.empty()) throw Error("the tile renderer needs at least one mesh");
+  for (size_t i = 0; i < meshes.size(); ++i)
     if (meshes[i].triangle_count() == 0)
       throw Error("mesh " + std::to_string(i) + " ('" + meshes[i].name + "') has no triangles");
-    nv += meshes[i].positions.size();
-    ni += meshes[i].indices.size();
-  }
-  if (meshes.empty()) throw Error("the tile renderer needs at least one mesh");
-  m.vertices = Buffer(ctx, nv * sizeof(glm::vec3), vk::BufferUsageFlagBits::eVertexBuffer, "mesh.vertices");
-  m.indices = Buffer(ctx, ni * sizeof(uint32_t), vk::BufferUsageFlagBits::eIndexBuffer, "mesh.indices");
-  size_t v = 0, k = 0;
-  for (const Mesh& mesh : meshes) {
-    m.ranges.push_back({static_cast<uint32_t>(k), static_cast<uint32_t>(mesh.indices.size()), static_cast<int32_t>(v)});
-    m.vertices.write(mesh.positions.data(), mesh.positions.size() * sizeof(glm::vec3), v * sizeof(glm::vec3));
-    m.indices.write(mesh.indices.data(), mesh.indices.size() * sizeof(uint32_t), k * sizeof(uint32_t));
-    v += mesh.positions.size();
-    k += mesh.indices.size();
-  }
 }
+
+// Packs the meshes' positions (and triangle ids, when given) and indices into one buffer each.
+Geometry upload_meshes(const Context& ctx, std::span<const std::vector<glm::vec3>* const> positions,
+                       std::span<const std::vector<uint32_t>* const> indices,
+                       std::span<const std::vector<uint32_t>* const> triangle_ids, const std::string& name) {
+  Geometry g;
+  size_t nv = 0, ni = 0;
+  for (size_t i = 0; i < positions.size(); ++i) {
+    nv += positions[i]->size();
+    ni += indices[i]->size();
+  }
+  g.vertices = Buffer(ctx, nv * sizeof(glm::vec3), vk::BufferUsageFlagBits::eVertexBuffer, name + ".vertices");
+  g.indices = Buffer(ctx, ni * sizeof(uint32_t), vk::BufferUsageFlagBits::eIndexBuffer, name + ".indices");
+  if (!triangle_ids.empty())
+    g.triangle_ids = Buffer(ctx, nv * sizeof(uint32_t), vk::BufferUsageFlagBits::eVertexBuffer, name + ".triangle_ids");
+  size_t v = 0, k = 0;
+  for (size_t i = 0; i < positions.size(); ++i) {
+    const auto& p = *positions[i];
+    const auto& ix = *indices[i];
+    g.ranges.push_back({static_cast<uint32_t>(k), static_cast<uint32_t>(ix.size()), static_cast<int32_t>(v)});
+    g.vertices.write(p.data(), p.size() * sizeof(glm::vec3), v * sizeof(glm::vec3));
+    g.indices.write(ix.data(), ix.size() * sizeof(uint32_t), k * sizeof(uint32_t));
+    if (!triangle_ids.empty()) g.triangle_ids.write(triangle_ids[i]->data(), p.size() * sizeof(uint32_t), v * sizeof(uint32_t));
+    v += p.size();
+    k += ix.size();
+  }
+  return g;
+}
+
+void upload_meshes(const Context& ctx, std::span<const Mesh> meshes, bool with_ids, TileRenderer::Impl& m) {
+  check_meshes(meshes);
+  std::vector<const std::vector<glm::vec3>*> pos;
+  std::vector<const std::vector<uint32_t>*> idx;
+  for (const Mesh& mesh : meshes) {
+    pos.push_back(&mesh.positions);
+    idx.push_back(&mesh.indices);
+  }
+  m.geometry = upload_meshes(ctx, pos, idx, {}, "mesh");
+  if (!with_ids) return;
+  std::vector<ProvokingMesh> laid;
+  for (const Mesh& mesh : meshes) laid.push_back(provoking_layout(mesh));
+  std::vector<const std::vector<uint32_t>*> ids;
+  pos.clear();
+  idx.clear();
+  for (const ProvokingMesh& p : laid) {
+    pos.push_back(&p.positions);
+    idx.push_back(&p.indices);
+    ids.push_back(&p.triangle_ids);
+  }
+  m.id_geometry = upload_meshes(ctx, pos, idx, ids, "mesh_ids");
+}
+
+}  // namespace
+
+ProvokingMesh provoking_layout(const Mesh& mesh) {
+  ProvokingMesh out;
+  out.positions = mesh.positions;
+  out.triangle_ids.assign(mesh.positions.size(), 0u);
+  out.indices = mesh.indices;
+  for (size_t t = 0; t < mesh.indices.size() / 3; ++t) {
+    uint32_t& lead = out.indices[3 * t];
+    if (out.triangle_ids.at(lead) != 0u) {  // the vertex leads an earlier triangle: a copy leads this one
+      out.positions.push_back(mesh.positions[lead]);
+      out.triangle_ids.push_back(0u);
+      lead = static_cast<uint32_t>(out.positions.size() - 1);
+    }
+    out.triangle_ids[lead] = static_cast<uint32_t>(t) + 1u;
+  }
+  return out;
+}
+
+namespace {
 
 // Depth only, or (with_ids) the triangle-id colour attachment 0 and depth attachment 1.
 vk::raii::RenderPass make_render_pass(const Context& ctx, bool with_ids) {
@@ -137,7 +202,7 @@ vk::raii::Pipeline make_render_pipeline(const Context& ctx, TileRenderer::Impl& 
     m.render_layout = vk::raii::PipelineLayout(ctx.device(), vk::PipelineLayoutCreateInfo{{}, set, push});
   }
 
-  const auto vert = make_shader_module(ctx, "render_depth.vert");
+  const auto vert = make_shader_module(ctx, with_ids ? "render_ids.vert" : "render_depth.vert");
   const uint32_t clip = confinement == Confinement::clip_distances ? 1u : 0u;
   const vk::SpecializationMapEntry entry{0, 0, 4};
   const vk::SpecializationInfo spec{1, &entry, 4, &clip};
@@ -145,9 +210,13 @@ vk::raii::Pipeline make_render_pipeline(const Context& ctx, TileRenderer::Impl& 
   const auto frag = with_ids ? make_shader_module(ctx, "render_ids.frag") : vk::raii::ShaderModule{nullptr};
   std::vector<vk::PipelineShaderStageCreateInfo> stage{{{}, vk::ShaderStageFlagBits::eVertex, *vert, "main", &spec}};
   if (with_ids) stage.push_back({{}, vk::ShaderStageFlagBits::eFragment, *frag, "main"});
-  const vk::VertexInputBindingDescription vbind{0, sizeof(glm::vec3), vk::VertexInputRate::eVertex};
-  const vk::VertexInputAttributeDescription vattr{0, 0, vk::Format::eR32G32B32Sfloat, 0};
-  const vk::PipelineVertexInputStateCreateInfo input{{}, vbind, vattr};
+  // Positions (binding 0); with ids also each vertex's triangle id (binding 1, provoking_layout).
+  const vk::VertexInputBindingDescription vbind[] = {{0, sizeof(glm::vec3), vk::VertexInputRate::eVertex},
+                                                     {1, sizeof(uint32_t), vk::VertexInputRate::eVertex}};
+  const vk::VertexInputAttributeDescription vattr[] = {{0, 0, vk::Format::eR32G32B32Sfloat, 0},
+                                                       {1, 1, vk::Format::eR32Uint, 0}};
+  const uint32_t inputs = with_ids ? 2u : 1u;
+  const vk::PipelineVertexInputStateCreateInfo input{{}, inputs, vbind, inputs, vattr};
   const vk::PipelineInputAssemblyStateCreateInfo assembly{{}, vk::PrimitiveTopology::eTriangleList};
   const vk::PipelineViewportStateCreateInfo viewport{{}, 1, nullptr, 1, nullptr};
   vk::PipelineRasterizationStateCreateInfo raster{};
@@ -215,7 +284,8 @@ TileRenderer::TileRenderer(const Context& ctx, std::span<const Mesh> meshes, con
 
   Impl& m = *impl_;
   m.ctx = &ctx;
-  upload_meshes(ctx, meshes, m);
+  m.with_ids = options.primitive_ids;
+  upload_meshes(ctx, meshes, m.with_ids, m);
   m.instances = Buffer(ctx, max_tiles_ * sizeof(gpu::InstanceData), vk::BufferUsageFlagBits::eStorageBuffer, "tiles.instances");
   m.tiles = Buffer(ctx, static_cast<vk::DeviceSize>(max_tiles_) * T * T * sizeof(float),
                    vk::BufferUsageFlagBits::eStorageBuffer, "tiles.depth_m");
@@ -226,10 +296,7 @@ TileRenderer::TileRenderer(const Context& ctx, std::span<const Mesh> meshes, con
   sampler.magFilter = sampler.minFilter = vk::Filter::eNearest;
   sampler.addressModeU = sampler.addressModeV = sampler.addressModeW = vk::SamplerAddressMode::eClampToEdge;
   m.sampler = vk::raii::Sampler(ctx.device(), sampler);
-  m.with_ids = options.primitive_ids;
   if (m.with_ids) {
-    if (!ctx.has_geometry_shader())
-      throw Error(ctx.chosen().name + " lacks the geometryShader feature that triangle ids (gl_PrimitiveID) need");
     m.ids = Image(ctx, k_id_format, {columns_ * T, rows_ * T},
                   vk::ImageUsageFlagBits::eColorAttachment | vk::ImageUsageFlagBits::eSampled,
                   vk::ImageAspectFlagBits::eColor, "tiles.ids");
@@ -271,7 +338,7 @@ TileRenderer::TileRenderer(const Context& ctx, std::span<const Mesh> meshes, con
 
 TileRenderer::~TileRenderer() = default;
 
-size_t TileRenderer::mesh_triangles(uint32_t mesh) const { return impl_->ranges.at(mesh).index_count / 3; }
+size_t TileRenderer::mesh_triangles(uint32_t mesh) const { return impl_->geometry.ranges.at(mesh).index_count / 3; }
 const Image& TileRenderer::depth_atlas() const { return impl_->atlas; }
 const Image& TileRenderer::id_atlas() const {
   if (!impl_->with_ids) throw std::logic_error("id_atlas: the renderer was made without primitive_ids");
@@ -324,8 +391,15 @@ void begin_pass(const TileRenderer::Impl& m, const vk::raii::CommandBuffer& cb, 
   cb.pushConstants<gpu::RenderPush>(*m.render_layout, vk::ShaderStageFlagBits::eVertex, 0, push);
   cb.setViewport(0, vk::Viewport{0, 0, static_cast<float>(ext.width), static_cast<float>(ext.height), 0, 1});
   cb.setScissor(0, full);
-  cb.bindVertexBuffers(0, m.vertices.handle(), vk::DeviceSize{0});
-  cb.bindIndexBuffer(m.indices.handle(), 0, vk::IndexType::eUint32);
+  const Geometry& g = ids ? m.id_geometry : m.geometry;
+  if (ids) {
+    const vk::Buffer buffers[] = {g.vertices.handle(), g.triangle_ids.handle()};
+    const vk::DeviceSize offsets[] = {0, 0};
+    cb.bindVertexBuffers(0, buffers, offsets);
+  } else {
+    cb.bindVertexBuffers(0, g.vertices.handle(), vk::DeviceSize{0});
+  }
+  cb.bindIndexBuffer(g.indices.handle(), 0, vk::IndexType::eUint32);
 }
 }  // namespace
 
@@ -343,7 +417,7 @@ void TileRenderer::record_depth_pass(const vk::raii::CommandBuffer& cb, std::spa
   const Impl& m = *impl_;
   uint32_t count = 0;
   for (const auto& d : draws) {
-    if (d.mesh >= m.ranges.size() || d.first_instance + d.count > max_tiles_)
+    if (d.mesh >= m.geometry.ranges.size() || d.first_instance + d.count > max_tiles_)
       throw std::out_of_range("draw range outside the renderer's meshes or capacity");
     count = std::max(count, d.first_instance + d.count);
   }
@@ -357,7 +431,7 @@ void TileRenderer::record_depth_pass(const vk::raii::CommandBuffer& cb, std::spa
       culled = m.cull[d.mesh];
       cb.bindPipeline(vk::PipelineBindPoint::eGraphics, culled ? *pass.pipeline_culled : *pass.pipeline);
     }
-    const MeshRange& r = m.ranges[d.mesh];
+    const MeshRange& r = (ids ? m.id_geometry : m.geometry).ranges[d.mesh];
     cb.drawIndexed(r.index_count, d.count, r.first_index, r.vertex_offset, d.first_instance);
   }
   cb.endRenderPass();
@@ -369,7 +443,7 @@ void TileRenderer::record_scissor_pass(const vk::raii::CommandBuffer& cb, std::s
   begin_pass(m, cb, push_constants(static_cast<uint32_t>(hyps.size())), m.with_ids);
   for (uint32_t i = 0; i < hyps.size(); ++i) {
     const uint32_t k = m.order[i];
-    const MeshRange& r = m.ranges[hyps[k].mesh];
+    const MeshRange& r = (m.with_ids ? m.id_geometry : m.geometry).ranges[hyps[k].mesh];
     cb.setScissor(0, vk::Rect2D{{static_cast<int32_t>((k % columns_) * T), static_cast<int32_t>((k / columns_) * T)}, {T, T}});
     cb.drawIndexed(r.index_count, 1, r.first_index, r.vertex_offset, i);
   }
@@ -378,7 +452,7 @@ void TileRenderer::record_scissor_pass(const vk::raii::CommandBuffer& cb, std::s
 
 void TileRenderer::render(const PinholeCamera& cam, std::span<const Hypothesis> hyps) {
   Impl& m = *impl_;
-  check_hypotheses(hyps, m.ranges.size(), max_tiles_);
+  check_hypotheses(hyps, m.geometry.ranges.size(), max_tiles_);
   const auto t0 = std::chrono::steady_clock::now();
   const uint32_t T = options_.tile_size;
   const uint32_t n = static_cast<uint32_t>(hyps.size());

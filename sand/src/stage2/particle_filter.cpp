@@ -297,8 +297,6 @@ ParticleFilter::ParticleFilter(const Context& ctx, std::span<const FilterModel> 
   Impl& m = *impl_;
   m.ctx = &ctx;
   m.params = params;
-  if (!ctx.has_geometry_shader())
-    throw Error(ctx.chosen().name + " lacks the geometryShader feature, which the filter's triangle ids need");
   for (const FilterModel& model : models) {
     if (model.lod.triangle_count() == 0) throw Error("model '" + model.lod.name + "' has no triangles");
     if (model.albedo.size() != model.lod.triangle_count())

@@ -87,9 +87,6 @@ class Context {
   uint32_t validation_errors() const;
   uint32_t validation_warnings() const;
   bool validation_enabled() const { return validation_; }
-  // The geometryShader feature is enabled (where the device has it): fragment shaders may read
-  // gl_PrimitiveID (the tile renderer's triangle ids).
-  bool has_geometry_shader() const { return geometry_shader_; }
   // The chosen device is a CPU implementation (lavapipe, SwiftShader): VK_PHYSICAL_DEVICE_TYPE_CPU.
   bool is_cpu_device() const { return chosen_.type == "Cpu"; }
 
@@ -112,7 +109,6 @@ class Context {
   std::unique_ptr<vk::raii::Queue> queue_;
   std::unique_ptr<vk::raii::CommandPool> pool_;
   bool validation_ = false;
-  bool geometry_shader_ = false;
   bool debug_utils_ = false;
 };
 

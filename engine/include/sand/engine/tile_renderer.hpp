@@ -37,9 +37,21 @@ struct TileRendererOptions {
   bool cull_closed_meshes = false;    // cull back faces of the meshes that are closed (is_closed):
                                       // the same depth with about half the triangles set up
   bool primitive_ids = false;         // also render each sample's triangle id (1 + index in its mesh,
-                                      // 0 = empty) into an R32_UINT atlas beside the depth (id_atlas());
-                                      // needs the device's geometryShader feature (gl_PrimitiveID)
+                                      // 0 = empty) into an R32_UINT atlas beside the depth (id_atlas()),
+                                      // flat from each triangle's provoking vertex (provoking_layout)
 };
+
+// A mesh laid out so that every triangle's first vertex (Vulkan's provoking vertex of a triangle
+// list) is its own: where a triangle's first vertex already leads an earlier triangle, a copy of it
+// is appended and leads this one. triangle_ids[v] is 1 + the index of the triangle v leads (0: it
+// leads none), so a flat vertex output gives each fragment its triangle's id. Triangles keep their
+// order, their vertices' order and positions, so the rasterizer sees the same triangles.
+struct ProvokingMesh {
+  std::vector<glm::vec3> positions;
+  std::vector<uint32_t> triangle_ids;
+  std::vector<uint32_t> indices;
+};
+ProvokingMesh provoking_layout(const Mesh& mesh);
 
 struct Hypothesis {
   uint32_t mesh = 0;          // index into the meshes given to the renderer
