@@ -21,6 +21,11 @@ static_assert(sizeof(gpu::FilterPush) == 112 && offsetof(gpu::FilterPush, extra)
 
 namespace {
 constexpr uint32_t k_instances_group = 64, k_score_group = 256, k_reduce_group = 128, k_resample_group = 64;
+// On a CPU device (lavapipe) a workgroup's invocations run as batches of one SIMD width each, switched
+// at every barrier, so score_tiles' reduction costs less with fewer of them: 32 per tile there
+// (sand bench: 3-6 % less per iteration than 256, 64 level with 32; docs/benchmarks.md). The
+// counts are sums of integers, so the scores are the same with any group size.
+constexpr uint32_t k_score_group_cpu = 32;
 constexpr uint32_t k_bindings = 19;
 enum Stamp : uint32_t { t_begin, t_resampled, t_instances, t_rendered, t_scored, t_reduced, t_count };
 
@@ -49,7 +54,7 @@ void ParticleFilter::Impl::create_pipelines() {
     return p;
   };
   make_instances = make("make_instances.comp", k_instances_group);
-  score_tiles = make("score_tiles.comp", k_score_group);
+  score_tiles = make("score_tiles.comp", ctx->is_cpu_device() ? k_score_group_cpu : k_score_group);
   reduce_weights = make("reduce_weights.comp", k_reduce_group);
   resample_perturb = make("resample_perturb.comp", k_resample_group);
   vk::SamplerCreateInfo si{};
