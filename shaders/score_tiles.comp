@@ -10,6 +10,9 @@
 
 layout(constant_id = 0) const uint k_group = 256;
 layout(local_size_x_id = 0) in;
+// 1: also write each sample's depth (metres) and triangle id to the tile buffers, for
+// ParticleFilter::tile() / tile_ids() (keep_tiles); 0: nothing reads them, so nothing is written.
+layout(constant_id = 1) const uint k_keep_tiles = 0;
 
 shared uvec4 partial[k_group];
 shared uvec4 partial2[k_group];
@@ -38,8 +41,10 @@ void main() {
     uint id = colour ? texelFetch(id_atlas, origin + ivec2(a, b), 0).r : 0u;  // stale without the colour pass
     float r = d >= 1.0 ? 0.0 : n * f / (f - d * (f - n));
     if (r == 0.0) id = 0u;
-    tile_depth[k * T * T + i] = r;
-    tile_ids[k * T * T + i] = id;
+    if (k_keep_tiles == 1u) {
+      tile_depth[k * T * T + i] = r;
+      tile_ids[k * T * T + i] = id;
+    }
     float u = win.x + (float(a) + 0.5) * win.z / float(T);
     float v = win.y + (float(b) + 0.5) * win.w / float(T);
     int px = int(floor(u + 0.5)), py = int(floor(v + 0.5));

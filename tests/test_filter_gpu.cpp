@@ -103,6 +103,7 @@ struct Harness {
     for (uint32_t o = 0; o < c.objects; ++o)
       queries.push_back(ObjectQuery{s.frame.gt[o].obj_id, o, {test::mask_box(s.frame.mask_visib.at(o), 0.8)}});
     filter = std::make_unique<ParticleFilter>(test::gpu(), std::span(s.meshes).first(c.objects), params);
+    filter->keep_tiles(true);  // the tests compare the rendered tiles with the CPU reference's
     filter->load(observation(), queries);
     for (uint32_t o = 0; o < c.objects; ++o) {
       lods.push_back(filter->lod(o));
@@ -314,4 +315,22 @@ TEST_CASE("filter gpu: one iteration equals the CPU reference on the real frame"
   SUBCASE("the sand weight with object 0's pixels claimed, objects 0 and 1 one query's two modes") {
     run(Case{37, 3, -1, false, 64, true, true, false, 2});
   }
+}
+
+TEST_CASE("filter gpu: the scores do not depend on keeping the tiles, which are kept only when asked") {
+  Harness h(Case{37, 3, -1, false, 64, true});  // the sand weight with colour (ids rendered)
+  h.filter->score();
+  const auto kept = h.filter->scores();
+  CHECK_NOTHROW(h.filter->tile(0));
+  h.filter->keep_tiles(false);
+  h.filter->score();
+  const auto not_kept = h.filter->scores();
+  REQUIRE(kept.size() == not_kept.size());
+  for (size_t k = 0; k < kept.size(); ++k) {
+    CAPTURE(k);
+    CHECK(std::memcmp(&kept[k], &not_kept[k], sizeof(gpu::TileScore)) == 0);
+  }
+  CHECK_THROWS_AS(h.filter->tile(0), std::logic_error);
+  CHECK_THROWS_AS(h.filter->tile_ids(0), std::logic_error);
+  CHECK(test::gpu().validation_errors() == 0);
 }

@@ -36,6 +36,8 @@ struct ParticleFilter::Impl {
   vk::raii::DescriptorSetLayout set_layout{nullptr};
   vk::raii::PipelineLayout layout{nullptr};
   vk::raii::Pipeline make_instances{nullptr}, score_tiles{nullptr}, reduce_weights{nullptr}, resample_perturb{nullptr};
+  vk::raii::Pipeline score_tiles_kept{nullptr};  // score_tiles that also writes the tiles (keep_tiles)
+  bool keep_tiles = false;
   vk::raii::DescriptorPool pool{nullptr};
   vk::raii::DescriptorSet sets[2]{vk::raii::DescriptorSet{nullptr}, vk::raii::DescriptorSet{nullptr}};
   vk::raii::CommandBuffer cb{nullptr};

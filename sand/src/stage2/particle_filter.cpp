@@ -44,17 +44,20 @@ void ParticleFilter::Impl::create_pipelines() {
   const vk::PushConstantRange range{vk::ShaderStageFlagBits::eCompute, 0, sizeof(gpu::FilterPush)};
   const vk::DescriptorSetLayout sl = *set_layout;
   layout = vk::raii::PipelineLayout(dev, vk::PipelineLayoutCreateInfo{{}, sl, range});
-  auto make = [&](const char* name, uint32_t group) {
+  auto make = [&](const char* name, uint32_t group, uint32_t keep = 0) {
     const auto module = make_shader_module(*ctx, name);
-    const vk::SpecializationMapEntry entry{0, 0, 4};
-    const vk::SpecializationInfo spec{1, &entry, 4, &group};
+    const uint32_t values[] = {group, keep};
+    const vk::SpecializationMapEntry entries[] = {{0, 0, 4}, {1, 4, 4}};
+    const vk::SpecializationInfo spec{keep ? 2u : 1u, entries, keep ? 8u : 4u, values};
     const vk::PipelineShaderStageCreateInfo stage{{}, vk::ShaderStageFlagBits::eCompute, *module, "main", &spec};
     vk::raii::Pipeline p(dev, nullptr, vk::ComputePipelineCreateInfo{{}, stage, *layout});
     ctx->set_name(*p, name);
     return p;
   };
   make_instances = make("make_instances.comp", k_instances_group);
-  score_tiles = make("score_tiles.comp", ctx->is_cpu_device() ? k_score_group_cpu : k_score_group);
+  const uint32_t score_group = ctx->is_cpu_device() ? k_score_group_cpu : k_score_group;
+  score_tiles = make("score_tiles.comp", score_group);
+  score_tiles_kept = make("score_tiles.comp", score_group, 1);
   reduce_weights = make("reduce_weights.comp", k_reduce_group);
   resample_perturb = make("resample_perturb.comp", k_resample_group);
   vk::SamplerCreateInfo si{};
@@ -200,7 +203,7 @@ void ParticleFilter::Impl::record_and_run(bool resample, uint32_t iteration, boo
   if (score) renderer->record_depth_pass(cb, draws, colour_pass());
   stamps.write(cb, t_rendered, vk::PipelineStageFlagBits::eBottomOfPipe);
   if (score) {
-    cb.bindPipeline(vk::PipelineBindPoint::eCompute, *score_tiles);
+    cb.bindPipeline(vk::PipelineBindPoint::eCompute, keep_tiles ? *score_tiles_kept : *score_tiles);
     cb.dispatch(total, 1, 1);
     compute_barrier(cb, vk::PipelineStageFlagBits::eComputeShader, vk::AccessFlagBits::eShaderRead);
   }
@@ -414,8 +417,10 @@ std::vector<gpu::ObjectReduction> ParticleFilter::reductions() const {
   return read_all<gpu::ObjectReduction>(impl_->reductions, impl_->objects.size());
 }
 std::vector<uint32_t> ParticleFilter::ancestors() const { return read_all<uint32_t>(impl_->ancestors, impl_->total); }
+void ParticleFilter::keep_tiles(bool keep) { impl_->keep_tiles = keep; }
 std::span<const uint32_t> ParticleFilter::tile_ids(uint32_t particle) const {
   const size_t tt = static_cast<size_t>(impl_->params.tile_size) * impl_->params.tile_size;
+  if (!impl_->keep_tiles) throw std::logic_error("tile_ids: the filter keeps no tiles (keep_tiles(true) before score())");
   if (particle >= impl_->total) throw std::out_of_range("particle index out of range");
   return {static_cast<const uint32_t*>(impl_->tile_ids.mapped()) + particle * tt, tt};
 }
@@ -447,6 +452,7 @@ uint32_t ParticleFilter::claim(uint32_t object, const glm::mat4& T_cam_obj) {
 }
 std::span<const float> ParticleFilter::tile(uint32_t particle) const {
   const size_t tt = static_cast<size_t>(impl_->params.tile_size) * impl_->params.tile_size;
+  if (!impl_->keep_tiles) throw std::logic_error("tile: the filter keeps no tiles (keep_tiles(true) before score())");
   if (particle >= impl_->total) throw std::out_of_range("particle index out of range");
   return {static_cast<const float*>(impl_->renderer->tile_buffer().mapped()) + particle * tt, tt};
 }

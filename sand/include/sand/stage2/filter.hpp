@@ -306,7 +306,11 @@ class ParticleFilter {
   std::vector<glm::vec4> windows() const;       // per particle: u0, v0, w, h (pixels)
   std::vector<gpu::ObjectReduction> reductions() const;
   std::vector<uint32_t> ancestors() const;      // per child of the last resample(): its parent
-  std::span<const float> tile(uint32_t particle) const;  // rendered depth (metres) of the last score()
+  // The rendered tiles of the last score(), for tests and tools: depth (metres) and triangle ids
+  // per sample. Written only after keep_tiles(true) (off by default: nothing else reads them, and
+  // writing them costs 4-7 % of an iteration on lavapipe); without it both throw std::logic_error.
+  void keep_tiles(bool keep);
+  std::span<const float> tile(uint32_t particle) const;
   std::span<const uint32_t> tile_ids(uint32_t particle) const;
   // Explaining away: per pixel of the loaded frame, 0, 1 + the object whose estimate explains
   // it, or k_support_claim (the support plane's, FilterParams::explain_support). claim(o, T)
