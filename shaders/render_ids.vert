@@ -4,7 +4,7 @@
 // uploads the meshes so that every triangle's first (provoking) vertex is its own
 // (provoking_layout in tile_renderer.hpp) and carries 1 + the triangle's index in its mesh, so the
 // flat value of a fragment is its triangle's id, without gl_PrimitiveID: on lavapipe that builtin
-// sends every draw through the draw module's primitive assembler, about a third of an iteration.
+// sends every draw through the draw module's primitive assembler, about a fifth of an iteration.
 #extension GL_GOOGLE_include_directive : require
 #include "render_tile.glsl"
 

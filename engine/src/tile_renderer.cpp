@@ -79,56 +79,43 @@ void check_meshes(std::span<const Mesh> meshes) {
       throw Error("mesh " + std::to_string(i) + " ('" + meshes[i].name + "') has no triangles");
 }
 
-// Packs the meshes' positions (and triangle ids, when given) and indices into one buffer each.
-Geometry upload_meshes(const Context& ctx, std::span<const std::vector<glm::vec3>* const> positions,
-                       std::span<const std::vector<uint32_t>* const> indices,
-                       std::span<const std::vector<uint32_t>* const> triangle_ids, const std::string& name) {
+// Packs the meshes' positions (and their triangle ids, with_ids) and indices into one buffer each.
+Geometry upload_meshes(const Context& ctx, std::span<const ProvokingMesh> meshes, bool with_ids, const std::string& name) {
   Geometry g;
   size_t nv = 0, ni = 0;
-  for (size_t i = 0; i < positions.size(); ++i) {
-    nv += positions[i]->size();
-    ni += indices[i]->size();
+  for (const ProvokingMesh& mesh : meshes) {
+    nv += mesh.positions.size();
+    ni += mesh.indices.size();
   }
   g.vertices = Buffer(ctx, nv * sizeof(glm::vec3), vk::BufferUsageFlagBits::eVertexBuffer, name + ".vertices");
   g.indices = Buffer(ctx, ni * sizeof(uint32_t), vk::BufferUsageFlagBits::eIndexBuffer, name + ".indices");
-  if (!triangle_ids.empty())
-    g.triangle_ids = Buffer(ctx, nv * sizeof(uint32_t), vk::BufferUsageFlagBits::eVertexBuffer, name + ".triangle_ids");
+  if (with_ids) g.triangle_ids = Buffer(ctx, nv * sizeof(uint32_t), vk::BufferUsageFlagBits::eVertexBuffer, name + ".triangle_ids");
   size_t v = 0, k = 0;
-  for (size_t i = 0; i < positions.size(); ++i) {
-    const auto& p = *positions[i];
-    const auto& ix = *indices[i];
-    g.ranges.push_back({static_cast<uint32_t>(k), static_cast<uint32_t>(ix.size()), static_cast<int32_t>(v)});
-    g.vertices.write(p.data(), p.size() * sizeof(glm::vec3), v * sizeof(glm::vec3));
-    g.indices.write(ix.data(), ix.size() * sizeof(uint32_t), k * sizeof(uint32_t));
-    if (!triangle_ids.empty()) g.triangle_ids.write(triangle_ids[i]->data(), p.size() * sizeof(uint32_t), v * sizeof(uint32_t));
-    v += p.size();
-    k += ix.size();
+  for (const ProvokingMesh& mesh : meshes) {
+    g.ranges.push_back({static_cast<uint32_t>(k), static_cast<uint32_t>(mesh.indices.size()), static_cast<int32_t>(v)});
+    g.vertices.write(mesh.positions.data(), mesh.positions.size() * sizeof(glm::vec3), v * sizeof(glm::vec3));
+    g.indices.write(mesh.indices.data(), mesh.indices.size() * sizeof(uint32_t), k * sizeof(uint32_t));
+    if (with_ids) g.triangle_ids.write(mesh.triangle_ids.data(), mesh.triangle_ids.size() * sizeof(uint32_t), v * sizeof(uint32_t));
+    v += mesh.positions.size();
+    k += mesh.indices.size();
   }
   return g;
 }
 
+// The meshes as given (the depth-only pass) and, with ids, their provoking layouts.
 void upload_meshes(const Context& ctx, std::span<const Mesh> meshes, bool with_ids, TileRenderer::Impl& m) {
   check_meshes(meshes);
-  std::vector<const std::vector<glm::vec3>*> pos;
-  std::vector<const std::vector<uint32_t>*> idx;
+  std::vector<ProvokingMesh> given, laid;
   for (const Mesh& mesh : meshes) {
-    pos.push_back(&mesh.positions);
-    idx.push_back(&mesh.indices);
+    given.push_back({mesh.positions, {}, mesh.indices});
+    if (with_ids) laid.push_back(provoking_layout(mesh));
   }
-  m.geometry = upload_meshes(ctx, pos, idx, {}, "mesh");
-  if (!with_ids) return;
-  std::vector<ProvokingMesh> laid;
-  for (const Mesh& mesh : meshes) laid.push_back(provoking_layout(mesh));
-  std::vector<const std::vector<uint32_t>*> ids;
-  pos.clear();
-  idx.clear();
-  for (const ProvokingMesh& p : laid) {
-    pos.push_back(&p.positions);
-    idx.push_back(&p.indices);
-    ids.push_back(&p.triangle_ids);
-  }
-  m.id_geometry = upload_meshes(ctx, pos, idx, ids, "mesh_ids");
+  m.geometry = upload_meshes(ctx, given, false, "mesh");
+  if (with_ids) m.id_geometry = upload_meshes(ctx, laid, true, "mesh_ids");
 }
+
+// The geometry a pass draws: the provoking layouts when it writes triangle ids.
+const Geometry& pass_geometry(const TileRenderer::Impl& m, bool ids) { return ids ? m.id_geometry : m.geometry; }
 
 }  // namespace
 
@@ -391,7 +378,7 @@ void begin_pass(const TileRenderer::Impl& m, const vk::raii::CommandBuffer& cb, 
   cb.pushConstants<gpu::RenderPush>(*m.render_layout, vk::ShaderStageFlagBits::eVertex, 0, push);
   cb.setViewport(0, vk::Viewport{0, 0, static_cast<float>(ext.width), static_cast<float>(ext.height), 0, 1});
   cb.setScissor(0, full);
-  const Geometry& g = ids ? m.id_geometry : m.geometry;
+  const Geometry& g = pass_geometry(m, ids);
   if (ids) {
     const vk::Buffer buffers[] = {g.vertices.handle(), g.triangle_ids.handle()};
     const vk::DeviceSize offsets[] = {0, 0};
@@ -431,7 +418,7 @@ void TileRenderer::record_depth_pass(const vk::raii::CommandBuffer& cb, std::spa
       culled = m.cull[d.mesh];
       cb.bindPipeline(vk::PipelineBindPoint::eGraphics, culled ? *pass.pipeline_culled : *pass.pipeline);
     }
-    const MeshRange& r = (ids ? m.id_geometry : m.geometry).ranges[d.mesh];
+    const MeshRange& r = pass_geometry(m, ids).ranges[d.mesh];
     cb.drawIndexed(r.index_count, d.count, r.first_index, r.vertex_offset, d.first_instance);
   }
   cb.endRenderPass();
@@ -443,7 +430,7 @@ void TileRenderer::record_scissor_pass(const vk::raii::CommandBuffer& cb, std::s
   begin_pass(m, cb, push_constants(static_cast<uint32_t>(hyps.size())), m.with_ids);
   for (uint32_t i = 0; i < hyps.size(); ++i) {
     const uint32_t k = m.order[i];
-    const MeshRange& r = (m.with_ids ? m.id_geometry : m.geometry).ranges[hyps[k].mesh];
+    const MeshRange& r = pass_geometry(m, m.with_ids).ranges[hyps[k].mesh];
     cb.setScissor(0, vk::Rect2D{{static_cast<int32_t>((k % columns_) * T), static_cast<int32_t>((k / columns_) * T)}, {T, T}});
     cb.drawIndexed(r.index_count, 1, r.first_index, r.vertex_offset, i);
   }

@@ -36,7 +36,7 @@ struct ParticleFilter::Impl {
   vk::raii::DescriptorSetLayout set_layout{nullptr};
   vk::raii::PipelineLayout layout{nullptr};
   vk::raii::Pipeline make_instances{nullptr}, score_tiles{nullptr}, reduce_weights{nullptr}, resample_perturb{nullptr};
-  vk::raii::Pipeline score_tiles_kept{nullptr};  // score_tiles that also writes the tiles (keep_tiles)
+  vk::raii::Pipeline score_tiles_kept{nullptr};  // score_tiles that also writes the tiles (made by keep_tiles(true))
   bool keep_tiles = false;
   vk::raii::DescriptorPool pool{nullptr};
   vk::raii::DescriptorSet sets[2]{vk::raii::DescriptorSet{nullptr}, vk::raii::DescriptorSet{nullptr}};
@@ -45,6 +45,8 @@ struct ParticleFilter::Impl {
   StageTimings timings;
 
   void create_pipelines();
+  vk::raii::Pipeline make_pipeline(const char* name, uint32_t group, uint32_t keep) const;
+  uint32_t score_group() const;  // score_tiles' invocations per tile on this device
   void allocate(uint32_t particles, uint32_t box_count, uint32_t object_count);
   void write_sets();
   gpu::FilterPush push(uint32_t iteration) const;

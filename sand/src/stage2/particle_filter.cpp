@@ -35,6 +35,21 @@ vk::DescriptorType binding_type(uint32_t b) {
 }
 }  // namespace
 
+uint32_t ParticleFilter::Impl::score_group() const { return ctx->is_cpu_device() ? k_score_group_cpu : k_score_group; }
+
+// A compute pipeline of `name` on the filter's layout, with k_group = `group` (constant 0) and,
+// where `keep` is not 0, score_tiles' k_keep_tiles (constant 1).
+vk::raii::Pipeline ParticleFilter::Impl::make_pipeline(const char* name, uint32_t group, uint32_t keep) const {
+  const auto module = make_shader_module(*ctx, name);
+  const uint32_t values[] = {group, keep};
+  const vk::SpecializationMapEntry entries[] = {{0, 0, 4}, {1, 4, 4}};
+  const vk::SpecializationInfo spec{keep ? 2u : 1u, entries, keep ? 8u : 4u, values};
+  const vk::PipelineShaderStageCreateInfo stage{{}, vk::ShaderStageFlagBits::eCompute, *module, "main", &spec};
+  vk::raii::Pipeline p(ctx->device(), nullptr, vk::ComputePipelineCreateInfo{{}, stage, *layout});
+  ctx->set_name(*p, name);
+  return p;
+}
+
 void ParticleFilter::Impl::create_pipelines() {
   const auto& dev = ctx->device();
   std::vector<vk::DescriptorSetLayoutBinding> bindings;
@@ -44,20 +59,9 @@ void ParticleFilter::Impl::create_pipelines() {
   const vk::PushConstantRange range{vk::ShaderStageFlagBits::eCompute, 0, sizeof(gpu::FilterPush)};
   const vk::DescriptorSetLayout sl = *set_layout;
   layout = vk::raii::PipelineLayout(dev, vk::PipelineLayoutCreateInfo{{}, sl, range});
-  auto make = [&](const char* name, uint32_t group, uint32_t keep = 0) {
-    const auto module = make_shader_module(*ctx, name);
-    const uint32_t values[] = {group, keep};
-    const vk::SpecializationMapEntry entries[] = {{0, 0, 4}, {1, 4, 4}};
-    const vk::SpecializationInfo spec{keep ? 2u : 1u, entries, keep ? 8u : 4u, values};
-    const vk::PipelineShaderStageCreateInfo stage{{}, vk::ShaderStageFlagBits::eCompute, *module, "main", &spec};
-    vk::raii::Pipeline p(dev, nullptr, vk::ComputePipelineCreateInfo{{}, stage, *layout});
-    ctx->set_name(*p, name);
-    return p;
-  };
+  auto make = [&](const char* name, uint32_t group) { return make_pipeline(name, group, 0); };
   make_instances = make("make_instances.comp", k_instances_group);
-  const uint32_t score_group = ctx->is_cpu_device() ? k_score_group_cpu : k_score_group;
-  score_tiles = make("score_tiles.comp", score_group);
-  score_tiles_kept = make("score_tiles.comp", score_group, 1);
+  score_tiles = make("score_tiles.comp", score_group());
   reduce_weights = make("reduce_weights.comp", k_reduce_group);
   resample_perturb = make("resample_perturb.comp", k_resample_group);
   vk::SamplerCreateInfo si{};
@@ -417,7 +421,11 @@ std::vector<gpu::ObjectReduction> ParticleFilter::reductions() const {
   return read_all<gpu::ObjectReduction>(impl_->reductions, impl_->objects.size());
 }
 std::vector<uint32_t> ParticleFilter::ancestors() const { return read_all<uint32_t>(impl_->ancestors, impl_->total); }
-void ParticleFilter::keep_tiles(bool keep) { impl_->keep_tiles = keep; }
+void ParticleFilter::keep_tiles(bool keep) {
+  // The pipeline that writes the tiles is made the first time it is asked for (tests and tools).
+  if (keep && !*impl_->score_tiles_kept) impl_->score_tiles_kept = impl_->make_pipeline("score_tiles.comp", impl_->score_group(), 1);
+  impl_->keep_tiles = keep;
+}
 std::span<const uint32_t> ParticleFilter::tile_ids(uint32_t particle) const {
   const size_t tt = static_cast<size_t>(impl_->params.tile_size) * impl_->params.tile_size;
   if (!impl_->keep_tiles) throw std::logic_error("tile_ids: the filter keeps no tiles (keep_tiles(true) before score())");

@@ -308,7 +308,7 @@ class ParticleFilter {
   std::vector<uint32_t> ancestors() const;      // per child of the last resample(): its parent
   // The rendered tiles of the last score(), for tests and tools: depth (metres) and triangle ids
   // per sample. Written only after keep_tiles(true) (off by default: nothing else reads them, and
-  // writing them costs 4-7 % of an iteration on lavapipe); without it both throw std::logic_error.
+  // writing them costs 5-9 % of an iteration on lavapipe); without it both throw std::logic_error.
   void keep_tiles(bool keep);
   std::span<const float> tile(uint32_t particle) const;
   std::span<const uint32_t> tile_ids(uint32_t particle) const;
