@@ -504,7 +504,9 @@ TEST_CASE("filter: a turned mode that wins claims its pixels without restarting 
   // The winner claims what the true pose explains beyond the half turn's claim; that pose moved
   // within the box's own footprint, so the other search runs on. Without turned modes there is no
   // second claim: the other query must come out the same either way (a restart would reset its
-  // stall window and re-score its proposals). The presence threshold lies between the other
+  // stall window and re-score its proposals). At the end the claims are made again by weight, so
+  // they hold one of the box's modes: the winner with turned modes, the half turn without. The
+  // presence threshold lies between the other
   // query's best weight (about 1.97: the model fits the bare plane) and the half turn's (about
   // 2.07), so that the other query never starts turned modes of its own.
   const KnobbedBoxScene ks;
@@ -515,27 +517,26 @@ TEST_CASE("filter: a turned mode that wins claims its pixels without restarting 
   // The bare box first: its slots, and so its random numbers, are the same in both runs.
   std::vector<ObjectQuery> q{{2, 0, {Box{40, 150, 190, 330, 1.0}}}, {1, 0, {s.box}}};
   q[1].seeds.push_back(SeedPose{0, T * half});
-  const auto run = [&](uint32_t n_turns, size_t* box_slots) {
+  const auto run = [&](uint32_t n_turns, std::set<uint32_t>* box_slots) {
     p.symmetry_turns = n_turns;
     ParticleFilter pf(test::gpu(), std::span<const Mesh>(&m, 1), p);
     auto est = pf.estimate({&s.depth, K}, q);
     REQUIRE(est.size() == 2);
-    std::set<uint32_t> ids;  // the box's slots that claimed pixels (claims hold 1 + slot)
-    for (const uint32_t c : pf.claims())
-      if (c > p.modes && c <= 2 * p.modes) ids.insert(c);
-    *box_slots = ids.size();
+    for (const uint32_t c : pf.claims())  // the box's slots that hold pixels (claims hold 1 + slot)
+      if (c > p.modes && c <= 2 * p.modes) box_slots->insert(c);
     MESSAGE("symmetry_turns ", n_turns, ": the box ", rotation_angle_deg(est[1].T_cam_obj, T), " degrees off after ",
-            est[1].iterations, " iterations, claims by ", ids.size(), " of its modes; the other query W ", est[0].best_weight,
-            " after ", est[0].iterations);
+            est[1].iterations, " iterations, final claims by ", box_slots->size(), " of its modes; the other query W ",
+            est[0].best_weight, " after ", est[0].iterations);
     return est;
   };
-  size_t won_slots = 0, kept_slots = 0;
+  std::set<uint32_t> won_slots, kept_slots;
   const auto won = run(sand_defaults().symmetry_turns, &won_slots);
   const auto kept = run(0, &kept_slots);
   REQUIRE(rotation_angle_deg(won[1].T_cam_obj, T) < 5.0);
   REQUIRE(rotation_angle_deg(kept[1].T_cam_obj, T) > 90.0);
-  REQUIRE(won_slots == 2);   // the half turn's claim, then the winner's
-  REQUIRE(kept_slots == 1);
+  REQUIRE(won_slots.size() == 1);
+  REQUIRE(kept_slots.size() == 1);
+  REQUIRE(won_slots != kept_slots);  // the turned mode that won, not the half turn's
   REQUIRE(!won[0].present);
   REQUIRE(won[1].present);
   REQUIRE(won[0].iterations > won[1].iterations);  // still searching when the winner claimed
@@ -619,6 +620,54 @@ TEST_CASE("filter: an estimate whose pixels a later claim explains is scored aga
     CHECK(both[1].best_weight < p.presence_threshold);
     CHECK(both[1].reason.find("other objects explain") != std::string::npos);
   }
+  CHECK(test::gpu().validation_errors() == 0);
+}
+
+TEST_CASE("filter: the pixels two estimates both explain go to the one that explains them better, whatever stopped first") {
+  // The real frame 2 of the demo: an untextured gelatin box settled on the foam brick and stopped
+  // first, claimed the brick's pixels, and the brick, found afterwards on what was left, weighed
+  // less than the box. Here the driller twice: the first query seeded 20 degrees off about the
+  // viewing axis (a rough fit of the same surface), the second at its true pose; both stop in the
+  // first iteration, so the first query claims first. Claimed by weight, the true pose keeps every
+  // pixel it explains and its weight, and the rough fit, scored again on what is left, loses its
+  // inliers and is reported absent.
+  const DrillerScene d;
+  const auto& [K, driller, T] = d;
+  const Synthetic s = synthesize(driller, T, K, 31);
+  const Observation obs{&s.depth, K};
+  const glm::vec3 centre(T[3]);
+  glm::mat4 off = glm::translate(glm::mat4(1.0f), centre) *
+                  glm::rotate(glm::mat4(1.0f), glm::radians(20.0f), glm::vec3(0, 0, 1)) *
+                  glm::translate(glm::mat4(1.0f), -centre) * T;
+  std::vector<ObjectQuery> q{{9, 0, {s.box}}, {8, 0, {s.box}}};
+  q[0].seeds.push_back(SeedPose{0, off});
+  q[1].seeds.push_back(SeedPose{0, T});
+  FilterParams p = propose_once(8, 1, 16);
+  p.min_iterations = 1;
+  p.tau = 0.0;
+  p.presence_threshold = 0.3;
+  p.claim_threshold = 0.0;
+  const auto run = [&](bool explain) {
+    FilterParams pt = p;
+    pt.explain_away = explain;
+    ParticleFilter pf(test::gpu(), std::span<const Mesh>(&driller, 1), pt);
+    return pf.estimate(obs, q);
+  };
+  const auto alone = run(false);
+  REQUIRE(alone.size() == 2);
+  REQUIRE(alone[0].present);
+  REQUIRE(alone[1].present);
+  REQUIRE(rotation_angle_deg(alone[0].T_cam_obj, T) > 10.0);  // the rough fit is the first query's estimate
+  REQUIRE(rotation_angle_deg(alone[1].T_cam_obj, T) < 1.0);
+  REQUIRE(alone[1].best_weight > alone[0].best_weight + 0.1);
+  const auto both = run(true);
+  REQUIRE(both.size() == 2);
+  MESSAGE("weights without explaining away: rough ", alone[0].best_weight, ", true ", alone[1].best_weight,
+          "; with it ", both[0].best_weight, ", ", both[1].best_weight);
+  CHECK(both[1].present);
+  CHECK(std::abs(both[1].best_weight - alone[1].best_weight) < 1e-3);
+  CHECK(!both[0].present);
+  CHECK(both[0].reason.find("other objects explain") != std::string::npos);
   CHECK(test::gpu().validation_errors() == 0);
 }
 

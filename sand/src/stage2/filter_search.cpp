@@ -382,27 +382,35 @@ std::vector<ObjectEstimate> ParticleFilter::estimate(const Observation& obs, std
     if (progress) progress(Progress{k + 1, P.max_iterations, active, best_mean});
     if (active == 0) break;
   }
-  // Explaining away to the end: a query that stopped before a later one claimed pixels it fitted
-  // is scored once more, its poses unchanged, on the final claims, so that no two estimates
-  // explain the same pixels (a wrong model fitted to a found object's surface loses them). Every
-  // mode's best pose is re-scored, and the query's estimate is its best mode on the final claims.
+  // Explaining away to the end, decided by weight rather than by the order in which queries
+  // stopped: during the search the first query to stop claims what it explains, so a wrong model
+  // that settled early on another object's surface (an untextured box on the real foam brick) takes
+  // its pixels, and the right model, found later on what is left, loses to it. So every present
+  // query's modes are scored again at their best poses with no object's claims, the queries claim
+  // in order of that weight (the best explanation of a pixel keeps it), and all are scored once
+  // more on those claims: the query's estimate is its best mode there, and an estimate whose
+  // pixels a better one explains no longer fits them.
   std::vector<double> before(n_q, -1.0);
   if (P.explain_away) {
-    std::vector<gpu::Particle> ps = particles();
-    bool any = false;
-    for (uint32_t s = 0; s < n_s; ++s) m.objects[s].range.z = 0;
-    for (uint32_t q = 0; q < n_q; ++q) {
-      if (best[best_slot(q)] < P.presence_threshold) continue;
-      before[q] = best[best_slot(q)];
-      for (uint32_t s = q * M; s < (q + 1) * M; ++s) {
-        if (best[s] < 0) continue;  // a mode that never ran
-        const gpu::ObjectData& o = m.objects[s];
-        for (uint32_t i = 0; i < o.range.y; ++i) ps[o.range.x + i] = make_particle(pose[s], first_box[s] + box_index[s], s);
-        m.objects[s].range.z = 1;
-        any = true;
+    for (uint32_t q = 0; q < n_q; ++q)
+      if (best[best_slot(q)] >= P.presence_threshold) before[q] = best[best_slot(q)];
+    const std::vector<gpu::Particle> generation = particles();
+    // Every mode of every query in `before` at its best pose, scored on the claims as they stand.
+    const auto rescore = [&] {
+      std::vector<gpu::Particle> ps = generation;
+      bool any = false;
+      for (uint32_t s = 0; s < n_s; ++s) m.objects[s].range.z = 0;
+      for (uint32_t q = 0; q < n_q; ++q) {
+        if (before[q] < 0) continue;
+        for (uint32_t s = q * M; s < (q + 1) * M; ++s) {
+          if (best[s] < 0) continue;  // a mode that never ran
+          const gpu::ObjectData& o = m.objects[s];
+          for (uint32_t i = 0; i < o.range.y; ++i) ps[o.range.x + i] = make_particle(pose[s], first_box[s] + box_index[s], s);
+          m.objects[s].range.z = 1;
+          any = true;
+        }
       }
-    }
-    if (any) {
+      if (!any) return;
       m.object_buf.write(m.objects.data(), m.objects.size() * sizeof(gpu::ObjectData));
       set_particles(ps);
       score();
@@ -412,7 +420,19 @@ std::vector<ObjectEstimate> ParticleFilter::estimate(const Observation& obs, std
         best[s] = red[s].stats.y;
         m.objects[s].range.z = 0;
       }
+    };
+    unclaim();
+    rescore();
+    std::vector<uint32_t> order;
+    for (uint32_t q = 0; q < n_q; ++q)
+      if (before[q] >= 0) order.push_back(q);
+    std::stable_sort(order.begin(), order.end(),
+                     [&](uint32_t x, uint32_t y) { return best[best_slot(x)] > best[best_slot(y)]; });
+    for (const uint32_t q : order) {
+      const uint32_t b = best_slot(q);
+      if (best[b] >= P.presence_threshold && best[b] >= P.claim_threshold) claim(b, pose[b]);
     }
+    rescore();
   }
   const RasterOptions ro{P.z_near, P.z_far};
   for (uint32_t q = 0; q < n_q; ++q) {

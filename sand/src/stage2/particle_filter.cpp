@@ -458,6 +458,12 @@ uint32_t ParticleFilter::claim(uint32_t object, const glm::mat4& T_cam_obj) {
   m.claim_buf.write(m.claims.data(), m.claims.size() * sizeof(uint32_t));
   return n;
 }
+void ParticleFilter::unclaim() {
+  Impl& m = *impl_;
+  for (uint32_t& c : m.claims)
+    if (c != k_support_claim) c = 0;
+  m.claim_buf.write(m.claims.data(), m.claims.size() * sizeof(uint32_t));
+}
 std::span<const float> ParticleFilter::tile(uint32_t particle) const {
   const size_t tt = static_cast<size_t>(impl_->params.tile_size) * impl_->params.tile_size;
   if (!impl_->keep_tiles) throw std::logic_error("tile: the filter keeps no tiles (keep_tiles(true) before score())");

@@ -115,10 +115,11 @@ struct FilterParams {
   // Explaining away: an object that stops with its best weight at or above the presence threshold
   // claims the pixels its estimate explains (ParticleFilter::claim); the objects still searching
   // then count those pixels as occluded, not as inliers, and restart from their best proposals re-scored (their
-  // best so far may have used them). When all have stopped, every query that is present then is scored
-  // once more at its estimate on the final claims, and its presence decided on that weight: one that
-  // stopped before a later claim took the pixels it fitted (a wrong model on a found object's surface)
-  // does not explain them as well.
+  // best so far may have used them). When all have stopped, the claims are made again by weight, not
+  // by the order of stopping: every query that is present then is scored at its modes' best poses
+  // with no object's claims, the queries claim in decreasing order of that weight, and all are scored
+  // once more on those claims, which decide their presence. A wrong model that stopped first on a
+  // found object's surface loses those pixels to the object that explains them better.
   bool explain_away = false;
   // ... but only when its best weight is also at least claim_threshold: a weak fit (a wrong model on
   // another object's surface) that stops first must not take that object's pixels from it.
@@ -320,7 +321,9 @@ class ParticleFilter {
   // claim is not foreign to the objects of its own group.
   const std::vector<uint32_t>& claims() const;
   const SupportPlane& support() const;  // the loaded frame's (found = false without explain_support)
-  uint32_t claim(uint32_t object, const glm::mat4& T_cam_obj);  // its triangle ids (1 + index in the LOD, 0 = empty)
+  uint32_t claim(uint32_t object, const glm::mat4& T_cam_obj);
+  // Gives back every object's claim (the support plane's stay): the frame as load() left it.
+  void unclaim();
   const std::vector<glm::vec4>& albedo(uint32_t mesh) const;   // the LOD's per-triangle albedo (triangle_albedo)
   const std::vector<gpu::BoxData>& boxes() const;
   const std::vector<gpu::ObjectData>& objects() const;
