@@ -69,6 +69,19 @@ FilterParams propose_once(uint32_t particles, uint32_t modes, uint32_t proposals
   return p;
 }
 
+// Queries that all stop in the first iteration (tau 0), present from W 0.3, each claiming what it
+// explains however low its weight: estimate() on `mesh` with explaining away on or off.
+std::vector<ObjectEstimate> stop_at_once(const Mesh& mesh, const Observation& obs, std::span<const ObjectQuery> q,
+                                         FilterParams p, bool explain) {
+  p.min_iterations = 1;
+  p.tau = 0.0;
+  p.presence_threshold = 0.3;
+  p.claim_threshold = 0.0;
+  p.explain_away = explain;
+  ParticleFilter pf(test::gpu(), std::span<const Mesh>(&mesh, 1), p);
+  return pf.estimate(obs, q);
+}
+
 // A 10 x 6 x 4 cm box with a 2 cm cube on the face towards the camera, off centre, 0.6 m away:
 // the half turn about the box's y axis maps the surface almost onto itself (the cube goes
 // behind), and the depth tells it from the truth by the cube.
@@ -581,8 +594,8 @@ TEST_CASE("filter: a stopped object explains its pixels away only at or above th
 
 TEST_CASE("filter: an estimate whose pixels a later claim explains is scored again on them and reported absent") {
   // Two queries of the driller, both seeded at its true pose, stop in the same iteration. The
-  // first claims the pixels; the second claimed nothing (they were taken) and fitted the same
-  // pixels. Scored again on the final claims, its inliers are another object's, so it is absent
+  // first claims the pixels (the weights tie, and ties claim in query order); the second claimed
+  // nothing (they were taken) and fitted the same pixels. Scored again on the final claims, its inliers are another object's, so it is absent
   // and says why; the first keeps its weight. Without explaining away both are present. With two
   // modes every mode's best pose is scored again: the other mode (a rotation at least 30 degrees
   // away, scored before the claim) must not become the estimate instead.
@@ -594,17 +607,8 @@ TEST_CASE("filter: an estimate whose pixels a later claim explains is scored aga
   for (ObjectQuery& o : q) o.seeds.push_back(SeedPose{0, T});
   for (const uint32_t modes : {1u, 2u}) {
     CAPTURE(modes);
-    FilterParams p = propose_once(8 * modes, modes, 64);
-    p.min_iterations = 1;
-    p.tau = 0.0;
-    p.presence_threshold = 0.3;
-    p.claim_threshold = 0.0;
-    const auto run = [&](bool explain) {
-      FilterParams pt = p;
-      pt.explain_away = explain;
-      ParticleFilter pf(test::gpu(), std::span<const Mesh>(&driller, 1), pt);
-      return pf.estimate(obs, q);
-    };
+    const FilterParams p = propose_once(8 * modes, modes, 64);
+    const auto run = [&](bool explain) { return stop_at_once(driller, obs, q, p, explain); };
     const auto alone = run(false);
     REQUIRE(alone.size() == 2);
     REQUIRE(alone[0].present);
@@ -617,7 +621,7 @@ TEST_CASE("filter: an estimate whose pixels a later claim explains is scored aga
     CHECK(both[0].present);
     CHECK(std::abs(both[0].best_weight - alone[0].best_weight) < 1e-3);
     CHECK(!both[1].present);
-    CHECK(both[1].best_weight < p.presence_threshold);
+    CHECK(both[1].best_weight < 0.3);  // stop_at_once's presence threshold
     CHECK(both[1].reason.find("other objects explain") != std::string::npos);
   }
   CHECK(test::gpu().validation_errors() == 0);
@@ -642,17 +646,8 @@ TEST_CASE("filter: the pixels two estimates both explain go to the one that expl
   std::vector<ObjectQuery> q{{9, 0, {s.box}}, {8, 0, {s.box}}};
   q[0].seeds.push_back(SeedPose{0, off});
   q[1].seeds.push_back(SeedPose{0, T});
-  FilterParams p = propose_once(8, 1, 16);
-  p.min_iterations = 1;
-  p.tau = 0.0;
-  p.presence_threshold = 0.3;
-  p.claim_threshold = 0.0;
-  const auto run = [&](bool explain) {
-    FilterParams pt = p;
-    pt.explain_away = explain;
-    ParticleFilter pf(test::gpu(), std::span<const Mesh>(&driller, 1), pt);
-    return pf.estimate(obs, q);
-  };
+  const FilterParams p = propose_once(8, 1, 16);
+  const auto run = [&](bool explain) { return stop_at_once(driller, obs, q, p, explain); };
   const auto alone = run(false);
   REQUIRE(alone.size() == 2);
   REQUIRE(alone[0].present);
