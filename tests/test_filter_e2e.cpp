@@ -69,13 +69,15 @@ FilterParams propose_once(uint32_t particles, uint32_t modes, uint32_t proposals
   return p;
 }
 
-// Queries that all stop in the first iteration (tau 0), present from W 0.3, each claiming what it
-// explains however low its weight: estimate() on `mesh` with explaining away on or off.
+// Queries that all stop in the first iteration (tau 0), present from W k_stop_at_once_presence,
+// each claiming what it explains however low its weight: estimate() on `mesh` with explaining away
+// on or off.
+constexpr double k_stop_at_once_presence = 0.3;
 std::vector<ObjectEstimate> stop_at_once(const Mesh& mesh, const Observation& obs, std::span<const ObjectQuery> q,
                                          FilterParams p, bool explain) {
   p.min_iterations = 1;
   p.tau = 0.0;
-  p.presence_threshold = 0.3;
+  p.presence_threshold = k_stop_at_once_presence;
   p.claim_threshold = 0.0;
   p.explain_away = explain;
   ParticleFilter pf(test::gpu(), std::span<const Mesh>(&mesh, 1), p);
@@ -595,8 +597,8 @@ TEST_CASE("filter: a stopped object explains its pixels away only at or above th
 TEST_CASE("filter: an estimate whose pixels a later claim explains is scored again on them and reported absent") {
   // Two queries of the driller, both seeded at its true pose, stop in the same iteration. The
   // first claims the pixels (the weights tie, and ties claim in query order); the second claimed
-  // nothing (they were taken) and fitted the same pixels. Scored again on the final claims, its inliers are another object's, so it is absent
-  // and says why; the first keeps its weight. Without explaining away both are present. With two
+  // nothing (they were taken) and fitted the same pixels. Scored again on the final claims, its
+  // inliers are another object's, so it is absent and says why; the first keeps its weight. Without explaining away both are present. With two
   // modes every mode's best pose is scored again: the other mode (a rotation at least 30 degrees
   // away, scored before the claim) must not become the estimate instead.
   const DrillerScene d;
@@ -621,7 +623,7 @@ TEST_CASE("filter: an estimate whose pixels a later claim explains is scored aga
     CHECK(both[0].present);
     CHECK(std::abs(both[0].best_weight - alone[0].best_weight) < 1e-3);
     CHECK(!both[1].present);
-    CHECK(both[1].best_weight < 0.3);  // stop_at_once's presence threshold
+    CHECK(both[1].best_weight < k_stop_at_once_presence);
     CHECK(both[1].reason.find("other objects explain") != std::string::npos);
   }
   CHECK(test::gpu().validation_errors() == 0);

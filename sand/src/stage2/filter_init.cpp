@@ -198,7 +198,8 @@ void set_search(FilterParams& p, SearchKind kind) {
   // The first perturbation at the proposals' grid spacing: each population refines its seed
   // instead of jumping off it. With one box (2048 rotations at each of 2 depths) the grid's nearest
   // rotation to a pose is a median 9.8 degrees away; with 8 detector boxes (256 rotations at each
-  // of 16 places) 19.5 degrees (docs/benchmarks.md, "Proposals scored at a wider inlier distance").
+  // of 16 places) 19.5 degrees (docs/benchmarks.md, "Probe: proposals scored at a wider inlier
+  // distance").
   p.noise.sigma_r0_deg = sand ? 8.0 : paper.noise.sigma_r0_deg;
   p.noise.sigma_t0 = sand ? 0.01 : paper.noise.sigma_t0;
   // Tempering keeps the modes of a uniformly random population alive; proposals start at the modes.
